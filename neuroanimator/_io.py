@@ -1,0 +1,96 @@
+"""Our files: named arrays plus JSON metadata in one `.npz`, never pickles, written atomically.
+
+Every file carries `metadata.json` with a `format` name, a `format_version`, a `kind`
+(`dataset`, `checkpoint`, `controller`, ...) and a SHA-256 of its arrays, so that a file that
+is not ours, one of another kind, or one that was truncated or corrupted is refused with a
+one-line error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ._errors import NeuroAnimatorError
+
+FORMAT = "neuroanimator"
+FORMAT_VERSION = 1
+_META = "__metadata__"
+
+
+def digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(key.encode())
+        h.update(str(a.dtype).encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write `data` to `path` so that a reader sees the old file or the new, never half of one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save(path: str | Path, kind: str, arrays: dict[str, np.ndarray], metadata: dict) -> None:
+    """Save named arrays and JSON metadata atomically as one `.npz`."""
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
+    for k, v in arrays.items():
+        if v.dtype == object:
+            raise TypeError(f"array {k!r} has dtype object; only numeric arrays are stored")
+    meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind, **metadata}
+    meta["arrays_sha256"] = digest(arrays)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays, **{_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)})
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict]:
+    """Load a file written by `save`, checking that it is ours, of `kind`, and intact."""
+    path = Path(path)
+    if not path.is_file():
+        raise NeuroAnimatorError(f"{kind} file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if _META not in z.files:
+                raise NeuroAnimatorError(f"{path} is not a neuroanimator file (no metadata)")
+            arrays = {k: z[k] for k in z.files if k != _META}
+            meta = json.loads(z[_META].tobytes().decode())
+    except NeuroAnimatorError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, json.JSONDecodeError, UnicodeDecodeError) as e:
+        if not zipfile.is_zipfile(path):
+            raise NeuroAnimatorError(f"{path} is not a neuroanimator file, or it is truncated") from e
+        raise NeuroAnimatorError(f"{path} is corrupted: {e}") from e
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise NeuroAnimatorError(f"{path} is not a neuroanimator file")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise NeuroAnimatorError(
+            f"{path} has format version {meta.get('format_version')}, this neuroanimator reads {FORMAT_VERSION}"
+        )
+    if meta.get("kind") != kind:
+        raise NeuroAnimatorError(f"{path} is a {meta.get('kind')} file, expected a {kind}")
+    if meta.get("arrays_sha256") != digest(arrays):
+        raise NeuroAnimatorError(f"{path} is corrupted: its arrays do not match their checksum")
+    return arrays, meta

@@ -1,0 +1,262 @@
+"""The `neuroanimator` command line: generate | train | emulate | demo | models."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .._errors import NeuroAnimatorError
+
+
+def _model_argument(parser, default="pendulum-active", required=False):
+    parser.add_argument(
+        "--model", default=None if required else default, required=required,
+        help="a registered model name (see `neuroanimator models`) or a path to an MJCF .xml file"
+        + ("" if required else f" (default: {default})"),
+    )
+
+
+def _train_arguments(p):
+    from ..train import METHODS, TrainConfig
+
+    d = TrainConfig()
+    g = p.add_argument_group("network and training")
+    g.add_argument("--hidden", type=int, default=d.hidden, help=f"hidden units (paper: 20 for the pendulum; default {d.hidden})")
+    g.add_argument("--depth", type=int, default=d.depth, help=f"hidden layers (paper: 1; default {d.depth})")
+    g.add_argument("--activation", default=d.activation, choices=["sigmoid", "tanh", "relu", "silu"],
+                   help="hidden-unit activation (paper: logistic sigmoid)")
+    g.add_argument("--method", default=d.method, choices=METHODS,
+                   help="adam (default, cosine-decayed), sgd-momentum (paper: mini-batch ~30 with momentum), "
+                        "lbfgs (full batch, second order; the paper used conjugate gradient)")
+    g.add_argument("--lr", type=float, default=None, help="learning rate (default: 3e-3 adam, 0.02 sgd-momentum, 1.0 lbfgs)")
+    g.add_argument("--momentum", type=float, default=d.momentum, help=f"momentum for sgd-momentum (default {d.momentum})")
+    g.add_argument("--batch-size", type=int, default=None, help="mini-batch size (default: 64 adam, 30 sgd-momentum)")
+    g.add_argument("--max-epochs", type=int, default=d.max_epochs, help=f"epoch budget (default {d.max_epochs})")
+    g.add_argument("--patience", type=int, default=d.patience,
+                   help=f"stop after this many epochs without validation improvement (default {d.patience})")
+    g.add_argument("--max-seconds", type=float, default=None, help="stop training after this wall time")
+    g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled"],
+                   help="T_sigma per variable (default) or pooled per group (paper Appendix A)")
+    g.add_argument("--train-seed", type=int, default=d.seed, help="seed for weights and mini-batch order")
+
+
+def _config_from(args):
+    from ..train import TrainConfig
+
+    return TrainConfig(
+        method=args.method, hidden=args.hidden, depth=args.depth, activation=args.activation,
+        learning_rate=args.lr, momentum=args.momentum, batch_size=args.batch_size, max_epochs=args.max_epochs,
+        patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation, seed=args.train_seed,
+    )
+
+
+def _refuse_existing(path: Path, flag="--overwrite"):
+    if path.exists():
+        raise NeuroAnimatorError(f"{path} exists; remove it or pass {flag}")
+
+
+def cmd_models(args):
+    from ..physics import load_model, model_names
+
+    rows = []
+    for name in model_names():
+        m = load_model(name)
+        rows.append((name, m.layout.state.size, m.layout.control.size, m.layout.force.size, m.dt))
+    print(f"{'model':<20}{'state':>7}{'control':>9}{'force':>7}{'dt (s)':>9}")
+    for r in rows:
+        print(f"{r[0]:<20}{r[1]:>7}{r[2]:>9}{r[3]:>7}{r[4]:>9.4g}")
+
+
+def cmd_generate(args):
+    from ..data import generate
+    from ..physics import load_model
+
+    out = Path(args.out)
+    if not args.overwrite:
+        _refuse_existing(out)
+    model = load_model(args.model)
+    t = time.perf_counter()
+    ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds)
+    ds.save(out)
+    s = ds.metadata["splits"]
+    print(f"wrote {out}: {args.examples} examples of {model.name} N^{args.n} "
+          f"(train {s['train']}, validation {s['validation']}, test {s['test']}) in {time.perf_counter() - t:.1f} s")
+
+
+def cmd_train(args):
+    from ..data import Dataset
+    from ..physics import load_model
+    from ..train import train
+
+    ds = Dataset.load(args.data)
+    if args.model is not None:
+        model = load_model(args.model)
+        ds.check_matches(model.name, model.content_hash, args.n, path=args.data)
+    elif args.n is not None and ds.n != args.n:
+        raise NeuroAnimatorError(f"{args.data} has super timestep N^{ds.n}, expected N^{args.n}")
+    t = time.perf_counter()
+    _, meta = train(ds, args.out, _config_from(args), resume=args.resume)
+    p = meta["progress"]
+    print(f"wrote {args.out}: {meta['model']} N^{meta['n']}, {p['epoch']} epochs, best validation loss "
+          f"{meta['validation_loss']:.3e} (normalised MSE) at epoch {p['best_epoch']}, "
+          f"{time.perf_counter() - t:.1f} s this run")
+
+
+def _load_for_emulation(args):
+    from ..emulator import check_checkpoint_matches, load_checkpoint
+    from ..physics import load_model
+
+    emulator, meta, _ = load_checkpoint(args.checkpoint)
+    model = load_model(args.model or meta["model"])
+    check_checkpoint_matches(meta, model.name, model.content_hash, path=args.checkpoint)
+    return model, emulator, meta
+
+
+def cmd_emulate(args):
+    from ._emulation import parse_state, read_array, run_emulation
+
+    out = Path(args.out)
+    if not args.overwrite:
+        _refuse_existing(out / "summary.json")
+    model, emulator, _ = _load_for_emulation(args)
+    s0 = parse_state(args.initial_state, emulator.layout.state.size) if args.initial_state else None
+    u = read_array(args.controls, "controls") if args.controls else None
+    f = read_array(args.forces, "forces") if args.forces else None
+    summary = run_emulation(
+        model, emulator, out, seconds=args.seconds, seed=args.seed, fps=args.fps, video=not args.no_video,
+        initial_state=s0, controls=u, forces=f,
+    )
+    _print_summary(summary, out)
+
+
+def _print_summary(summary, out):
+    print(f"\n{summary['model']} N^{summary['n']}, {summary['seconds']:.1f} s of motion")
+    print(f"  mean |state error| vs MuJoCo : {summary['mean_abs_error']:.4f}")
+    t = summary["timing"]
+    print(f"  MuJoCo {t['physical_seconds'] * 1e3:.3f} ms, emulator {t['emulator_seconds'] * 1e3:.3f} ms "
+          f"-> speed-up {summary['speedup']:.0f}x (medians of {t['repeats']})")
+    if "train_seconds" in summary:
+        print(f"  training time                : {summary['train_seconds']:.1f} s")
+    for k, v in summary["files"].items():
+        print(f"  {k:<12} {v}")
+    print(f"  summary      {out / 'summary.json'}")
+
+
+def cmd_demo(args):
+    from ..data import generate
+    from ..physics import load_model
+    from ..train import train
+    from ._emulation import run_emulation
+
+    out = Path(args.out)
+    model = load_model(args.model)
+    started = time.perf_counter()
+    print(f"[1/3] sampling {args.examples} transitions of {model.name} for N^{args.n}")
+    ds = generate(model, args.n, args.examples, seed=args.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    ds.save(out / "dataset.npz")
+    checkpoint = out / "emulator.npz"
+    if checkpoint.exists():
+        checkpoint.unlink()  # the demo trains from scratch; this file is its own earlier output
+    print(f"[2/3] training the N^{args.n} emulator from scratch")
+    t = time.perf_counter()
+    emulator, meta = train(ds, checkpoint, _config_from(args))
+    train_seconds = time.perf_counter() - t
+    print(f"[3/3] emulating {args.seconds:g} s next to MuJoCo and rendering")
+    summary = run_emulation(
+        model, emulator, out, seconds=args.seconds, seed=args.seed + 1000, fps=args.fps, video=True,
+        extra_summary={
+            "train_seconds": train_seconds,
+            "validation_loss": meta["validation_loss"],
+            "epochs": meta["progress"]["epoch"],
+            "examples": args.examples,
+        },
+    )
+    summary["total_seconds"] = time.perf_counter() - started
+    from .. import _io
+
+    _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
+    _print_summary(summary, out)
+    print(f"  total wall time              : {summary['total_seconds']:.1f} s")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="neuroanimator",
+        description="Learn fast neural-network emulators of physics-based models (NeuroAnimator, SIGGRAPH 1998).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("models", help="list the registered physical models")
+    p.set_defaults(func=cmd_models)
+
+    p = sub.add_parser("generate", help="sample training transitions from a physical model (paper sec. 3.4)",
+                       description="Simulate long runs under smooth random controls and record examples "
+                                   "([s, f, u] at t, s at t + DT) at lags uniform in [DT, 5 DT].")
+    _model_argument(p)
+    p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps, DT = n dt (default 50)")
+    p.add_argument("--examples", type=int, default=30000, help="number of examples (default 30000)")
+    p.add_argument("--run-seconds", type=float, default=20.0, help="length of each long run before a restart (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", required=True, help="dataset file to write (.npz)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("train", help="train an emulator on a dataset (paper sec. 3.5)",
+                       description="Train the network inside the emulator on one-step transitions; checkpoints "
+                                   "are written atomically, and --resume continues a killed run.")
+    p.add_argument("--data", required=True, help="dataset file from `neuroanimator generate`")
+    p.add_argument("--out", required=True, help="checkpoint file to write (.npz)")
+    p.add_argument("--model", default=None, help="check that the dataset was made from this model (name or MJCF path)")
+    p.add_argument("--n", type=int, default=None, help="check that the dataset has this super timestep")
+    p.add_argument("--resume", action="store_true", help="continue the training run recorded in --out")
+    _train_arguments(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("emulate", help="emulate next to the physical model; write video, error plot, summary",
+                       description="Emulate from a fresh initial state at rest (or --initial-state) with fresh "
+                                   "smooth random controls (or --controls), next to MuJoCo driven by the same inputs.")
+    p.add_argument("--checkpoint", required=True, help="trained emulator from `neuroanimator train`")
+    p.add_argument("--model", default=None, help="physical model (default: the checkpoint's)")
+    p.add_argument("--seconds", type=float, default=20.0, help="duration of the animation (default 20)")
+    p.add_argument("--fps", type=float, default=30.0, help="animation frame rate for resampling (default 30)")
+    p.add_argument("--seed", type=int, default=1000, help="seed for the fresh initial state and controls (default 1000)")
+    p.add_argument("--initial-state", default=None, help="comma-separated initial state (angles, then velocities)")
+    p.add_argument("--controls", default=None, help=".npy or .csv file, shape (super steps, control size)")
+    p.add_argument("--forces", default=None, help=".npy or .csv file, shape (super steps, force size)")
+    p.add_argument("--no-video", action="store_true", help="skip rendering the mp4")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier emulation in --out")
+    p.set_defaults(func=cmd_emulate)
+
+    p = sub.add_parser("demo", help="the whole pipeline on pendulum-active: data, training, emulation, video",
+                       description="Generate data, train an N^50 emulator from scratch, emulate 20 s next to "
+                                   "MuJoCo, and write the video, the error plot and summary.json.")
+    _model_argument(p)
+    p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps (default 50)")
+    p.add_argument("--examples", type=int, default=30000, help="training examples (default 30000)")
+    p.add_argument("--seconds", type=float, default=20.0, help="emulated duration (default 20)")
+    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="seed for data (the emulation uses seed + 1000)")
+    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    _train_arguments(p)
+    p.set_defaults(func=cmd_demo)
+
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        args.func(args)
+    except NeuroAnimatorError as e:
+        print(f"neuroanimator: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("neuroanimator: interrupted", file=sys.stderr)
+        return 130
+    return 0

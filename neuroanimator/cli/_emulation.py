@@ -1,0 +1,123 @@
+"""The emulate job shared by `neuroanimator emulate` and `neuroanimator demo`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from .._errors import NeuroAnimatorError
+from ..data import smooth_random_inputs
+from ..emulate import compare, resample, time_against_physics
+from ..emulator import Emulator
+from ..physics import MujocoModel
+from ..render import plot_state_error, render_side_by_side
+
+# Where emulation starts: the pendulum released from rest anywhere up to horizontal
+# (the paper's Fig. 12 protocol), and the same for any hinge model.
+ANIMATION_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)
+
+
+def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: np.random.Generator):
+    """A fresh initial state at rest and fresh smooth random controls and forces."""
+    s0 = model.sample_initial_states(rng, 1, angle_range=ANIMATION_ANGLE_RANGE, velocity_range=(0.0, 0.0))
+    layout = emulator.layout
+    u = smooth_random_inputs(rng, layout.control, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
+    f = smooth_random_inputs(rng, layout.force, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
+    return s0, u, f
+
+
+def read_array(path: str, what: str) -> np.ndarray:
+    """A `.npy` or `.csv` array from the user, or a one-line error."""
+    p = Path(path)
+    if not p.is_file():
+        raise NeuroAnimatorError(f"{what} file not found: {path}")
+    try:
+        if p.suffix == ".npy":
+            return np.load(p, allow_pickle=False)
+        return np.loadtxt(p, delimiter=",", ndmin=2)
+    except (ValueError, OSError) as e:
+        raise NeuroAnimatorError(f"cannot read {what} from {path}: {e}") from e
+
+
+def parse_state(text: str, size: int) -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError as e:
+        raise NeuroAnimatorError(f"--initial-state must be {size} comma-separated numbers, got {text!r}") from e
+    if values.shape != (size,):
+        raise NeuroAnimatorError(f"--initial-state must have {size} values, got {values.size}")
+    return values[None]
+
+
+def run_emulation(
+    model: MujocoModel,
+    emulator: Emulator,
+    out: Path,
+    *,
+    seconds: float,
+    seed: int,
+    fps: float,
+    video: bool = True,
+    initial_state: np.ndarray | None = None,
+    controls: np.ndarray | None = None,
+    forces: np.ndarray | None = None,
+    progress: bool = True,
+    extra_summary: dict | None = None,
+) -> dict:
+    """Emulate `seconds` next to the physical model; write the video, the plot and summary.json."""
+    super_steps = int(round(seconds / emulator.dt))
+    if super_steps < 1:
+        raise NeuroAnimatorError(f"--seconds must cover at least one super timestep ({emulator.dt} s)")
+    rng = np.random.default_rng(seed)
+    s0, u, f = fresh_inputs(model, emulator, super_steps, rng)
+    if initial_state is not None:
+        s0 = initial_state
+    for name, given, default in (("controls", controls, u), ("forces", forces, f)):
+        if given is not None and given.shape != default.shape[1:]:
+            raise NeuroAnimatorError(
+                f"{name} must have shape ({super_steps}, {default.shape[2]}) for {seconds} s of N^{emulator.n}, "
+                f"got {given.shape}"
+            )
+    u = u if controls is None else controls[None]
+    f = f if forces is None else forces[None]
+    result = compare(model, emulator, s0, u, f)
+    timing = time_against_physics(model, emulator, s0, u, f)
+    out.mkdir(parents=True, exist_ok=True)
+    times = np.arange(super_steps + 1) * emulator.dt
+    plot = plot_state_error(
+        times, result.error, emulator.layout.state.names, out / "error.png",
+        title=f"{model.name}: N^{emulator.n} emulator vs MuJoCo, |error| per state variable",
+    )
+    physical_frames = resample(result.physical[0], emulator.dt, fps)
+    emulated_frames = resample(result.emulated[0], emulator.dt, fps)
+    _io.save(
+        out / "trajectories.npz", "trajectories",
+        {"physical": result.physical[0], "emulated": result.emulated[0], "controls": u[0], "forces": f[0],
+         "physical_frames": physical_frames, "emulated_frames": emulated_frames},
+        {"model": model.name, "model_hash": model.content_hash, "n": emulator.n, "dt": model.dt, "fps": fps,
+         "seed": seed},
+    )
+    paths = {"plot": str(plot), "trajectories": str(out / "trajectories.npz")}
+    if video:
+        paths["video"] = str(render_side_by_side(
+            model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames), out / "emulation.mp4",
+            fps=fps, progress=progress,
+        ))
+    summary = {
+        "model": model.name,
+        "n": emulator.n,
+        "seconds": super_steps * emulator.dt,
+        "seed": seed,
+        "mean_abs_error": float(result.error.mean()),
+        "mean_abs_error_per_variable": dict(zip(emulator.layout.state.names, result.error.mean(axis=(0, 1)).tolist())),
+        "final_abs_error": float(result.error[:, -1].mean()),
+        "speedup": timing["speedup"],
+        "timing": timing,
+        **(extra_summary or {}),
+        "files": paths,
+    }
+    _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
+    return summary

@@ -1,0 +1,5 @@
+"""Training data sampled from physical models (paper sec. 3.4)."""
+
+from ._dataset import Dataset as Dataset
+from ._sampling import generate as generate
+from ._sampling import smooth_random_inputs as smooth_random_inputs

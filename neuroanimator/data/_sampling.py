@@ -1,0 +1,132 @@
+"""Training data sampled from a physical model as the paper says (sec. 3.4).
+
+Many long runs from initial states where animations start, driven by smooth random controls
+and forces within their ranges. At well separated times `t_k` (lags uniform in `[DT, 5 DT]`)
+record the example `([s, f, u] at t_k, s at t_k + DT)`, with the control and force held
+constant over `[t_k, t_k + DT)`, as they are during emulation. Runs restart often so that the
+data covers the high-energy motion right after a release and not only the rest state that
+damping brings every run to.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..physics import Group, MujocoModel
+from ._dataset import Dataset
+
+# Lags between examples of one run, in super timesteps (paper: uniform in [DT, 5 DT]).
+LAG_RANGE = (1, 5)
+
+
+def smooth_random_inputs(
+    rng: np.random.Generator,
+    group: Group,
+    batch: int,
+    steps: int,
+    dt: float,
+    knot_seconds: tuple[float, float] = (0.25, 2.0),
+) -> np.ndarray:
+    """Piecewise-linear random signals through knots uniform in the group's range.
+
+    Each trajectory draws its own knot spacing from `knot_seconds`, so the data holds slow
+    and fast inputs alike. Returns shape `(batch, steps, group.size)`.
+    """
+    if group.size == 0:
+        return np.zeros((batch, steps, 0))
+    low, high = np.asarray(group.low), np.asarray(group.high)
+    spacing = rng.uniform(*knot_seconds, size=(batch, 1)) / dt  # in steps
+    knots = int(np.ceil(steps / spacing.min())) + 2
+    values = rng.uniform(low, high, size=(batch, knots, group.size))
+    position = (np.arange(steps)[None, :] + rng.uniform(0, 1, (batch, 1)) * spacing) / spacing
+    left = np.floor(position).astype(np.int64)
+    frac = (position - left)[..., None]
+    v0 = np.take_along_axis(values, left[..., None], axis=1)
+    v1 = np.take_along_axis(values, left[..., None] + 1, axis=1)
+    return v0 * (1 - frac) + v1 * frac
+
+
+def _sample_times(rng: np.random.Generator, runs: int, run_steps: int, n: int) -> np.ndarray:
+    """Example start times per run, lags uniform in [n, 5n] steps; -1 marks unused slots."""
+    per_run = run_steps // (LAG_RANGE[0] * n) + 1
+    lags = rng.integers(LAG_RANGE[0] * n, LAG_RANGE[1] * n + 1, size=(runs, per_run))
+    lags[:, 0] = rng.integers(0, n, size=runs)  # the first example starts anywhere in [0, DT)
+    times = np.cumsum(lags, axis=1)
+    times[times + n > run_steps] = -1
+    return times
+
+
+def _hold_windows(inputs: np.ndarray, times: np.ndarray, n: int) -> np.ndarray:
+    """Hold each run's input constant over `[t_k, t_k + n)` at its value at `t_k`."""
+    runs, steps, _ = inputs.shape
+    source = np.broadcast_to(np.arange(steps), (runs, steps)).copy()
+    r, k = np.nonzero(times >= 0)
+    t = times[r, k]
+    window = t[:, None] + np.arange(n)[None, :]
+    source[r[:, None], window] = t[:, None]
+    return np.take_along_axis(inputs, source[..., None], axis=1)
+
+
+def generate(
+    model: MujocoModel,
+    n: int,
+    examples: int,
+    *,
+    seed: int = 0,
+    run_seconds: float = 20.0,
+    fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
+    chunk_runs: int = 256,
+    progress: bool = True,
+) -> Dataset:
+    """Sample `examples` transitions over a super timestep of `n` simulator steps."""
+    if n < 1 or examples < 10:
+        raise ValueError("need n >= 1 and at least 10 examples")
+    rng = np.random.default_rng(seed)
+    layout = model.layout
+    run_steps = int(round(run_seconds / model.dt))
+    if run_steps < 2 * n:
+        raise ValueError(f"runs of {run_seconds} s are too short for a super timestep of {n} steps")
+    per_run = max(1.0, run_steps / (np.mean(LAG_RANGE) * n))
+    parts = {k: [] for k in ("states", "controls", "forces", "next_states")}
+    collected = 0
+    with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
+        while collected < examples:
+            runs = int(min(chunk_runs, np.ceil((examples - collected) / per_run * 1.2) + 1))
+            s0 = model.sample_initial_states(rng, runs)
+            times = _sample_times(rng, runs, run_steps, n)
+            u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt), times, n)
+            f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
+            states = model.simulate(s0, u, f)
+            trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
+            r, k = np.nonzero(times >= 0)
+            t = times[r, k]
+            parts["states"].append(trajectory[r, t])
+            parts["controls"].append(u[r, t])
+            parts["forces"].append(f[r, t])
+            parts["next_states"].append(trajectory[r, t + n])
+            collected += len(t)
+            bar.update(min(len(t), examples - bar.n))
+    order = rng.permutation(collected)[:examples]  # shuffle before training
+    arrays = {k: np.concatenate(v)[order].astype(np.float32) for k, v in parts.items()}
+    n_train = int(round(fractions[0] * examples))
+    n_val = int(round(fractions[1] * examples))
+    return Dataset(
+        arrays=arrays,
+        metadata={
+            "model": model.name,
+            "model_hash": model.content_hash,
+            "dt": model.dt,
+            "n": n,
+            "layout": layout.to_json(),
+            "seed": seed,
+            "examples": examples,
+            "splits": {"train": n_train, "validation": n_val, "test": examples - n_train - n_val},
+            "sampling": {
+                "run_seconds": run_seconds,
+                "lag_super_steps": list(LAG_RANGE),
+                "initial_angle_range": list(model.initial_angle_range),
+                "initial_velocity_range": list(model.initial_velocity_range),
+            },
+        },
+    )

@@ -1,0 +1,6 @@
+"""Emulation: rollouts next to the physical model, frame-rate resampling (paper Fig. 4, sec. 3.7)."""
+
+from ._rollout import Comparison as Comparison
+from ._rollout import compare as compare
+from ._rollout import resample as resample
+from ._rollout import time_against_physics as time_against_physics

@@ -1,0 +1,43 @@
+"""Plots of emulation error over time."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .._io import atomic_write_bytes  # noqa: E402
+
+
+def save_figure(figure, path: str | Path) -> Path:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110)
+    plt.close(figure)
+    atomic_write_bytes(path, buffer.getvalue())
+    return Path(path)
+
+
+def plot_state_error(times: np.ndarray, error: np.ndarray, names, path: str | Path, *, title: str) -> Path:
+    """Absolute state error over time: the mean over all variables, and each variable.
+
+    - `times`: `(steps,)`; `error`: `(batch, steps, state_size)` or `(steps, state_size)`.
+    """
+    error = np.asarray(error)
+    if error.ndim == 3:
+        error = error.mean(axis=0)
+    figure, ax = plt.subplots(figsize=(8, 4.2))
+    for i, name in enumerate(names):
+        ax.plot(times, error[:, i], lw=0.9, alpha=0.6, label=name)
+    ax.plot(times, error.mean(axis=1), color="black", lw=2.2, label="mean over state")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("|emulated - physical|  (rad, rad/s)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    figure.tight_layout()
+    return save_figure(figure, path)

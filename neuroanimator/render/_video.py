@@ -1,0 +1,94 @@
+"""Videos with `mujoco.Renderer` and imageio-ffmpeg: the physical model on the left, the
+emulator on the right with its moving parts tinted blue, rendered from the same camera."""
+
+from __future__ import annotations
+
+import copy
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering on machines without a screen
+
+import imageio.v2 as imageio  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+EMULATOR_RGBA = (0.25, 0.55, 1.0, 1.0)
+
+
+def _tinted(mjmodel: mujoco.MjModel) -> mujoco.MjModel:
+    """A copy whose geoms on moving bodies are drawn in the emulator's colour."""
+    tinted = copy.copy(mjmodel)
+    moving = tinted.geom_bodyid > 0
+    tinted.geom_matid[moving] = -1
+    tinted.geom_rgba[moving] = EMULATOR_RGBA
+    return tinted
+
+
+def render_side_by_side(
+    mjmodel: mujoco.MjModel,
+    physical_qpos: np.ndarray,
+    emulated_qpos: np.ndarray | None,
+    path: str | Path,
+    *,
+    fps: float = 30.0,
+    width: int = 400,
+    height: int = 300,
+    camera: str | int | None = None,
+    progress: bool = True,
+) -> Path:
+    """Write an mp4: `physical_qpos` frames left, `emulated_qpos` frames right (`(frames, nq)`).
+
+    Written to a temporary file and renamed, so a killed run leaves no half video.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if camera is None:
+        camera = "front" if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, "front") >= 0 else -1
+    views = [(mjmodel, physical_qpos)]
+    if emulated_qpos is not None:
+        views.append((_tinted(mjmodel), emulated_qpos))
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
+    os.close(fd)
+    renderers = [mujoco.Renderer(m, height, width) for m, _ in views]
+    datas = [mujoco.MjData(m) for m, _ in views]
+
+    def frame(i: int) -> np.ndarray:
+        images = []
+        for (m, qpos), data, renderer in zip(views, datas, renderers):
+            data.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(m, data)
+            mujoco.mj_camlight(m, data)  # cameras and lights follow the bodies
+            renderer.update_scene(data, camera=camera)
+            # Shadows and reflections cost 6x the frame time in software OpenGL.
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+            images.append(renderer.render())
+        return np.concatenate(images, axis=1)
+
+    try:
+        bar = tqdm(total=len(physical_qpos), desc="rendering", unit="frame", disable=not progress)
+        with warnings.catch_warnings():
+            # ffmpeg starts (fork + exec) on the first frame; that is safe beside JAX's threads.
+            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
+                                        ffmpeg_log_level="error")
+            writer.append_data(frame(0))
+        bar.update(1)
+        try:
+            for i in range(1, len(physical_qpos)):
+                writer.append_data(frame(i))
+                bar.update(1)
+        finally:
+            writer.close()
+            bar.close()
+        os.replace(tmp, path)
+    finally:
+        for renderer in renderers:
+            renderer.close()
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
