@@ -199,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     _model_argument(p)
     p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps, DT = n dt (default 50)")
     p.add_argument("--examples", type=int, default=30000, help="number of examples (default 30000)")
-    p.add_argument("--run-seconds", type=float, default=20.0, help="length of each long run before a restart (default 20)")
+    p.add_argument("--run-seconds", type=float, default=5.0, help="length of each run before a restart from a fresh state (default 5)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", required=True, help="dataset file to write (.npz)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

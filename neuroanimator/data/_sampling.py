@@ -74,7 +74,7 @@ def generate(
     examples: int,
     *,
     seed: int = 0,
-    run_seconds: float = 20.0,
+    run_seconds: float = 5.0,
     fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
     chunk_runs: int = 256,
     progress: bool = True,

@@ -26,7 +26,7 @@
     <light pos="0 -3 3" dir="0 1 -1" diffuse="0.8 0.8 0.8"/>
     <geom name="floor" type="plane" pos="0 0 -0.2" size="3 3 0.1" material="grid" contype="0" conaffinity="0"/>
     <geom name="mount" type="box" pos="0 0 1.8" size="0.3 0.05 0.02" rgba=".5 .5 .5 1" contype="0" conaffinity="0"/>
-    <camera name="front" pos="0 -4.2 1.1" xyaxes="1 0 0 0 0 1"/>
+    <camera name="front" pos="0 -3.3 1.0" xyaxes="1 0 0 0 0 1"/>
     <body name="base" pos="0 0 1.8">
       <body name="link1" pos="0 0 0">
         <joint name="joint1" type="hinge" axis="0 1 0" damping="0.3"/>

@@ -1,0 +1,188 @@
+"""The command line: the jobs work, and every bad input gets a one-line error and no damage."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from neuroanimator import NeuroAnimatorError
+from neuroanimator.data import Dataset, generate
+from neuroanimator.emulator import load_checkpoint
+from neuroanimator.physics import load_model
+
+
+def assert_one_line_error(result, *fragments):
+    assert result.returncode != 0
+    err = result.stderr.strip()
+    assert err.startswith("neuroanimator: error:"), err
+    assert "Traceback" not in result.stderr and len(err.splitlines()) == 1, err
+    for fragment in fragments:
+        assert fragment in err, err
+
+
+def test_help_explains_every_command():
+    for command in ("generate", "train", "emulate", "demo", "models"):
+        result = run_cli(command, "--help")
+        assert result.returncode == 0 and "usage" in result.stdout
+
+
+def test_emulate_writes_video_plot_and_summary(trained, tmp_path):
+    _, _, checkpoint = trained
+    out = tmp_path / "run"
+    result = run_cli("emulate", "--checkpoint", checkpoint, "--seconds", 4, "--out", out)
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n"] == 50 and summary["speedup"] > 1 and np.isfinite(summary["mean_abs_error"])
+    frames = list(imageio.get_reader(str(out / "emulation.mp4"), format="FFMPEG").iter_data())
+    assert len(frames) == 4 * 30 + 1 and frames[0].shape == (304, 800, 3)
+    assert frames[len(frames) // 2].std() > 5  # a picture, not a blank frame
+    assert (out / "error.png").read_bytes()[:4] == b"\x89PNG"
+    again = run_cli("emulate", "--checkpoint", checkpoint, "--seconds", 4, "--out", out)
+    assert_one_line_error(again, "exists")
+
+
+def test_unknown_model(tmp_path):
+    assert_one_line_error(run_cli("generate", "--model", "pendulum-quadruple", "--out", tmp_path / "d.npz"),
+                          "unknown model")
+
+
+def test_missing_and_malformed_mjcf(tmp_path):
+    assert_one_line_error(run_cli("generate", "--model", tmp_path / "none.xml", "--out", tmp_path / "d.npz"),
+                          "not found")
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco>\n<worldbody>\n<body>\n</mujoco>\n")
+    assert_one_line_error(run_cli("generate", "--model", bad, "--out", tmp_path / "d.npz"), "cannot load MJCF")
+    assert not (tmp_path / "d.npz").exists()
+
+
+def test_dataset_from_another_model_or_super_timestep(dataset_file, tmp_path):
+    out = tmp_path / "e.npz"
+    assert_one_line_error(run_cli("train", "--data", dataset_file, "--model", "pendulum-passive", "--out", out),
+                          "pendulum-active")
+    assert_one_line_error(run_cli("train", "--data", dataset_file, "--n", 25, "--out", out), "N^50")
+    assert not out.exists()
+
+
+def test_checkpoint_from_another_model(trained, tmp_path):
+    _, _, checkpoint = trained
+    result = run_cli("emulate", "--checkpoint", checkpoint, "--model", "pendulum-passive", "--out", tmp_path / "o")
+    assert_one_line_error(result, "pendulum-active")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("cut", [0.5, 0.97])
+def test_truncated_checkpoint_and_dataset(trained, dataset_file, tmp_path, cut):
+    _, _, checkpoint = trained
+    for source, command in ((checkpoint, "emulate"), (dataset_file, "train")):
+        data = source.read_bytes()
+        broken = tmp_path / f"broken-{command}.npz"
+        broken.write_bytes(data[: int(len(data) * cut)])
+        if command == "emulate":
+            result = run_cli("emulate", "--checkpoint", broken, "--out", tmp_path / "o")
+        else:
+            result = run_cli("train", "--data", broken, "--out", tmp_path / "e.npz")
+        assert_one_line_error(result, str(broken))
+    assert not (tmp_path / "o").exists() and not (tmp_path / "e.npz").exists()
+
+
+def test_corrupted_bytes_are_detected(dataset_file, tmp_path):
+    data = bytearray(dataset_file.read_bytes())
+    data[len(data) // 3] ^= 0xFF
+    broken = tmp_path / "flipped.npz"
+    broken.write_bytes(bytes(data))
+    with pytest.raises(NeuroAnimatorError, match="corrupted|not a neuroanimator"):
+        Dataset.load(broken)
+
+
+def test_files_that_are_not_ours(trained, dataset_file, tmp_path):
+    text = tmp_path / "notes.npz"
+    text.write_text("hello")
+    assert_one_line_error(run_cli("train", "--data", text, "--out", tmp_path / "e.npz"), "not a neuroanimator file")
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, x=np.zeros(3))
+    assert_one_line_error(run_cli("train", "--data", foreign, "--out", tmp_path / "e.npz"), "not a neuroanimator file")
+    _, _, checkpoint = trained
+    assert_one_line_error(run_cli("train", "--data", checkpoint, "--out", tmp_path / "e.npz"),
+                          "checkpoint file, expected a dataset")
+    assert_one_line_error(run_cli("emulate", "--checkpoint", dataset_file, "--out", tmp_path / "o"),
+                          "dataset file, expected a checkpoint")
+
+
+def test_nan_and_wrong_shapes_in_emulation_inputs(trained, tmp_path):
+    _, _, checkpoint = trained
+    out = tmp_path / "o"
+    assert_one_line_error(run_cli("emulate", "--checkpoint", checkpoint, "--initial-state", "0,0,nan,0,0,0",
+                                  "--out", out), "NaN")
+    assert_one_line_error(run_cli("emulate", "--checkpoint", checkpoint, "--initial-state", "0,0,0",
+                                  "--out", out), "6 values")
+    controls = tmp_path / "u.npy"
+    np.save(controls, np.full((8, 3), np.inf))
+    assert_one_line_error(run_cli("emulate", "--checkpoint", checkpoint, "--seconds", 4, "--controls", controls,
+                                  "--out", out), "NaN")
+    np.save(controls, np.zeros((8, 2)))
+    assert_one_line_error(run_cli("emulate", "--checkpoint", checkpoint, "--seconds", 4, "--controls", controls,
+                                  "--out", out), "shape")
+    assert not out.exists()
+
+
+def test_existing_outputs_are_not_overwritten(dataset_file, trained):
+    before = dataset_file.read_bytes()
+    assert_one_line_error(run_cli("generate", "--out", dataset_file, "--examples", 100), "exists")
+    assert dataset_file.read_bytes() == before
+    _, _, checkpoint = trained
+    before = checkpoint.read_bytes()
+    assert_one_line_error(run_cli("train", "--data", dataset_file, "--out", checkpoint), "exists")
+    assert checkpoint.read_bytes() == before
+
+
+def test_generate_then_train_small(tmp_path):
+    data, ckpt = tmp_path / "d.npz", tmp_path / "e.npz"
+    result = run_cli("generate", "--model", "pendulum-passive", "--n", 25, "--examples", 2000, "--out", data)
+    assert result.returncode == 0, result.stderr
+    ds = Dataset.load(data)
+    model = load_model("pendulum-passive")
+    assert ds.metadata["model_hash"] == model.content_hash and ds.n == 25 and ds.metadata["dt"] == 0.01
+    assert ds.arrays["states"].shape == (2000, 6) and ds.arrays["controls"].shape == (2000, 0)
+    result = run_cli("train", "--data", data, "--out", ckpt, "--max-epochs", 5, "--method", "sgd-momentum")
+    assert result.returncode == 0, result.stderr
+    _, meta, _ = load_checkpoint(ckpt)
+    assert meta["training"]["method"] == "sgd-momentum" and meta["training"]["batch_size"] == 30
+    assert meta["progress"]["epoch"] == 5
+
+
+def test_kill_and_resume(dataset_file, tmp_path):
+    """SIGKILL at an arbitrary moment leaves the last checkpoint loadable; --resume continues it."""
+    ckpt = tmp_path / "e.npz"
+    args = ["train", "--data", dataset_file, "--out", ckpt, "--max-seconds", 12, "--patience", 100000,
+            "--max-epochs", 100000]
+    process = subprocess.Popen([sys.executable, "-m", "neuroanimator", *map(str, args)],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(3.3)  # let it write a few more checkpoints, then kill it mid-run
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    _, meta, _ = load_checkpoint(ckpt)
+    killed_at = meta["progress"]["epoch"]
+    assert not meta["progress"]["finished"] and killed_at > 0
+    result = run_cli("train", *map(str, args[1:]), "--resume")
+    assert result.returncode == 0, result.stderr
+    _, meta, _ = load_checkpoint(ckpt)
+    assert meta["progress"]["finished"] and meta["progress"]["epoch"] > killed_at
+    assert len(meta["progress"]["history"]) == meta["progress"]["epoch"]
+    assert meta["progress"]["elapsed"] >= 12
+
+
+def test_resume_refuses_other_settings(dataset_file, tmp_path):
+    ckpt = tmp_path / "e.npz"
+    assert run_cli("train", "--data", dataset_file, "--out", ckpt, "--max-epochs", 2).returncode == 0
+    assert_one_line_error(run_cli("train", "--data", dataset_file, "--out", ckpt, "--max-epochs", 2,
+                                  "--hidden", 7, "--resume"), "other settings")
