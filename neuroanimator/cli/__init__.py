@@ -19,10 +19,10 @@ def _model_argument(parser, default="pendulum-active", required=False):
     )
 
 
-def _train_arguments(p):
+def _train_arguments(p, **defaults):
     from ..train import METHODS, TrainConfig
 
-    d = TrainConfig()
+    d = TrainConfig(**defaults)
     g = p.add_argument_group("network and training")
     g.add_argument("--hidden", type=int, default=d.hidden, help=f"hidden units (paper: 20 for the pendulum; default {d.hidden})")
     g.add_argument("--depth", type=int, default=d.depth, help=f"hidden layers (paper: 1; default {d.depth})")
@@ -237,12 +237,14 @@ def build_parser() -> argparse.ArgumentParser:
                                    "MuJoCo, and write the video, the error plot and summary.json.")
     _model_argument(p)
     p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps (default 50)")
-    p.add_argument("--examples", type=int, default=30000, help="training examples (default 30000)")
+    p.add_argument("--examples", type=int, default=100000, help="training examples (default 100000)")
     p.add_argument("--seconds", type=float, default=20.0, help="emulated duration (default 20)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
     p.add_argument("--seed", type=int, default=0, help="seed for data (the emulation uses seed + 1000)")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
-    _train_arguments(p)
+    # The paper's network shape (one sigmoid hidden layer), wider than its 20 units: on this
+    # energetic pendulum 64 units halve the 60 s error for a few seconds more training.
+    _train_arguments(p, hidden=64)
     p.set_defaults(func=cmd_demo)
 
     return parser

@@ -92,7 +92,7 @@ def check_checkpoint_matches(meta: dict, model_name: str, model_hash: str, n: in
     if meta["model_hash"] != model_hash:
         raise NeuroAnimatorError(
             f"{path} emulates model {meta['model']!r} (hash {meta['model_hash'][:12]}), "
-            f"not {model_name!r} (hash {model_hash[:12]})"
+            f"not {model_name!r} (hash {model_hash[:12]}); retrain it for this model file"
         )
     if n is not None and meta["n"] != n:
         raise NeuroAnimatorError(f"{path} has super timestep N^{meta['n']}, expected N^{n}")
