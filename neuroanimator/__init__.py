@@ -9,6 +9,6 @@ import os as _os
 # MuJoCo picks its OpenGL platform when first imported; EGL renders headless.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
-from ._errors import NeuroAnimatorError as NeuroAnimatorError  # noqa: E402
+from ._errors import NeuroAnimatorError as NeuroAnimatorError
 
 __version__ = "0.1.0"

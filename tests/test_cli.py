@@ -10,10 +10,10 @@ import time
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-
 from conftest import run_cli
+
 from neuroanimator import NeuroAnimatorError
-from neuroanimator.data import Dataset, generate
+from neuroanimator.data import Dataset
 from neuroanimator.emulator import load_checkpoint
 from neuroanimator.physics import load_model
 

@@ -84,7 +84,7 @@ def time_against_physics(model: MujocoModel, emulator: Emulator, initial_states,
     # dispatch work, as a user who wants speed would call it.
     compiled = jax.jit(jax.vmap(emulator.rollout)).lower(*args).compile()
     compile_seconds = time.perf_counter() - t
-    run = lambda: compiled(*args).block_until_ready()  # noqa: E731
+    run = lambda: compiled(*args).block_until_ready()
     run()
     physical = _median_seconds(lambda: model.simulate(s0, uh, fh), repeats)
     emulated = _median_seconds(run, repeats)

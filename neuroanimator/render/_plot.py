@@ -8,10 +8,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .._io import atomic_write_bytes  # noqa: E402
+from .._io import atomic_write_bytes
 
 
 def save_figure(figure, path: str | Path) -> Path:

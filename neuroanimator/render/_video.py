@@ -11,10 +11,10 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering on machines without a screen
 
-import imageio.v2 as imageio  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from tqdm.auto import tqdm  # noqa: E402
+import imageio.v2 as imageio
+import mujoco
+import numpy as np
+from tqdm.auto import tqdm
 
 EMULATOR_RGBA = (0.25, 0.55, 1.0, 1.0)
 

@@ -90,7 +90,7 @@ def _make_epoch(optimizer, static, batch_size: int, method: str):
     if method == "lbfgs":
 
         def epoch(params, opt_state, key, x, y):
-            value_fn = lambda p: _loss(p, static, x, y)  # noqa: E731
+            value_fn = lambda p: _loss(p, static, x, y)
             value_and_grad = optax.value_and_grad_from_state(value_fn)
 
             def body(carry, _):
@@ -138,7 +138,7 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
 def train(
     dataset: Dataset,
     checkpoint_path: str | Path,
-    config: TrainConfig = TrainConfig(),
+    config: TrainConfig | None = None,
     *,
     resume: bool = False,
     progress: bool = True,
@@ -149,7 +149,7 @@ def train(
     With `resume=True`, continues the run recorded in `checkpoint_path`.
     """
     checkpoint_path = Path(checkpoint_path)
-    config = config.resolved()
+    config = (config or TrainConfig()).resolved()
     dataset_hash = dataset.metadata.get("arrays_sha256") or _io.digest(dataset.arrays)
     key = jax.random.PRNGKey(config.seed)
     train_split, val_split = dataset.split("train"), dataset.split("validation")
