@@ -74,6 +74,8 @@ def test_checkpoint_from_another_model(trained, tmp_path):
     _, _, checkpoint = trained
     result = run_cli("emulate", "--checkpoint", checkpoint, "--model", "pendulum-passive", "--out", tmp_path / "o")
     assert_one_line_error(result, "pendulum-active")
+    result = run_cli("emulate", "--checkpoint", checkpoint, "--n", 100, "--out", tmp_path / "o")
+    assert_one_line_error(result, "N^50", "N^100")
     assert not (tmp_path / "o").exists()
 
 

@@ -111,7 +111,7 @@ def _load_for_emulation(args):
 
     emulator, meta, _ = load_checkpoint(args.checkpoint)
     model = load_model(args.model or meta["model"])
-    check_checkpoint_matches(meta, model.name, model.content_hash, path=args.checkpoint)
+    check_checkpoint_matches(meta, model.name, model.content_hash, args.n, path=args.checkpoint)
     return model, emulator, meta
 
 
@@ -221,6 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "smooth random controls (or --controls), next to MuJoCo driven by the same inputs.")
     p.add_argument("--checkpoint", required=True, help="trained emulator from `neuroanimator train`")
     p.add_argument("--model", default=None, help="physical model (default: the checkpoint's)")
+    p.add_argument("--n", type=int, default=None, help="check that the checkpoint has this super timestep")
     p.add_argument("--seconds", type=float, default=20.0, help="duration of the animation (default 20)")
     p.add_argument("--fps", type=float, default=30.0, help="animation frame rate for resampling (default 30)")
     p.add_argument("--seed", type=int, default=1000, help="seed for the fresh initial state and controls (default 1000)")
