@@ -244,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed for data (the emulation uses seed + 1000)")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     # The paper's network shape (one sigmoid hidden layer), wider than its 20 units: on this
-    # energetic pendulum 64 units halve the 60 s error for a few seconds more training.
+    # energetic pendulum 64 units cut the 60 s error about 4x (0.28 -> 0.067, 30k examples) for
+    # the same training time.
     _train_arguments(p, hidden=64)
     p.set_defaults(func=cmd_demo)
 

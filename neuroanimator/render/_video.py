@@ -9,8 +9,6 @@ import tempfile
 import warnings
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering on machines without a screen
-
 import imageio.v2 as imageio
 import mujoco
 import numpy as np
