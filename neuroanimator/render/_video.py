@@ -34,7 +34,7 @@ def render_side_by_side(
     *,
     fps: float = 30.0,
     width: int = 400,
-    height: int = 300,
+    height: int = 304,  # a multiple of 16, so ffmpeg need not resize
     camera: str | int | None = None,
     progress: bool = True,
 ) -> Path:
