@@ -40,6 +40,9 @@ def _train_arguments(p, **defaults):
     g.add_argument("--max-seconds", type=float, default=None, help="stop training after this wall time")
     g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled"],
                    help="T_sigma per variable (default) or pooled per group (paper Appendix A)")
+    g.add_argument("--input-noise", type=float, default=d.input_noise,
+                   help="train on input states perturbed by this many standard deviations of each variable's "
+                        "one-step change, targets to the true next state (beyond the paper; default 0: off)")
     g.add_argument("--train-seed", type=int, default=d.seed, help="seed for weights and mini-batch order")
 
 
@@ -49,7 +52,8 @@ def _config_from(args):
     return TrainConfig(
         method=args.method, hidden=args.hidden, depth=args.depth, activation=args.activation,
         learning_rate=args.lr, momentum=args.momentum, batch_size=args.batch_size, max_epochs=args.max_epochs,
-        patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation, seed=args.train_seed,
+        patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation,
+        input_noise=args.input_noise, seed=args.train_seed,
     )
 
 
@@ -183,6 +187,104 @@ def cmd_demo(args):
     print(f"  total wall time              : {summary['total_seconds']:.1f} s")
 
 
+def _csv(kind, cast=str):
+    def parse(text):
+        try:
+            items = tuple(cast(x.strip()) for x in text.split(",") if x.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {text!r}") from None
+        if not items:
+            raise argparse.ArgumentTypeError(f"expected at least one {kind}")
+        return items
+
+    return parse
+
+
+def _bench_options(args):
+    from ..bench import BenchOptions
+
+    overrides = {"examples": args.examples, "hidden": args.hidden, "max_epochs": args.max_epochs,
+                 "input_noise": args.input_noise}
+    return BenchOptions(
+        models=args.models, super_steps=args.super_steps, out=Path(args.out),
+        report=None if args.no_report else Path(args.report), cache=args.cache, retrain=args.retrain,
+        seed=args.seed, overrides=overrides, command="neuroanimator " + " ".join(sys.argv[1:]),
+    )
+
+
+def cmd_bench(args):
+    from .. import bench
+
+    options = _bench_options(args)
+    if args.benchmark == "table2":
+        result = bench.run_table2(options, physical_steps=args.steps, repeats=args.repeats, batch=args.batch,
+                                  batch_physical_steps=args.batch_steps)
+        print(f"\n{'model':<18}{'N':>5}{'MuJoCo ms':>11}{'emulator ms':>13}{'speed-up':>10}")
+        for r in result["rows"]:
+            print(f"{r['model']:<18}{r['n']:>5}{r['physical_seconds'] * 1e3:>11.3f}{r['emulator_seconds'] * 1e3:>13.4f}"
+                  f"{r['speedup']:>9.0f}x")
+        for b in result["batched"]:
+            print(f"{b['model']:<18}{b['n']:>5}  batch of {b['trajectories']}: speed-up {b['speedup']:.0f}x, "
+                  f"emulator {b['gflops']:.1f} GFLOP/s (matmul {result['matmul_gflops']:.0f} GFLOP/s)")
+    elif args.benchmark == "fig12":
+        result = bench.run_fig12(options, trials=args.trials, seconds=args.seconds)
+        print(f"\n{'model':<18}{'N':>5}{'mean |error|':>14}")
+        for model, by_n in result["models"].items():
+            for n, v in by_n.items():
+                print(f"{model:<18}{n:>5}{v['mean_abs_error']:>14.4f}")
+        print(f"plot: {result['plot']}")
+    else:
+        result = bench.run_train(options)
+        print(f"\n{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}")
+        for r in result["rows"]:
+            print(f"{r['model']:<18}{r['n']:>5}{r['data_seconds']:>12.1f}{r['train_seconds']:>12.1f}"
+                  f"{r['validation_loss']:>12.2e}")
+    print(f"results: {options.out / (args.benchmark + '.json')}" + ("" if args.no_report else f", report: {args.report}"))
+
+
+def _add_bench_parser(sub):
+    from ..bench._suite import PENDULUMS, SUPER_STEPS
+
+    p = sub.add_parser("bench", help="benchmarks: the paper's Table 2 (speed), Fig. 12 (fidelity), training time",
+                       description="Run a benchmark, write <out>/<benchmark>.json and regenerate the report "
+                                   "(BENCHMARKS.md). Emulators are trained once and cached under <out>/cache, "
+                                   "keyed by model, super timestep, data and seed.")
+    benches = p.add_subparsers(dest="benchmark", required=True, metavar="BENCHMARK")
+    helps = {
+        "table2": "wall time of 20,000 physical steps on MuJoCo vs the emulator, one trajectory and a batch",
+        "fig12": "emulation error over 60 s from releases up to horizontal, 30 trials, per super timestep",
+        "train": "wall time to sample data and train each benchmark emulator (always retrains)",
+    }
+    for name, text in helps.items():
+        b = benches.add_parser(name, help=text, description=text)
+        b.add_argument("--models", type=_csv("model names"), default=PENDULUMS,
+                       help=f"comma-separated models (default {','.join(PENDULUMS)})")
+        b.add_argument("--n", dest="super_steps", type=_csv("integers", int), default=SUPER_STEPS,
+                       help=f"comma-separated super timesteps (default {','.join(map(str, SUPER_STEPS))})")
+        b.add_argument("--out", default="benchmarks", help="folder for results, plots and the cache (default benchmarks)")
+        b.add_argument("--report", default="BENCHMARKS.md", help="report to regenerate (default BENCHMARKS.md)")
+        b.add_argument("--no-report", action="store_true", help="write the results only")
+        b.add_argument("--cache", default=None, help="folder of cached emulators (default <out>/cache)")
+        b.add_argument("--retrain", action="store_true", help="train the emulators again even if cached")
+        b.add_argument("--seed", type=int, default=0, help="seed for data, training and trials (default 0)")
+        g = b.add_argument_group("emulator settings (defaults: the benchmark's, see BENCHMARKS.md)")
+        g.add_argument("--examples", type=int, default=None, help="training examples per emulator")
+        g.add_argument("--hidden", type=int, default=None, help="hidden units")
+        g.add_argument("--max-epochs", type=int, default=None, help="training epoch budget")
+        g.add_argument("--input-noise", type=float, default=None,
+                       help="noise injection during training, in standard deviations of the one-step change")
+        if name == "table2":
+            b.add_argument("--steps", type=int, default=20000, help="physical timesteps timed (default 20000, paper)")
+            b.add_argument("--repeats", type=int, default=21, help="timing repeats, median reported (default 21)")
+            b.add_argument("--batch", type=int, default=1024, help="trajectories in the batched line (default 1024)")
+            b.add_argument("--batch-steps", type=int, default=2000,
+                           help="physical timesteps per trajectory in the batched line (default 2000)")
+        if name == "fig12":
+            b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
+            b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60, paper)")
+        b.set_defaults(func=cmd_bench)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="neuroanimator",
@@ -248,6 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
     # the same training time.
     _train_arguments(p, hidden=64)
     p.set_defaults(func=cmd_demo)
+
+    _add_bench_parser(sub)
 
     return parser
 

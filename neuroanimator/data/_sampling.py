@@ -77,9 +77,17 @@ def generate(
     run_seconds: float = 5.0,
     fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
     chunk_runs: int = 256,
+    angle_range: tuple[float, float] | None = None,
+    velocity_range: tuple[float, float] | None = None,
     progress: bool = True,
 ) -> Dataset:
-    """Sample `examples` transitions over a super timestep of `n` simulator steps."""
+    """Sample `examples` transitions over a super timestep of `n` simulator steps.
+
+    Runs start from states with hinge angles in `angle_range` and velocities in
+    `velocity_range` (default: the model's training ranges) and restart every `run_seconds`.
+    """
+    angle_range = tuple(angle_range or model.initial_angle_range)
+    velocity_range = tuple(velocity_range or model.initial_velocity_range)
     if n < 1 or examples < 10:
         raise ValueError("need n >= 1 and at least 10 examples")
     rng = np.random.default_rng(seed)
@@ -93,7 +101,7 @@ def generate(
     with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
         while collected < examples:
             runs = int(min(chunk_runs, np.ceil((examples - collected) / per_run * 1.2) + 1))
-            s0 = model.sample_initial_states(rng, runs)
+            s0 = model.sample_initial_states(rng, runs, angle_range=angle_range, velocity_range=velocity_range)
             times = _sample_times(rng, runs, run_steps, n)
             u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt), times, n)
             f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
@@ -125,8 +133,8 @@ def generate(
             "sampling": {
                 "run_seconds": run_seconds,
                 "lag_super_steps": list(LAG_RANGE),
-                "initial_angle_range": list(model.initial_angle_range),
-                "initial_velocity_range": list(model.initial_velocity_range),
+                "initial_angle_range": list(angle_range),
+                "initial_velocity_range": list(velocity_range),
             },
         },
     )

@@ -54,12 +54,19 @@ class TrainConfig:
     min_improvement: float = 1e-3  # relative drop in validation loss that counts as progress
     max_seconds: float | None = None
     normalisation: str = "per-variable"  # or "pooled" (paper Appendix A)
+    # Noise injection (an option beyond the paper, as in GNS / MeshGraphNets): each epoch the
+    # input states are perturbed by Gaussian noise of `input_noise` times the spread of each
+    # variable's one-step change, and the target becomes the change from the perturbed state
+    # to the true next state, so the network learns to pull a drifting emulation back.
+    input_noise: float = 0.0
     seed: int = 0
     checkpoint_seconds: float = 2.0
 
     def resolved(self) -> TrainConfig:
         if self.method not in METHODS:
             raise NeuroAnimatorError(f"unknown training method {self.method!r}: use one of {', '.join(METHODS)}")
+        if not (self.input_noise >= 0):
+            raise NeuroAnimatorError("input noise must be a non-negative number")
         if self.normalisation not in ("per-variable", "pooled"):
             raise NeuroAnimatorError("normalisation must be 'per-variable' or 'pooled'")
         c = dataclasses.replace(self)
@@ -126,6 +133,16 @@ def prepare(emulator: Emulator, split: dict[str, np.ndarray]) -> tuple[jax.Array
     x = jax.vmap(emulator.network_input)(s, u, f)
     y = jax.vmap(emulator.training_target)(s, s1)
     return x, y
+
+
+@eqx.filter_jit
+def _noisy_training_pairs(emulator: Emulator, split: dict[str, np.ndarray], scale: np.ndarray, key):
+    """`prepare` on a copy of the split whose states are moved by Gaussian noise of standard
+    deviation `scale` (per state-change variable), the targets taken to the true next states."""
+    states = jnp.asarray(split["states"], jnp.float32)
+    noise = jax.random.normal(key, (states.shape[0], scale.shape[0])) * jnp.asarray(scale, jnp.float32)
+    noisy = jax.vmap(emulator.delta.inverse)(states, noise)
+    return prepare(emulator, {**split, "states": noisy})
 
 
 def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
@@ -211,13 +228,19 @@ def train(
         )
 
     run_epoch = _make_epoch(optimizer, static, config.batch_size, config.method)
+    if config.input_noise > 0:
+        change = jax.vmap(emulator.delta)(jnp.asarray(train_split["states"]), jnp.asarray(train_split["next_states"]))
+        noise_scale = config.input_noise * np.asarray(jnp.std(change, axis=0))
     val_fn = eqx.filter_jit(_loss)
     started = time.perf_counter() - state["elapsed"]
     last_write = 0.0
     bar = tqdm(total=config.max_epochs, initial=state["epoch"], desc="training", unit="epoch", disable=not progress)
     while not state["finished"]:
         epoch = state["epoch"]
-        params, opt_state, train_loss = run_epoch(params, opt_state, jax.random.fold_in(key, epoch), x_train, y_train)
+        epoch_key = jax.random.fold_in(key, epoch)
+        if config.input_noise > 0:
+            x_train, y_train = _noisy_training_pairs(emulator, train_split, noise_scale, jax.random.fold_in(epoch_key, 1))
+        params, opt_state, train_loss = run_epoch(params, opt_state, epoch_key, x_train, y_train)
         val = float(val_fn(params, static, x_val, y_val))
         train_loss = float(train_loss)
         if not np.isfinite(train_loss) or not np.isfinite(val):

@@ -1,0 +1,33 @@
+"""The paper's own numbers (`../shared/paper/DIGEST.md` section 5), printed beside ours.
+
+Table 2: seconds for 20,000 physical timesteps on 1998 hardware, for the physical model and
+for the emulators `N^25`, `N^50`, `N^100` (and `N^50` with regularisation for the dolphin).
+"""
+
+from __future__ import annotations
+
+TABLE2_SECONDS = {
+    "pendulum-passive": {"physical": 4.70, 25: 0.10, 50: 0.05, 100: 0.02},
+    "pendulum-active": {"physical": 4.52, 25: 0.12, 50: 0.06, 100: 0.03},
+    "truck": {"physical": 4.88, 50: 0.07},
+    "lander": {"physical": 6.44, 50: 0.12},
+    "dolphin": {"physical": 63.00, 50: 0.95, "50+regularisation": 2.48},
+}
+
+# Our targets: at least this multiple of the paper's speed-up (issue 3).
+TARGET_FACTOR = 2.5
+
+# Fig. 12 targets (issue 3): mean |error| over 60 s, and how flat it is across super timesteps.
+FIG12_MAX_MEAN_ERROR = 0.05
+FIG12_MAX_SPREAD = 1.5
+
+# Training target (issue 3): each pendulum emulator within this wall time on 2 cores.
+TRAIN_MAX_SECONDS = 120.0
+
+
+def paper_speedup(model: str, n) -> float | None:
+    """The paper's Table 2 ratio physical / emulator, or None where it has no such row."""
+    row = TABLE2_SECONDS.get(model)
+    if row is None or n not in row:
+        return None
+    return row["physical"] / row[n]

@@ -1,0 +1,188 @@
+"""`BENCHMARKS.md`, regenerated from the result files in the benchmark folder.
+
+Each `bench` command writes its own `<name>.json` (results, the command, the machine, the
+date); the report is rebuilt from all of them, so running one benchmark keeps the others'
+last results.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from .._io import atomic_write_bytes
+from . import _paper
+
+RESULT_NAMES = ("table2", "fig12", "train")
+
+_PHYSICS_NOTE = """\
+The physical model is timed as a user who wants speed would run it: MuJoCo's Euler
+integrator (the cheapest that is stable at the pinned `dt` = 0.01 s; implicit in the joint
+damping), contacts disabled (nothing can touch), no sensors, no rendering, called through
+`mujoco.rollout` (one call for the whole motion; multi-threaded over a batch, one thread per
+core). The emulator is one `jax.jit`-compiled `lax.scan` over the super timesteps (`vmap`
+over a batch), weights compiled in as constants, inputs already in JAX arrays; compile time
+is reported separately. Both are timed in the same run: medians of back-to-back repeats in alternating blocks (each side warm)."""
+
+
+def _fmt(x, digits=3):
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "**no**"
+    if isinstance(x, float):
+        if x == 0:
+            return "0"
+        if abs(x) >= 100:
+            return f"{x:,.0f}"
+        return f"{x:.{digits}g}"
+    return str(x)
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _machine_line(machine: dict) -> str:
+    libs = ", ".join(f"{k} {v}" for k, v in machine["libraries"].items() if v)
+    return (f"{machine['cores']} cores, {machine['cpu']}, {machine['platform']}, Python {machine['python']}, "
+            f"JAX device {machine['jax_device']}; {libs}; run {machine['date']}.")
+
+
+def _source(result: dict) -> str:
+    return f"Command: `{result['command']}`  \nMachine: {_machine_line(result['machine'])}"
+
+
+def _table2_section(result: dict, relative) -> str:
+    rows = []
+    for r in result["rows"]:
+        paper = _paper.paper_speedup(r["model"], r["n"])
+        target = None if paper is None else _paper.TARGET_FACTOR * paper
+        rows.append([
+            r["model"], f"N^{r['n']}", r["physical_seconds"] * 1e3, r["emulator_seconds"] * 1e3,
+            r["compile_seconds"], r["speedup"],
+            _paper.TABLE2_SECONDS.get(r["model"], {}).get("physical"), _paper.TABLE2_SECONDS.get(r["model"], {}).get(r["n"]),
+            paper, target, None if target is None else r["speedup"] >= target,
+        ])
+    text = [
+        "## Table 2: speed",
+        "",
+        _source(result),
+        "",
+        f"One trajectory, {result['physical_steps']:,} physical timesteps ({result['physical_steps'] * result['dt']:g} s of motion); "
+        f"ours in milliseconds, the paper's (1998 hardware) in seconds. Medians of {result['repeats']} repeats, in alternating blocks.",
+        "",
+        _table(["model", "emulator", "MuJoCo ms", "emulator ms", "compile s", "speed-up",
+                "paper physical s", "paper emulator s", "paper speed-up", "target (2.5x paper)", "met"], rows),
+        "",
+    ]
+    if result.get("batched"):
+        b_rows = [[b["model"], f"N^{b['n']}", b["trajectories"], b["physical_steps"], b["physical_seconds"] * 1e3,
+                   b["emulator_seconds"] * 1e3, b["compile_seconds"], b["speedup"], b["single_speedup"],
+                   b["speedup"] / b["single_speedup"], b["gflops"], result["matmul_gflops"],
+                   b["speedup"] >= 5 * b["single_speedup"]]
+                  for b in result["batched"]]
+        text += [
+            f"Batched: {result['batched'][0]['trajectories']:,} trajectories at once, MuJoCo multi-threaded "
+            f"({result['machine']['cores']} threads) against the `vmap`ped emulator. The target is a batched speed-up of "
+            "at least 5x the one-trajectory speed-up. The emulator's rate counts the network's multiply-adds; "
+            "beside it, this machine's float32 2048x2048 matrix-multiply rate with JAX, measured in the same run.",
+            "",
+            _table(["model", "emulator", "trajectories", "steps each", "MuJoCo ms", "emulator ms", "compile s",
+                    "speed-up", "one-trajectory speed-up", "ratio", "emulator GFLOP/s", "matmul GFLOP/s",
+                    "met (ratio >= 5)"], b_rows),
+            "",
+        ]
+    text += [_PHYSICS_NOTE, ""]
+    return "\n".join(text)
+
+
+def _fig12_section(result: dict, relative) -> str:
+    rows = []
+    for model, by_n in result["models"].items():
+        errors = {int(n): v["mean_abs_error"] for n, v in by_n.items()}
+        spread = max(errors.values()) / min(errors.values()) if len(errors) > 1 else None
+        for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
+            rows.append([model, f"N^{n}", v["mean_abs_error"], v["curve"][-1],
+                         v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR, spread,
+                         None if spread is None else spread <= _paper.FIG12_MAX_SPREAD])
+    text = [
+        "## Fig. 12: fidelity over 60 s",
+        "",
+        _source(result),
+        "",
+        f"{result['trials']} trials of {result['seconds']:g} s. Each joint angle starts uniform in [-pi/2, pi/2], "
+        "velocities zero; active models get fresh smooth random torques within their limits (never the "
+        "training controls), held over each super timestep on both sides. The error is |emulated - physical| "
+        "(hinge angles wrapped to (-pi, pi]), averaged over trials and all state variables. The paper reports "
+        "errors that stay small and nearly flat across N^25, N^50, N^100; the targets are a mean of at most "
+        f"{_paper.FIG12_MAX_MEAN_ERROR} and a largest/smallest ratio across super timesteps of at most "
+        f"{_paper.FIG12_MAX_SPREAD}.",
+        "",
+        f"![Fig. 12]({relative(result['plot'])})",
+        "",
+        _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "<= 0.05",
+                "largest / smallest", "<= 1.5"], rows),
+        "",
+    ]
+    return "\n".join(text)
+
+
+def _train_section(result: dict, relative) -> str:
+    rows = [[r["model"], f"N^{r['n']}", r["examples"], r["hidden"], r["method"], r["epochs"], r["data_seconds"],
+             r["train_seconds"], r["validation_loss"], r["train_seconds"] <= _paper.TRAIN_MAX_SECONDS]
+            for r in result["rows"]]
+    return "\n".join([
+        "## Training time",
+        "",
+        _source(result),
+        "",
+        "Wall time to sample the data and to train each benchmark emulator (the ones the tables above use), "
+        "compilation included. Validation loss is the mean squared error of the normalised state change. "
+        f"Target: each pendulum emulator trained within {_paper.TRAIN_MAX_SECONDS:g} s on 2 cores.",
+        "",
+        _table(["model", "emulator", "examples", "hidden", "method", "epochs", "sampling s", "training s",
+                "validation loss", "<= 120 s"], rows),
+        "",
+    ])
+
+
+_SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section}
+
+
+def load_results(folder: str | Path) -> dict[str, dict]:
+    results = {}
+    for name in RESULT_NAMES:
+        path = Path(folder) / f"{name}.json"
+        if path.exists():
+            results[name] = json.loads(path.read_text())
+    return results
+
+
+def write_report(folder: str | Path, report_path: str | Path) -> Path:
+    """Rebuild the report at `report_path` from the results in `folder`."""
+    report_path = Path(report_path)
+    base = report_path.resolve().parent
+
+    def relative(path):
+        return os.path.relpath(Path(path).resolve(), base)
+
+    results = load_results(folder)
+    parts = [
+        "# Benchmarks",
+        "",
+        "Generated by `neuroanimator bench` from the result files in "
+        f"`{relative(folder)}/`; rerun a command to refresh its section. The paper's figures "
+        "(NeuroAnimator, SIGGRAPH 1998, Table 2 and Fig. 12) are beside ours.",
+        "",
+    ]
+    if not results:
+        parts.append("No results yet: run `neuroanimator bench table2` and `neuroanimator bench fig12`.\n")
+    for name in RESULT_NAMES:
+        if name in results:
+            parts.append(_SECTIONS[name](results[name], relative))
+    atomic_write_bytes(report_path, "\n".join(parts).encode())
+    return report_path

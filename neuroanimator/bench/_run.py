@@ -1,0 +1,157 @@
+"""The `bench` commands: run a benchmark over models and super timesteps, write
+`<out>/<name>.json`, and rebuild the report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+from tqdm.auto import tqdm
+
+from .._errors import NeuroAnimatorError
+from .._io import atomic_write_bytes
+from ..physics import load_model, model_names
+from ..render._plot import save_figure
+from . import _fig12, _table2
+from ._machine import machine_info, matmul_gflops
+from ._report import write_report
+from ._suite import PENDULUMS, SUPER_STEPS, default_spec, trained_emulator
+
+
+@dataclasses.dataclass
+class BenchOptions:
+    """What every `bench` command shares: which emulators, where results and the cache go."""
+
+    models: tuple[str, ...] = PENDULUMS
+    super_steps: tuple[int, ...] = SUPER_STEPS
+    out: Path = Path("benchmarks")
+    report: Path | None = Path("BENCHMARKS.md")
+    cache: Path | None = None  # default: <out>/cache
+    retrain: bool = False
+    seed: int = 0
+    overrides: dict = dataclasses.field(default_factory=dict)  # examples, hidden, max_epochs, ...
+    command: str = "neuroanimator bench"
+    progress: bool = True
+
+    def __post_init__(self):
+        self.out = Path(self.out)
+        self.cache = Path(self.cache) if self.cache else self.out / "cache"
+        known = set(model_names())
+        for m in self.models:
+            if m not in known:
+                raise NeuroAnimatorError(f"unknown model {m!r} for bench: use one of {', '.join(sorted(known))}")
+        for n in self.super_steps:
+            if n < 1:
+                raise NeuroAnimatorError(f"super timesteps must be positive, got {n}")
+
+    def tasks(self):
+        return [(m, n) for m in self.models for n in self.super_steps]
+
+    def emulator(self, model: str, n: int, *, retrain: bool | None = None):
+        spec = default_spec(model, n, seed=self.seed, **self.overrides)
+        return trained_emulator(spec, self.cache, retrain=self.retrain if retrain is None else retrain,
+                                progress=self.progress)
+
+
+def _write(options: BenchOptions, name: str, result: dict) -> Path:
+    path = options.out / f"{name}.json"
+    atomic_write_bytes(path, json.dumps(result, indent=1).encode())
+    if options.report is not None:
+        write_report(options.out, options.report)
+    return path
+
+
+def _bar(options: BenchOptions, total: int, desc: str):
+    return tqdm(total=total, desc=desc, unit="emulator", disable=not options.progress, position=0)
+
+
+def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_STEPS, repeats: int = 21,
+               batch: int = _table2.BATCH, batch_physical_steps: int = _table2.BATCH_PHYSICAL_STEPS,
+               batch_repeats: int = 3) -> dict:
+    """Table 2 for every model and super timestep, plus a batched line per model at the
+    super timestep nearest 50."""
+    rows, batched = [], []
+    tasks = options.tasks()
+    with _bar(options, len(tasks) + len(options.models), "bench table2") as bar:
+        for model_name, n in tasks:
+            bar.set_postfix_str(f"{model_name} N^{n}")
+            model = load_model(model_name)
+            emulator, _ = options.emulator(model_name, n)
+            timing = _table2.time_model_and_emulator(model, emulator, physical_steps=physical_steps,
+                                                     repeats=repeats, seed=options.seed)
+            rows.append({"model": model_name, "n": n, **timing})
+            bar.update(1)
+        for model_name in options.models:
+            n = min(options.super_steps, key=lambda k: abs(k - 50))
+            bar.set_postfix_str(f"{model_name} N^{n} x{batch}")
+            model = load_model(model_name)
+            emulator, _ = options.emulator(model_name, n)
+            timing = _table2.time_model_and_emulator(model, emulator, batch=batch, physical_steps=batch_physical_steps,
+                                                     repeats=batch_repeats, seed=options.seed)
+            single = next(r for r in rows if r["model"] == model_name and r["n"] == n)
+            batched.append({"model": model_name, "n": n, **timing, "single_speedup": single["speedup"]})
+            bar.update(1)
+    result = {
+        "command": options.command, "machine": machine_info(), "physical_steps": physical_steps,
+        "dt": load_model(options.models[0]).dt, "repeats": repeats, "rows": rows, "batched": batched,
+        "matmul_gflops": matmul_gflops(),
+    }
+    _write(options, "table2", result)
+    return result
+
+
+def plot_fig12(models: dict, path: Path) -> Path:
+    figure, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models), 3.8), squeeze=False, sharey=True)
+    for ax, (model, by_n) in zip(axes[0], models.items()):
+        for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
+            ax.plot(v["times"], v["curve"], lw=1.4, label=f"N^{n}: mean {v['mean_abs_error']:.3f}")
+        ax.set_title(model)
+        ax.set_xlabel("time (s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("mean |emulated - physical|  (rad, rad/s)")
+    figure.suptitle("Fig. 12: emulation error over 60 s (30 trials, released from up to horizontal)", fontsize=10)
+    figure.tight_layout()
+    return save_figure(figure, path)
+
+
+def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0) -> dict:
+    """Fig. 12 curves for every model and super timestep, and the plot."""
+    models = {}
+    with _bar(options, len(options.tasks()), "bench fig12") as bar:
+        for model_name in options.models:
+            model = load_model(model_name)
+            s0, u, f = _fig12.release_trials(model, trials, seconds, options.seed)
+            models[model_name] = {}
+            for n in options.super_steps:
+                bar.set_postfix_str(f"{model_name} N^{n}")
+                emulator, _ = options.emulator(model_name, n)
+                models[model_name][str(n)] = _fig12.drift(model, emulator, s0, u, f)
+                bar.update(1)
+    plot = plot_fig12(models, options.out / "fig12.png")
+    result = {"command": options.command, "machine": machine_info(), "trials": trials, "seconds": seconds,
+              "models": models, "plot": str(plot)}
+    _write(options, "fig12", result)
+    return result
+
+
+def run_train(options: BenchOptions) -> dict:
+    """Train every benchmark emulator afresh, timing it (the cache is refreshed)."""
+    rows = []
+    with _bar(options, len(options.tasks()), "bench train") as bar:
+        for model_name, n in options.tasks():
+            bar.set_postfix_str(f"{model_name} N^{n}")
+            _, record = options.emulator(model_name, n, retrain=True)
+            spec = record["spec"]
+            rows.append({
+                "model": model_name, "n": n, "examples": spec["examples"], "hidden": spec["training"]["hidden"],
+                "method": spec["training"]["method"], "epochs": record["epochs"],
+                "data_seconds": record["data_seconds"], "train_seconds": record["train_seconds"],
+                "validation_loss": record["validation_loss"],
+            })
+            bar.update(1)
+    result = {"command": options.command, "machine": machine_info(), "rows": rows}
+    _write(options, "train", result)
+    return result

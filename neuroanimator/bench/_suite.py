@@ -1,0 +1,110 @@
+"""The emulators the benchmarks use: what each is trained on and how, cached as checkpoints.
+
+A checkpoint is keyed by everything that produced it (model and its MJCF hash, `n`, the
+sampling and training settings, the seeds), so a rerun reuses it and any change retrains.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from pathlib import Path
+
+from .._errors import NeuroAnimatorError
+from ..data import generate
+from ..emulator import Emulator, load_checkpoint, save_checkpoint
+from ..physics import load_model
+from ..train import TrainConfig, train
+
+PENDULUMS = ("pendulum-passive", "pendulum-active")
+SUPER_STEPS = (25, 50, 100)
+
+# Per model: examples and training settings of the benchmark emulators (see BENCHMARKS.md
+# for how these were chosen). One hidden sigmoid layer and one-step training as in the
+# paper; Adam instead of gradient descent with momentum (a measured choice, see there).
+_DEFAULTS = {
+    "pendulum-passive": {"examples": 150_000, "hidden": 64},
+    "pendulum-active": {"examples": 150_000, "hidden": 64},
+}
+_TRAINING = {"method": "adam", "activation": "sigmoid", "max_epochs": 300, "patience": 40}
+
+
+@dataclasses.dataclass(frozen=True)
+class EmulatorSpec:
+    """How one benchmark emulator is made: data (`examples`, `data_seed`, `run_seconds`) and
+    training (`config`)."""
+
+    model: str
+    n: int
+    examples: int
+    config: TrainConfig
+    data_seed: int = 0
+    run_seconds: float = 5.0
+    angle_range: tuple[float, float] | None = None  # None: the model's training ranges
+    velocity_range: tuple[float, float] | None = None
+
+    def to_json(self) -> dict:
+        return {
+            "model": self.model, "n": self.n, "examples": self.examples, "data_seed": self.data_seed,
+            "run_seconds": self.run_seconds, "angle_range": self.angle_range, "velocity_range": self.velocity_range,
+            "training": dataclasses.asdict(self.config),
+        }
+
+    def cache_key(self, model_hash: str) -> str:
+        text = json.dumps({**self.to_json(), "model_hash": model_hash}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorSpec:
+    """The benchmark emulator for `model` and `n`; `overrides` (examples, hidden, max_epochs,
+    method, activation, ...) replace the defaults, `None` values are ignored."""
+    settings = {"examples": 100_000, "hidden": 64, **_TRAINING, **_DEFAULTS.get(model, {})}
+    settings.update({k: v for k, v in overrides.items() if v is not None})
+    examples = int(settings.pop("examples"))
+    data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range") if k in settings}
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = set(settings) - fields
+    if unknown:
+        raise NeuroAnimatorError(f"unknown training settings: {', '.join(sorted(unknown))}")
+    return EmulatorSpec(model, int(n), examples, TrainConfig(**settings, seed=seed), data_seed=seed,
+                        **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool = False,
+                     progress: bool = True) -> tuple[Emulator, dict]:
+    """The emulator for `spec`, from the cache or trained now (and then cached).
+
+    Returns the emulator and its record: `path`, `cached`, `data_seconds` (sampling),
+    `train_seconds` (training wall time, compilation included), `validation_loss`, `epochs`.
+    """
+    model = load_model(spec.model)
+    cache_dir = Path(cache_dir)
+    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(model.content_hash)}.npz"
+    if path.exists() and not retrain:
+        try:
+            emulator, meta, _ = load_checkpoint(path)
+            return emulator, {**meta["benchmark"], "cached": True, "path": str(path)}
+        except (NeuroAnimatorError, KeyError):
+            pass  # unreadable or from an older layout: train it again
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
+                       angle_range=spec.angle_range, velocity_range=spec.velocity_range, progress=progress)
+    data_seconds = time.perf_counter() - t
+    scratch = path.with_name(path.stem + ".training.npz")
+    scratch.unlink(missing_ok=True)
+    t = time.perf_counter()
+    emulator, meta = train(dataset, scratch, spec.config, progress=progress)
+    train_seconds = time.perf_counter() - t
+    record = {
+        "data_seconds": data_seconds,
+        "train_seconds": train_seconds,
+        "validation_loss": meta["validation_loss"],
+        "epochs": meta["progress"]["epoch"],
+        "spec": spec.to_json(),
+    }
+    save_checkpoint(path, emulator, {**meta, "benchmark": record})
+    scratch.unlink(missing_ok=True)
+    return emulator, {**record, "cached": False, "path": str(path)}
