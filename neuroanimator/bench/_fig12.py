@@ -16,7 +16,8 @@ import numpy as np
 from ..data import smooth_random_inputs
 from ..emulate import compare
 from ..emulator import Emulator
-from ..physics import MujocoModel
+from ..emulator import _rotations as rotations
+from ..physics import Layout, MujocoModel
 
 RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)
 # The trials' generator: `default_rng([seed, _STREAM])`; training data uses `default_rng(seed)`.
@@ -25,10 +26,14 @@ _STREAM = 12
 
 def release_trials(model: MujocoModel, trials: int, seconds: float, seed: int):
     """Initial states `(trials, S)` and per-simulator-step controls and forces
-    `(trials, steps, size)` for the Fig. 12 protocol."""
+    `(trials, steps, size)` for the Fig. 12 protocol. A free body (lander, truck) starts
+    where its training runs start, from its own sampler."""
     rng = np.random.default_rng([seed, _STREAM])
     steps = int(round(seconds / model.dt))
-    s0 = model.sample_initial_states(rng, trials, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
+    if model.layout.root is not None:
+        s0 = model.sample_initial_states(rng, trials)
+    else:
+        s0 = model.sample_initial_states(rng, trials, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
     u = smooth_random_inputs(rng, model.layout.control, trials, steps, model.dt)
     f = smooth_random_inputs(rng, model.layout.force, trials, steps, model.dt)
     return s0, u, f
@@ -46,10 +51,58 @@ def drift(model: MujocoModel, emulator: Emulator, s0, u, f) -> dict:
     steps = u.shape[1] // n
     comparison = compare(model, emulator, s0, u[:, : steps * n : n], f[:, : steps * n : n])
     per_time = comparison.error.mean(axis=(0, 2))
-    names = model.layout.state.names
+    names = model.layout.change_names
+    groups = {name: float(comparison.error[:, 1:, idx].mean()) for name, idx in state_groups(model.layout).items()}
     return {
+        "groups": groups,
         "times": (np.arange(steps + 1) * comparison.super_step_seconds).tolist(),
         "curve": per_time.tolist(),
         "mean_abs_error": float(per_time[1:].mean()),
         "per_variable": dict(zip(names, comparison.error[:, 1:].mean(axis=(0, 1)).tolist())),
     }
+
+
+def state_groups(layout: Layout) -> dict[str, list[int]]:
+    """Entries of a state change by kind and unit: the free root's position (m),
+    orientation (rad), velocity (m/s) and angular velocity (rad/s); the other joints'
+    positions and velocities."""
+    names = layout.change_names
+    size = len(names)
+    groups = {}
+    taken = set()
+    if layout.root is not None:
+        p, q, v, w = layout.root
+        for label, start in (("position (m)", layout.change_index(p)), ("orientation (rad)", layout.change_index(q)),
+                             ("velocity (m/s)", layout.change_index(v)),
+                             ("angular velocity (rad/s)", layout.change_index(w))):
+            groups[label] = list(range(start, start + 3))
+            taken.update(groups[label])
+    positions = layout.position_size if layout.position_size is not None else layout.state.size // 2
+    first_velocity = layout.change_index(positions)
+    velocity = [i for i in range(first_velocity, size) if i not in taken]
+    position = [i for i in range(first_velocity) if i not in taken]
+    if position:
+        groups["joint positions (rad)"] = position
+    if velocity:
+        groups["joint velocities (rad/s)"] = velocity
+    return groups
+
+
+def far_away(layout: Layout, states: np.ndarray, distance: float, seed: int) -> np.ndarray:
+    """States moved `distance` metres in a random horizontal direction and turned by a
+    random heading about the vertical (each trial its own), a free root's velocity with it."""
+    p, q, v, _ = layout.root
+    rng = np.random.default_rng([seed, _STREAM, 1])
+    count = states.shape[0]
+    direction = rng.uniform(-np.pi, np.pi, count)
+    turn = rng.uniform(-np.pi, np.pi, count)
+    out = np.array(states, dtype=np.float64, copy=True)
+    c, s = np.cos(turn), np.sin(turn)
+    for block in (p, v):
+        x, y = out[:, block].copy(), out[:, block + 1].copy()
+        out[:, block], out[:, block + 1] = c * x - s * y, s * x + c * y
+    out[:, p] += distance * np.cos(direction)
+    out[:, p + 1] += distance * np.sin(direction)
+    out[:, q : q + 4] = np.stack([np.asarray(rotations.multiply(rotations.about_z(t), qq)) for t, qq in
+                                  zip(turn, out[:, q : q + 4])])
+    return out

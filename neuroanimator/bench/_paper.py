@@ -20,6 +20,7 @@ TARGET_FACTOR = 2.5
 # Fig. 12 targets (issue 3): mean |error| over 60 s, and how flat it is across super timesteps.
 FIG12_MAX_MEAN_ERROR = 0.05
 FIG12_MAX_SPREAD = 1.5
+FIG12_TARGET_MODELS = ("pendulum-passive", "pendulum-active")  # the others: reported, no target
 
 # Training target (issue 3): each pendulum emulator within this wall time on 2 cores.
 TRAIN_MAX_SECONDS = 120.0

@@ -105,10 +105,21 @@ def _fig12_section(result: dict, relative) -> str:
     for model, by_n in result["models"].items():
         errors = {int(n): v["mean_abs_error"] for n, v in by_n.items()}
         spread = max(errors.values()) / min(errors.values()) if len(errors) > 1 else None
+        targeted = model in _paper.FIG12_TARGET_MODELS
         for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
             rows.append([model, f"N^{n}", v["mean_abs_error"], v["curve"][-1],
-                         v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR, spread,
-                         None if spread is None else spread <= _paper.FIG12_MAX_SPREAD])
+                         v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR if targeted else None, spread,
+                         None if (spread is None or not targeted) else spread <= _paper.FIG12_MAX_SPREAD])
+    frame_rows, group_rows = [], []
+    for model, by_n in result["models"].items():
+        for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
+            if "far" in v:
+                world = v["world_frame"]
+                frame_rows.append([model, f"N^{n}", v["mean_abs_error"], v["far"]["mean_abs_error"],
+                                   abs(v["far"]["mean_abs_error"] - v["mean_abs_error"]),
+                                   world["near"]["mean_abs_error"], world["far"]["mean_abs_error"]])
+            if "groups" in v and "far" in v:
+                group_rows += [[model, f"N^{n}", g, e] for g, e in v["groups"].items()]
     text = [
         "## Fig. 12: fidelity over 60 s",
         "",
@@ -128,6 +139,26 @@ def _fig12_section(result: dict, relative) -> str:
                 "largest / smallest", "<= 1.5"], rows),
         "",
     ]
+    if frame_rows:
+        text += [
+            "### Free bodies: what the local frame `T_0` buys",
+            "",
+            "The lander and truck trials start where their training runs start (inside the training range), "
+            f"and again from the same states moved {result.get('far_distance', 100):g} m away in a random horizontal "
+            "direction and turned by a random heading (controls unchanged: they act in the body frame). "
+            "With `T_0` the emulator sees the same local states either way, so the far error must equal the near "
+            "error up to float32 rounding; an emulator of the same size trained in world coordinates (no `T_0`) "
+            "has never seen the far states. Mean abs error over all state-change entries (m, rad, m/s, rad/s mixed).",
+            "",
+            _table(["model", "emulator", "with T_0, near", "with T_0, far", "difference",
+                    "without T_0, near", "without T_0, far"], frame_rows),
+            "",
+            "Per state group, with `T_0`, near, in each group's own unit (orientation: the angle of the rotation "
+            "between emulated and physical; hinge angles wrapped):",
+            "",
+            _table(["model", "emulator", "group", "mean abs error"], group_rows),
+            "",
+        ]
     return "\n".join(text)
 
 

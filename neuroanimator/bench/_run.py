@@ -17,15 +17,15 @@ from ..render._plot import save_figure
 from . import _fig12, _table2
 from ._machine import machine_info, matmul_gflops
 from ._report import write_report
-from ._suite import PENDULUMS, SUPER_STEPS, default_spec, trained_emulator
+from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, trained_emulator
 
 
 @dataclasses.dataclass
 class BenchOptions:
     """What every `bench` command shares: which emulators, where results and the cache go."""
 
-    models: tuple[str, ...] = PENDULUMS
-    super_steps: tuple[int, ...] = SUPER_STEPS
+    models: tuple[str, ...] = MODELS
+    super_steps: tuple[int, ...] | None = None  # default: the paper's for each model
     out: Path = Path("benchmarks")
     report: Path | None = Path("BENCHMARKS.md")
     cache: Path | None = None  # default: <out>/cache
@@ -42,15 +42,18 @@ class BenchOptions:
         for m in self.models:
             if m not in known:
                 raise NeuroAnimatorError(f"unknown model {m!r} for bench: use one of {', '.join(sorted(known))}")
-        for n in self.super_steps:
+        for n in self.super_steps or ():
             if n < 1:
                 raise NeuroAnimatorError(f"super timesteps must be positive, got {n}")
 
-    def tasks(self):
-        return [(m, n) for m in self.models for n in self.super_steps]
+    def steps_for(self, model: str) -> tuple[int, ...]:
+        return tuple(self.super_steps or PAPER_SUPER_STEPS.get(model, SUPER_STEPS))
 
-    def emulator(self, model: str, n: int, *, retrain: bool | None = None):
-        spec = default_spec(model, n, seed=self.seed, **self.overrides)
+    def tasks(self):
+        return [(m, n) for m in self.models for n in self.steps_for(m)]
+
+    def emulator(self, model: str, n: int, *, retrain: bool | None = None, **settings):
+        spec = default_spec(model, n, seed=self.seed, **{**self.overrides, **settings})
         return trained_emulator(spec, self.cache, retrain=self.retrain if retrain is None else retrain,
                                 progress=self.progress)
 
@@ -84,7 +87,7 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
             rows.append({"model": model_name, "n": n, **timing})
             bar.update(1)
         for model_name in options.models:
-            n = min(options.super_steps, key=lambda k: abs(k - 50))
+            n = min(options.steps_for(model_name), key=lambda k: abs(k - 50))
             bar.set_postfix_str(f"{model_name} N^{n} x{batch}")
             model = load_model(model_name)
             emulator, _ = options.emulator(model_name, n)
@@ -117,22 +120,41 @@ def plot_fig12(models: dict, path: Path) -> Path:
     return save_figure(figure, path)
 
 
+FAR_DISTANCE = 100.0  # metres: the far-away trials of a free body
+
+
+def _summary(d: dict) -> dict:
+    return {k: d[k] for k in ("mean_abs_error", "groups")}
+
+
 def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0) -> dict:
-    """Fig. 12 curves for every model and super timestep, and the plot."""
+    """Fig. 12 curves for every model and super timestep, and the plot.
+
+    A free body (lander, truck) is also emulated from the same trials moved 100 m away and
+    turned about the vertical, and by an emulator trained without `T_0` (world frame), near
+    and far."""
     models = {}
     with _bar(options, len(options.tasks()), "bench fig12") as bar:
         for model_name in options.models:
             model = load_model(model_name)
             s0, u, f = _fig12.release_trials(model, trials, seconds, options.seed)
             models[model_name] = {}
-            for n in options.super_steps:
+            for n in options.steps_for(model_name):
                 bar.set_postfix_str(f"{model_name} N^{n}")
                 emulator, _ = options.emulator(model_name, n)
-                models[model_name][str(n)] = _fig12.drift(model, emulator, s0, u, f)
+                result = _fig12.drift(model, emulator, s0, u, f)
+                if model.layout.root is not None:
+                    far = _fig12.far_away(model.layout, s0, FAR_DISTANCE, options.seed)
+                    result["far"] = _summary(_fig12.drift(model, emulator, far, u, f))
+                    bar.set_postfix_str(f"{model_name} N^{n} without T_0")
+                    world, _ = options.emulator(model_name, n, local_frame=False)
+                    result["world_frame"] = {"near": _summary(_fig12.drift(model, world, s0, u, f)),
+                                             "far": _summary(_fig12.drift(model, world, far, u, f))}
+                models[model_name][str(n)] = result
                 bar.update(1)
     plot = plot_fig12(models, options.out / "fig12.png")
     result = {"command": options.command, "machine": machine_info(), "trials": trials, "seconds": seconds,
-              "models": models, "plot": str(plot)}
+              "far_distance": FAR_DISTANCE, "models": models, "plot": str(plot)}
     _write(options, "fig12", result)
     return result
 

@@ -19,15 +19,30 @@ from ..physics import load_model
 from ..train import TrainConfig, train
 
 PENDULUMS = ("pendulum-passive", "pendulum-active")
+RIGID_BODIES = ("lander", "truck")
+MODELS = PENDULUMS + RIGID_BODIES
 SUPER_STEPS = (25, 50, 100)
+# The super timesteps the paper's Table 2 has for each model.
+PAPER_SUPER_STEPS = {"pendulum-passive": (25, 50, 100), "pendulum-active": (25, 50, 100), "lander": (50,),
+                     "truck": (50,), "dolphin": (50,)}
 
 # Per model: examples and training settings of the benchmark emulators (see BENCHMARKS.md
 # for how these were chosen). One hidden sigmoid layer and one-step training as in the
 # paper; Adam instead of gradient descent with momentum (a measured choice, see there).
 _DEFAULTS = {
     "pendulum-passive": {"examples": 150_000, "hidden": 64},
-    "pendulum-active": {"examples": 150_000, "hidden": 64},
+    # The active pendulum (random torques) is the harder map: 96 units for every N.
+    "pendulum-active": {"examples": 150_000, "hidden": 96},
+    # Paper Table 1 sizes as the baseline: lander 50 hidden units, truck 40.
+    "lander": {"examples": 60_000, "hidden": 50},
+    "truck": {"examples": 60_000, "hidden": 40},
 }
+# N^25 takes twice the steps of N^50 for the same motion, so its one-step error compounds
+# twice as often: with 64 units its Fig. 12 error was 2.3x that of N^50 (passive, 0.043 vs
+# 0.019); 96 units brought it to 0.021. It has the speed to spare (Table 2).
+# The active N^50 had the largest error of the three (0.047 with 150k examples); 300k
+# examples brought it to 0.039.
+_PER_SUPER_STEP = {"pendulum-passive": {25: {"hidden": 96}}, "pendulum-active": {50: {"examples": 300_000}}}
 _TRAINING = {"method": "adam", "activation": "sigmoid", "max_epochs": 300, "patience": 40}
 
 
@@ -61,6 +76,7 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
     """The benchmark emulator for `model` and `n`; `overrides` (examples, hidden, max_epochs,
     method, activation, ...) replace the defaults, `None` values are ignored."""
     settings = {"examples": 100_000, "hidden": 64, **_TRAINING, **_DEFAULTS.get(model, {})}
+    settings.update(_PER_SUPER_STEP.get(model, {}).get(int(n), {}))
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
     data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range") if k in settings}

@@ -243,7 +243,7 @@ def cmd_bench(args):
 
 
 def _add_bench_parser(sub):
-    from ..bench._suite import PENDULUMS, SUPER_STEPS
+    from ..bench._suite import MODELS
 
     p = sub.add_parser("bench", help="benchmarks: the paper's Table 2 (speed), Fig. 12 (fidelity), training time",
                        description="Run a benchmark, write <out>/<benchmark>.json and regenerate the report "
@@ -257,10 +257,11 @@ def _add_bench_parser(sub):
     }
     for name, text in helps.items():
         b = benches.add_parser(name, help=text, description=text)
-        b.add_argument("--models", type=_csv("model names"), default=PENDULUMS,
-                       help=f"comma-separated models (default {','.join(PENDULUMS)})")
-        b.add_argument("--n", dest="super_steps", type=_csv("integers", int), default=SUPER_STEPS,
-                       help=f"comma-separated super timesteps (default {','.join(map(str, SUPER_STEPS))})")
+        b.add_argument("--models", type=_csv("model names"), default=MODELS,
+                       help=f"comma-separated models (default {','.join(MODELS)})")
+        b.add_argument("--n", dest="super_steps", type=_csv("integers", int), default=None,
+                       help="comma-separated super timesteps (default: the paper's Table 2 rows, "
+                            "25,50,100 for the pendulums and 50 for the lander and truck)")
         b.add_argument("--out", default="benchmarks", help="folder for results, plots and the cache (default benchmarks)")
         b.add_argument("--report", default="BENCHMARKS.md", help="report to regenerate (default BENCHMARKS.md)")
         b.add_argument("--no-report", action="store_true", help="write the results only")

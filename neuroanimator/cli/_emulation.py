@@ -21,12 +21,24 @@ ANIMATION_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)
 
 
 def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: np.random.Generator):
-    """A fresh initial state at rest and fresh smooth random controls and forces."""
-    s0 = model.sample_initial_states(rng, 1, angle_range=ANIMATION_ANGLE_RANGE, velocity_range=(0.0, 0.0))
+    """A fresh initial state (a hinge model at rest, a free body from its own sampler) and
+    fresh smooth random controls and forces."""
+    if model.layout.root is not None:
+        s0 = model.sample_initial_states(rng, 1)
+    else:
+        s0 = model.sample_initial_states(rng, 1, angle_range=ANIMATION_ANGLE_RANGE, velocity_range=(0.0, 0.0))
     layout = emulator.layout
     u = smooth_random_inputs(rng, layout.control, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     f = smooth_random_inputs(rng, layout.force, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     return s0, u, f
+
+
+def _unit_quaternions(emulator: Emulator, frames: np.ndarray) -> np.ndarray:
+    """Linearly interpolated frames with their quaternions renormalised."""
+    frames = np.array(frames, copy=True)
+    for q in emulator.layout.quaternion_indices:
+        frames[:, q : q + 4] /= np.linalg.norm(frames[:, q : q + 4], axis=1, keepdims=True)
+    return frames
 
 
 def read_array(path: str, what: str) -> np.ndarray:
@@ -88,11 +100,14 @@ def run_emulation(
     out.mkdir(parents=True, exist_ok=True)
     times = np.arange(super_steps + 1) * emulator.dt
     plot = plot_state_error(
-        times, result.error, emulator.layout.state.names, out / "error.png",
+        times, result.error, emulator.layout.change_names, out / "error.png",
         title=f"{model.name}: N^{emulator.n} emulator vs MuJoCo, |error| per state variable",
     )
-    physical_frames = resample(result.physical[0], emulator.dt, fps)
-    emulated_frames = resample(result.emulated[0], emulator.dt, fps)
+    physical_frames = _unit_quaternions(emulator, resample(result.physical[0], emulator.dt, fps))
+    emulated_frames = _unit_quaternions(emulator, resample(result.emulated[0], emulator.dt, fps))
+    # The control in force at each frame (held over its super step), for firing indicators.
+    frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / emulator.dt + 1e-9).astype(int), super_steps - 1)
+    frame_controls = u[0][frame_steps]
     _io.save(
         out / "trajectories.npz", "trajectories",
         {"physical": result.physical[0], "emulated": result.emulated[0], "controls": u[0], "forces": f[0],
@@ -104,7 +119,7 @@ def run_emulation(
     if video:
         paths["video"] = str(render_side_by_side(
             model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames), out / "emulation.mp4",
-            fps=fps, progress=progress,
+            fps=fps, progress=progress, controls=frame_controls,
         ))
     summary = {
         "model": model.name,
@@ -112,7 +127,7 @@ def run_emulation(
         "seconds": super_steps * emulator.dt,
         "seed": seed,
         "mean_abs_error": float(result.error.mean()),
-        "mean_abs_error_per_variable": dict(zip(emulator.layout.state.names, result.error.mean(axis=(0, 1)).tolist())),
+        "mean_abs_error_per_variable": dict(zip(emulator.layout.change_names, result.error.mean(axis=(0, 1)).tolist())),
         "final_abs_error": float(result.error[:, -1].mean()),
         "speedup": timing["speedup"],
         "timing": timing,

@@ -36,7 +36,9 @@ class Comparison:
     """Physical and emulated trajectories at the super steps, both starting at `t = 0`.
 
     - `physical`, `emulated`: `(batch, super_steps + 1, state_size)`.
-    - `error`: absolute difference, hinge angles wrapped to (-pi, pi], same shape.
+    - `error`: absolute difference, hinge angles wrapped to (-pi, pi]; an orientation's
+      error is the rotation vector between the two (radians), so for a model with
+      quaternions the last axis is the change size (names: `layout.change_names`).
     """
 
     physical: np.ndarray
@@ -57,8 +59,19 @@ def compare(model: MujocoModel, emulator: Emulator, initial_states, controls=Non
     emulated = emulator.simulate(s0, u, f)
     physical = np.concatenate([s0[:, None], physical], axis=1)
     emulated = np.concatenate([s0[:, None], emulated], axis=1)
-    error = np.abs(wrap_angle_differences(emulator.layout, emulated - physical))
-    return Comparison(physical, emulated, error, emulator.dt)
+    return Comparison(physical, emulated, state_error(emulator, physical, emulated), emulator.dt)
+
+
+def state_error(emulator: Emulator, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """|other - reference| per state-change entry (angles wrapped, orientations as rotation
+    vectors), for arrays `(..., state_size)`."""
+    if emulator.layout.quaternion_indices:
+        flat = lambda a: jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32)  # noqa: E731
+        difference = np.asarray(jax.vmap(emulator.delta)(flat(reference), flat(other)), np.float64)
+        difference = difference.reshape(reference.shape[:-1] + (-1,))
+    else:
+        difference = other - reference
+    return np.abs(wrap_angle_differences(emulator.layout, difference))
 
 
 def _median_seconds(fn, repeats: int) -> float:

@@ -19,6 +19,7 @@ from .. import _io
 from .._errors import NeuroAnimatorError
 from ..physics import Layout
 from ._emulator import Emulator
+from ._transforms import LocalFrame
 
 KIND = "checkpoint"
 
@@ -49,7 +50,8 @@ def emulator_metadata(emulator: Emulator, *, hidden: int, depth: int, activation
         "layout": emulator.layout.to_json(),
         "n": emulator.n,
         "dt": emulator.simulator_dt,
-        "network": {"hidden": hidden, "depth": depth, "activation": activation},
+        "network": {"hidden": hidden, "depth": depth, "activation": activation,
+                    "local_frame": isinstance(emulator.frame, LocalFrame)},
     }
 
 
@@ -62,6 +64,7 @@ def skeleton_from_metadata(meta: dict) -> Emulator:
         hidden=net["hidden"],
         depth=net["depth"],
         activation=net["activation"],
+        local_frame=net.get("local_frame", True),
         key=jax.random.PRNGKey(0),
     )
 

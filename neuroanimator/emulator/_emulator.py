@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics import Layout, check_inputs
-from ._transforms import AngleEmbedding, TDelta, TSigma, TZero
+from ._transforms import AngleEmbedding, LocalFrame, TDelta, TSigma, TZero
 
 ACTIVATIONS = {
     "sigmoid": jax.nn.sigmoid,  # the paper's logistic hidden units
@@ -36,7 +36,7 @@ class Emulator(eqx.Module):
     """
 
     network: eqx.nn.MLP
-    frame: TZero
+    frame: TZero | LocalFrame
     embed: AngleEmbedding
     sigma_state: TSigma
     sigma_force: TSigma
@@ -57,27 +57,32 @@ class Emulator(eqx.Module):
         hidden: int = 20,
         depth: int = 1,
         activation: str = "sigmoid",
+        local_frame: bool = True,
         key: jax.Array,
     ) -> Emulator:
         """An untrained emulator with identity normalisation (fit it with `fit_normalisation`).
 
         The default network is the paper's: one hidden layer of `hidden` logistic units,
         linear input and output. Weights start uniformly at random (Equinox's default).
+        `T_0` is the model's local frame where it has a free root (`local_frame=False` keeps
+        world coordinates, for comparison), the identity otherwise.
         """
-        embed = AngleEmbedding(layout.state.size, layout.angle_indices)
+        embed = AngleEmbedding(layout.state.size, layout.angle_indices, layout.quaternion_indices)
+        delta = TDelta(tuple(layout.quaternion_indices))
+        change_size = layout.state.size - len(layout.quaternion_indices)
         in_size = embed.size + layout.force.size + layout.control.size
         network = eqx.nn.MLP(
-            in_size, layout.state.size, width_size=hidden, depth=depth, activation=ACTIVATIONS[activation], key=key
+            in_size, change_size, width_size=hidden, depth=depth, activation=ACTIVATIONS[activation], key=key
         )
         return cls(
             network=network,
-            frame=TZero(),
+            frame=LocalFrame.from_layout(layout) if (layout.root is not None and local_frame) else TZero(),
             embed=embed,
             sigma_state=TSigma.identity(embed.size),
             sigma_force=TSigma.identity(layout.force.size),
             sigma_control=TSigma.identity(layout.control.size),
-            sigma_output=TSigma.identity(layout.state.size),
-            delta=TDelta(),
+            sigma_output=TSigma.identity(change_size),
+            delta=delta,
             layout=layout,
             n=int(n),
             simulator_dt=float(simulator_dt),

@@ -3,11 +3,15 @@
 Each is a small module fitted once from data (or derived from the model), stored with the
 weights, with an exact inverse:
 
-- `TDelta`: the network predicts the state change; `s[t+DT] = s[t] + ds`.
-- `TZero`: the model's local coordinate frame (`T_0`). The pendulum is fixed in the world,
-  so its frame is the identity; free-moving bodies (lander, truck) fill this slot.
+- `TDelta`: the network predicts the state change; `s[t+DT] = s[t] + ds`. An orientation
+  quaternion changes by a body-frame rotation vector that is composed onto it, never added.
+- `TZero` / `LocalFrame`: the model's local coordinate frame (`T_0`). The pendulum is fixed
+  in the world, so its frame is the identity (`TZero`); a free body under gravity moves in
+  a frame without its horizontal position and its heading (`LocalFrame`), derived from the
+  model's free root and the gravity direction.
 - `AngleEmbedding`: a hinge angle and the same angle + 2 pi are one physical state, so the
-  network sees `(sin, cos)` of each angle; outputs stay angle changes.
+  network sees `(sin, cos)` of each angle; an orientation quaternion enters as its rotation
+  matrix (continuous, and the same for q and -q); outputs stay changes.
 - `TSigma`: normalisation to zero mean and unit variance (`T^sigma_x`, `T^sigma_y`).
 """
 
@@ -17,17 +21,46 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from . import _rotations as rotations
+
 
 class TDelta(eqx.Module):
-    """`T_Delta`: map a transition to the state change the network predicts, and back."""
+    """`T_Delta`: map a transition to the state change the network predicts, and back.
+
+    The change has the state's entries, except that each quaternion (4) becomes the
+    body-frame rotation vector (3) that turns it into the next one: shape
+    `(state_size - len(quaternion_indices),)`.
+    """
+
+    quaternion_indices: tuple[int, ...] = eqx.field(static=True, default=())
+
+    def _pieces(self, size: int):
+        """Consecutive `(start, stop, is_quaternion)` runs of the state."""
+        runs, i = [], 0
+        for q in sorted(self.quaternion_indices):
+            runs += [(i, q, False), (q, q + 4, True)]
+            i = q + 4
+        return runs + [(i, size, False)]
 
     def __call__(self, state, next_state):
-        """The state change, shape `(state_size,)`."""
-        return next_state - state
+        """The state change from `state` to `next_state`."""
+        if not self.quaternion_indices:
+            return next_state - state
+        parts = [rotations.difference(state[a:b], next_state[a:b]) if quaternion else next_state[a:b] - state[a:b]
+                 for a, b, quaternion in self._pieces(state.shape[0])]
+        return jnp.concatenate(parts)
 
     def inverse(self, state, change):
-        """The next state from a state and its predicted change."""
-        return state + change
+        """The next state from a state and its predicted change (quaternions stay unit)."""
+        if not self.quaternion_indices:
+            return state + change
+        parts, at = [], 0
+        for a, b, quaternion in self._pieces(state.shape[0]):
+            width = 3 if quaternion else b - a
+            piece = change[at : at + width]
+            parts.append(rotations.compose(state[a:b], piece) if quaternion else state[a:b] + piece)
+            at += width
+        return jnp.concatenate(parts)
 
 
 class TZero(eqx.Module):
@@ -49,37 +82,95 @@ class TZero(eqx.Module):
         return change
 
 
-class AngleEmbedding(eqx.Module):
-    """Hinge angles enter the network as `(sin, cos)`; other entries pass unchanged.
+class LocalFrame(eqx.Module):
+    """`T_0` for a free body under gravity along -z (paper sec. 3.2, Fig. 6b).
 
-    - `__call__`: `(state_size,)` -> `(state_size + len(angle_indices),)`, laid out as
-      `[sin(angles), cos(angles), others]`.
-    - `inverse`: back to the state, angles in `(-pi, pi]` (the same physical state).
+    On flat ground, moving the body horizontally or turning it about the vertical changes
+    nothing in its future motion, so the network sees the state with those removed: position
+    `(0, 0, z)`, the orientation with its heading taken off, the linear velocity in the
+    heading frame; the body-frame angular velocity and rotation change need nothing. Its
+    outputs (position and velocity changes) are turned back by the heading and moved back.
+
+    - `position`, `quaternion`, `velocity`, `angular_velocity`: state indices of the root's
+      entries; `change_position`, `change_velocity`: where the position and velocity
+      changes sit in a state change.
+    """
+
+    position: int = eqx.field(static=True)
+    quaternion: int = eqx.field(static=True)
+    velocity: int = eqx.field(static=True)
+    change_position: int = eqx.field(static=True)
+    change_velocity: int = eqx.field(static=True)
+
+    @classmethod
+    def from_layout(cls, layout) -> LocalFrame:
+        p, q, v, _ = layout.root
+        return cls(p, q, v, layout.change_index(p), layout.change_index(v))
+
+    def _heading(self, state):
+        return rotations.yaw(state[self.quaternion : self.quaternion + 4])
+
+    def __call__(self, state):
+        heading = self._heading(state)
+        p, q, v = self.position, self.quaternion, self.velocity
+        state = state.at[p : p + 2].set(0.0)
+        local = rotations.multiply(rotations.about_z(-heading), state[q : q + 4])
+        state = state.at[q : q + 4].set(jnp.where(local[0] < 0, -local, local))  # q and -q: one orientation
+        return state.at[v : v + 3].set(rotations.rotate_z(-heading, state[v : v + 3]))
+
+    def _turn(self, change, angle):
+        p, v = self.change_position, self.change_velocity
+        change = change.at[p : p + 3].set(rotations.rotate_z(angle, change[p : p + 3]))
+        return change.at[v : v + 3].set(rotations.rotate_z(angle, change[v : v + 3]))
+
+    def change_to_local(self, state, change):
+        return self._turn(change, -self._heading(state))
+
+    def change_to_world(self, state, change):
+        return self._turn(change, self._heading(state))
+
+
+class AngleEmbedding(eqx.Module):
+    """Hinge angles enter the network as `(sin, cos)`, quaternions as their rotation matrix
+    (9 entries); other entries pass unchanged.
+
+    - `__call__`: `(state_size,)` -> `(size,)`, laid out as
+      `[sin(angles), cos(angles), matrices, others]`.
+    - `inverse`: back to the state, angles in `(-pi, pi]`, quaternions with `w >= 0` (the
+      same physical state).
     """
 
     angle_indices: tuple[int, ...] = eqx.field(static=True)
     other_indices: tuple[int, ...] = eqx.field(static=True)
+    quaternion_indices: tuple[int, ...] = eqx.field(static=True, default=())
 
-    def __init__(self, state_size: int, angle_indices: tuple[int, ...]):
+    def __init__(self, state_size: int, angle_indices: tuple[int, ...], quaternion_indices: tuple[int, ...] = ()):
         self.angle_indices = tuple(int(i) for i in angle_indices)
-        self.other_indices = tuple(i for i in range(state_size) if i not in self.angle_indices)
+        self.quaternion_indices = tuple(int(i) for i in quaternion_indices)
+        inside = {q + k for q in self.quaternion_indices for k in range(4)}
+        self.other_indices = tuple(i for i in range(state_size) if i not in self.angle_indices and i not in inside)
 
     @property
     def size(self) -> int:
-        return 2 * len(self.angle_indices) + len(self.other_indices)
+        return 2 * len(self.angle_indices) + 9 * len(self.quaternion_indices) + len(self.other_indices)
 
     def __call__(self, state):
         angles = state[jnp.asarray(self.angle_indices, dtype=jnp.int32)]
         others = state[jnp.asarray(self.other_indices, dtype=jnp.int32)]
-        return jnp.concatenate([jnp.sin(angles), jnp.cos(angles), others])
+        matrices = [rotations.to_matrix(state[q : q + 4]).reshape(-1) for q in self.quaternion_indices]
+        return jnp.concatenate([jnp.sin(angles), jnp.cos(angles), *matrices, others])
 
     def inverse(self, embedded):
         k = len(self.angle_indices)
         angles = jnp.arctan2(embedded[:k], embedded[k : 2 * k])
-        size = k + len(self.other_indices)
+        size = k + 4 * len(self.quaternion_indices) + len(self.other_indices)
         state = jnp.zeros(size, dtype=embedded.dtype)
         state = state.at[jnp.asarray(self.angle_indices, dtype=jnp.int32)].set(angles)
-        return state.at[jnp.asarray(self.other_indices, dtype=jnp.int32)].set(embedded[2 * k :])
+        at = 2 * k
+        for q in self.quaternion_indices:
+            state = state.at[q : q + 4].set(rotations.from_matrix(embedded[at : at + 9].reshape(3, 3)))
+            at += 9
+        return state.at[jnp.asarray(self.other_indices, dtype=jnp.int32)].set(embedded[at:])
 
 
 class TSigma(eqx.Module):
@@ -107,7 +198,9 @@ class TSigma(eqx.Module):
             std = np.full(size, x.std())
         else:
             mean, std = x.mean(axis=0), x.std(axis=0)
-        std = np.where(std > 1e-8, std, 1.0)  # a constant variable is passed through centred
+        # A variable that varies by float32 rounding only (like the heading entry of a local-frame
+        # rotation matrix, std 7e-8) is constant: passed through centred, not blown up to unit size.
+        std = np.where(std > 1e-6 * np.maximum(1.0, np.abs(mean)), std, 1.0)
         return cls(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32))
 
     @classmethod

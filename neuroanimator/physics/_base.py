@@ -17,6 +17,7 @@ same controls and compared.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import Protocol
 
 import numpy as np
@@ -55,6 +56,15 @@ class Layout:
     # Indices into the state of hinge angles: a value and the same value + 2*pi are one
     # physical state, so emulator inputs see them through sin/cos.
     angle_indices: tuple[int, ...]
+    # Start indices into the state of unit quaternions (w, x, y, z): free and ball joints.
+    quaternion_indices: tuple[int, ...] = ()
+    # A free-moving root body under gravity along -z: the state indices of its position (3),
+    # quaternion (4), linear velocity (3, world frame) and angular velocity (3, body frame).
+    # Horizontal translation and rotation about the vertical do not change its dynamics,
+    # which is what `T_0` uses. `None` for a model fixed in the world.
+    root: tuple[int, int, int, int] | None = None
+    # How many leading state entries are positions (the rest are velocities); None: half.
+    position_size: int | None = None
 
     def to_json(self) -> dict:
         return {
@@ -62,6 +72,9 @@ class Layout:
             "control": self.control.to_json(),
             "force": self.force.to_json(),
             "angle_indices": list(self.angle_indices),
+            "quaternion_indices": list(self.quaternion_indices),
+            "root": None if self.root is None else list(self.root),
+            "position_size": self.position_size,
         }
 
     @classmethod
@@ -71,7 +84,26 @@ class Layout:
             Group.from_json(d["control"]),
             Group.from_json(d["force"]),
             tuple(d["angle_indices"]),
+            tuple(d.get("quaternion_indices", ())),
+            None if d.get("root") is None else tuple(d["root"]),
+            d.get("position_size"),
         )
+
+    def change_index(self, state_index: int) -> int:
+        """Where a state entry (not inside a quaternion) sits in a state change, in which each
+        quaternion's 4 entries are replaced by a 3-entry rotation vector."""
+        return state_index - sum(1 for q in self.quaternion_indices if q < state_index)
+
+    @property
+    def change_names(self) -> tuple[str, ...]:
+        """Names of the entries of a state change: a quaternion `j.qw..qz` becomes `j.rx..rz`."""
+        names, i = [], 0
+        for q in sorted(self.quaternion_indices):
+            names += list(self.state.names[i:q])
+            stem = self.state.names[q].rsplit(".", 1)[0]
+            names += [f"{stem}.r{c}" for c in "xyz"]
+            i = q + 4
+        return tuple(names + list(self.state.names[i:]))
 
 
 class Stepper(Protocol):
@@ -126,13 +158,43 @@ def check_inputs(layout: Layout, initial_states, controls, forces, steps: int | 
     for name, arr in zip(("initial states", "controls", "forces"), out):
         if not np.all(np.isfinite(arr)):
             raise NeuroAnimatorError(f"{name} contain NaN or infinite values")
-    return out[0], out[1], out[2]
+    return normalise_quaternions(layout, out[0]), out[1], out[2]
+
+
+# A quaternion this far from unit length is normalised with a warning; float32 round-off
+# (1e-7) and a few integration steps stay well inside it.
+QUATERNION_TOLERANCE = 1e-4
+
+
+def normalise_quaternions(layout: Layout, states: np.ndarray) -> np.ndarray:
+    """States with every orientation quaternion scaled to unit length.
+
+    A quaternion off unit length by more than `QUATERNION_TOLERANCE` is normalised with a
+    warning (it still names an orientation); a zero one is refused with a one-line error.
+    """
+    if not layout.quaternion_indices:
+        return states
+    states = np.array(states, dtype=np.float64, copy=True)
+    for q in layout.quaternion_indices:
+        norm = np.linalg.norm(states[..., q : q + 4], axis=-1, keepdims=True)
+        if np.any(norm < 1e-6):
+            raise NeuroAnimatorError(f"state entries {q}..{q + 3} ({layout.state.names[q]}...) are a zero quaternion")
+        if np.any(np.abs(norm - 1) > QUATERNION_TOLERANCE):
+            warnings.warn(f"quaternion {layout.state.names[q]}... is not unit length "
+                          f"(norm {float(norm.reshape(-1)[np.argmax(np.abs(norm - 1))]):.4g}); normalised", stacklevel=3)
+        states[..., q : q + 4] /= norm
+    return states
 
 
 def wrap_angle_differences(layout: Layout, difference: np.ndarray) -> np.ndarray:
-    """Wrap the hinge-angle entries of a state difference into (-pi, pi]."""
+    """Wrap the hinge-angle entries of a state difference into (-pi, pi].
+
+    `difference` is state-sized, or change-sized (quaternions as rotation vectors) for a
+    model with quaternions."""
     d = np.array(difference, dtype=np.float64, copy=True)
     idx = list(layout.angle_indices)
+    if layout.quaternion_indices and d.shape[-1] != layout.state.size:
+        idx = [layout.change_index(i) for i in idx]
     if idx:
         d[..., idx] = np.pi - np.mod(np.pi - d[..., idx], 2 * np.pi)
     return d

@@ -1,6 +1,15 @@
 """A physical model backed by MuJoCo, generic over any MJCF file.
 
-- State: every `qpos` entry followed by every `qvel` entry (names from the joints).
+- State: the `qpos` entries followed by every `qvel` entry (names from the joints). Joint
+  positions that do not change the future motion (the rotation angle of a round wheel) can
+  be left out of the state with
+
+      <custom><text name="neuroanimator:state" data="exclude=JOINT JOINT ..."/></custom>
+
+  their velocities stay in; simulation starts them at their `qpos0` value.
+- Structure the emulator uses (`Layout`): hinge angles without limits (sin/cos inputs),
+  quaternions of free and ball joints, and a free root body under gravity along -z
+  (`T_0`'s local frame).
 - Controls: the model's actuators (`ctrl`), within their `ctrlrange`.
 - External forces: named inputs declared in the MJCF as custom text elements
 
@@ -29,6 +38,7 @@ from .._errors import NeuroAnimatorError
 from ._base import Group, Layout, check_inputs
 
 FORCE_PREFIX = "neuroanimator:force:"
+STATE_TEXT = "neuroanimator:state"
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _QPOS = int(mujoco.mjtState.mjSTATE_QPOS)
 _QVEL = int(mujoco.mjtState.mjSTATE_QVEL)
@@ -90,10 +100,44 @@ def _split_fields(data: str):
         yield key, values
 
 
-def _state_names(m: mujoco.MjModel) -> tuple[list[str], list[str], list[int]]:
-    """Names of the qpos and qvel entries, and the qpos indices that are hinge angles."""
+def _custom_text(m: mujoco.MjModel, name: str) -> str | None:
+    i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXT, name)
+    if i < 0:
+        return None
+    adr, size = m.text_adr[i], m.text_size[i]
+    return bytes(m.text_data[adr : adr + size]).split(b"\0")[0].decode()
+
+
+def _excluded_positions(m: mujoco.MjModel) -> set[int]:
+    """qpos indices left out of the state (`neuroanimator:state` `exclude=JOINT ...`)."""
+    data = _custom_text(m, STATE_TEXT)
+    if data is None:
+        return set()
+    fields = dict(_split_fields(data))
+    excluded = set()
+    for joint in fields.get("exclude", []):
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, joint)
+        if j < 0:
+            raise NeuroAnimatorError(f"custom text {STATE_TEXT!r} excludes an unknown joint {joint!r}")
+        if int(m.jnt_type[j]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+            raise NeuroAnimatorError(f"custom text {STATE_TEXT!r}: only hinge and slide positions can be excluded")
+        excluded.add(int(m.jnt_qposadr[j]))
+    return excluded
+
+
+@dataclasses.dataclass
+class _Structure:
+    qpos_kept: list[int]  # qpos indices in the state, in order
+    names: list[str]
+    angles: list[int]  # state indices
+    quaternions: list[int]
+    root: tuple[int, int, int, int] | None
+
+
+def _structure(m: mujoco.MjModel) -> _Structure:
+    """The state's entries and what the emulator needs to know about them."""
     qpos_names, qvel_names = [""] * m.nq, [""] * m.nv
-    angles = []
+    angles, quaternions = [], []
     for j in range(m.njnt):
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}"
         kind = int(m.jnt_type[j])
@@ -101,16 +145,35 @@ def _state_names(m: mujoco.MjModel) -> tuple[list[str], list[str], list[int]]:
         if kind == int(mujoco.mjtJoint.mjJNT_FREE):
             pos = [f"{name}.{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
             vel = [f"{name}.{c}" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
+            quaternions.append(int(qa) + 3)
         elif kind == int(mujoco.mjtJoint.mjJNT_BALL):
             pos = [f"{name}.{c}" for c in ("qw", "qx", "qy", "qz")]
             vel = [f"{name}.{c}" for c in ("wx", "wy", "wz")]
+            quaternions.append(int(qa))
         else:
             pos, vel = [name], [f"{name}.vel"]
-            if kind == int(mujoco.mjtJoint.mjJNT_HINGE):
+            # A hinge without limits can turn all the way round: theta and theta + 2 pi are one state.
+            if kind == int(mujoco.mjtJoint.mjJNT_HINGE) and not m.jnt_limited[j]:
                 angles.append(int(qa))
         qpos_names[qa : qa + len(pos)] = pos
         qvel_names[va : va + len(vel)] = vel
-    return qpos_names, qvel_names, angles
+    excluded = _excluded_positions(m)
+    kept = [i for i in range(m.nq) if i not in excluded]
+    at = {q: k for k, q in enumerate(kept)}
+    nstate_q = len(kept)
+    root = None
+    gravity = np.asarray(m.opt.gravity)
+    if m.njnt and int(m.jnt_type[0]) == int(mujoco.mjtJoint.mjJNT_FREE) and m.body_parentid[m.jnt_bodyid[0]] == 0 \
+            and np.allclose(gravity[:2], 0.0) and gravity[2] <= 0:
+        qa, va = int(m.jnt_qposadr[0]), int(m.jnt_dofadr[0])
+        root = (at[qa], at[qa + 3], nstate_q + va, nstate_q + va + 3)
+    return _Structure(
+        qpos_kept=kept,
+        names=[qpos_names[i] for i in kept] + qvel_names,
+        angles=[at[i] for i in angles if i in at],
+        quaternions=[at[i] for i in quaternions],
+        root=root,
+    )
 
 
 class MujocoModel:
@@ -118,7 +181,8 @@ class MujocoModel:
 
     `initial_angle_range` and `initial_velocity_range` describe where the long runs of the
     training data start (uniform per hinge angle / per velocity); the registry pins them for
-    the shipped models.
+    the shipped models. `initial_state_sampler(model, rng, count) -> states` replaces that
+    rule where a model needs its own (a free body's height, heading and speed).
     """
 
     def __init__(
@@ -128,6 +192,7 @@ class MujocoModel:
         name: str,
         initial_angle_range: tuple[float, float] = (-np.pi, np.pi),
         initial_velocity_range: tuple[float, float] = (-1.0, 1.0),
+        initial_state_sampler=None,
         nthread: int | None = None,
     ):
         try:
@@ -139,9 +204,12 @@ class MujocoModel:
         self.content_hash = hashlib.sha256(xml.encode()).hexdigest()
         self.initial_angle_range = tuple(initial_angle_range)
         self.initial_velocity_range = tuple(initial_velocity_range)
+        self._sampler = initial_state_sampler
         m = self.mjmodel
         self.forces = _parse_forces(m)
-        qpos_names, qvel_names, angles = _state_names(m)
+        structure = _structure(m)
+        self._qpos_kept = np.asarray(structure.qpos_kept, dtype=np.int64)
+        nstate = len(structure.names)
         ctrl_low, ctrl_high = [], []
         for a in range(m.nu):
             if m.actuator_ctrllimited[a]:
@@ -152,7 +220,7 @@ class MujocoModel:
             ctrl_high.append(float(hi))
         inf = float("inf")
         self.layout = Layout(
-            state=Group("state", tuple(qpos_names + qvel_names), (-inf,) * (m.nq + m.nv), (inf,) * (m.nq + m.nv)),
+            state=Group("state", tuple(structure.names), (-inf,) * nstate, (inf,) * nstate),
             control=Group(
                 "control",
                 tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"actuator{a}" for a in range(m.nu)),
@@ -165,7 +233,10 @@ class MujocoModel:
                 tuple(f.low for f in self.forces),
                 tuple(f.high for f in self.forces),
             ),
-            angle_indices=tuple(angles),
+            angle_indices=tuple(structure.angles),
+            quaternion_indices=tuple(structure.quaternions),
+            root=structure.root,
+            position_size=len(structure.qpos_kept),
         )
         self._data = mujoco.MjData(m)
         self._full_template = np.zeros(mujoco.mj_stateSize(m, _FULL))
@@ -193,8 +264,9 @@ class MujocoModel:
         m = self.mjmodel
         batch, steps = u.shape[0], u.shape[1]
         full = np.repeat(self._full_template[None], batch, axis=0)
-        full[:, self._qpos_at : self._qpos_at + m.nq] = s0[:, : m.nq]
-        full[:, self._qvel_at : self._qvel_at + m.nv] = s0[:, m.nq :]
+        nq = len(self._qpos_kept)
+        full[:, self._qpos_at + self._qpos_kept] = s0[:, :nq]
+        full[:, self._qvel_at : self._qvel_at + m.nv] = s0[:, nq:]
         control = np.zeros((batch, steps, mujoco.mj_stateSize(m, self._control_spec)))
         control[..., : m.nu] = u
         for i, force in enumerate(self.forces):
@@ -202,8 +274,7 @@ class MujocoModel:
             control[..., at : at + 3] += f[..., i : i + 1] * np.asarray(force.direction)
         out = self._rollout(full, control, steps)
         return np.concatenate(
-            [out[..., self._qpos_at : self._qpos_at + m.nq], out[..., self._qvel_at : self._qvel_at + m.nv]],
-            axis=-1,
+            [out[..., self._qpos_at + self._qpos_kept], out[..., self._qvel_at : self._qvel_at + m.nv]], axis=-1
         )
 
     def _rollout(self, full: np.ndarray, control: np.ndarray, steps: int) -> np.ndarray:
@@ -236,7 +307,10 @@ class MujocoModel:
         velocity_range: tuple[float, float] | None = None,
     ) -> np.ndarray:
         """Initial states, `(count, state_size)`: hinge and slide positions and all velocities
-        uniform in their ranges (the model's training ranges unless given)."""
+        uniform in their ranges (the model's training ranges unless given), or the model's
+        own sampler where it has one."""
+        if self._sampler is not None:
+            return self._sampler(self, rng, count)
         m = self.mjmodel
         angle_range = angle_range or self.initial_angle_range
         velocity_range = velocity_range or self.initial_velocity_range
@@ -248,7 +322,11 @@ class MujocoModel:
                     lo, hi = max(lo, m.jnt_range[j, 0]), min(hi, m.jnt_range[j, 1])
                 qpos[:, m.jnt_qposadr[j]] = rng.uniform(lo, hi, count)
         qvel = rng.uniform(*velocity_range, size=(count, m.nv))
-        return np.concatenate([qpos, qvel], axis=1)
+        return np.concatenate([qpos[:, self._qpos_kept], qvel], axis=1)
 
     def qpos(self, state: np.ndarray) -> np.ndarray:
-        return np.asarray(state)[..., : self.mjmodel.nq]
+        """Full MuJoCo `qpos` of states `(..., state_size)`; left-out positions at `qpos0`."""
+        state = np.asarray(state)
+        full = np.broadcast_to(self.mjmodel.qpos0, state.shape[:-1] + (self.mjmodel.nq,)).copy()
+        full[..., self._qpos_kept] = state[..., : len(self._qpos_kept)]
+        return full

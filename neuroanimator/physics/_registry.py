@@ -17,10 +17,53 @@ from ._mujoco import MujocoModel
 # and the Fig. 12 error from 0.081 to 0.053: the network's capacity goes where motion is.
 _PENDULUM = dict(initial_angle_range=(-0.5 * np.pi, 0.5 * np.pi), initial_velocity_range=(-0.3, 0.3))
 
+
+
+def _yaw_quaternions(heading: np.ndarray, roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w x y z) of heading about z after roll about x and pitch about y."""
+    half = 0.5 * np.stack([roll, pitch, heading], axis=-1)
+    c, s = np.cos(half), np.sin(half)
+    cr, cp, cy, sr, sp, sy = c[:, 0], c[:, 1], c[:, 2], s[:, 0], s[:, 1], s[:, 2]
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
+
+
+def _lander_states(model: MujocoModel, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Lander runs start in flight, 2-10 m up, anywhere within 5 m, any heading, tilted up to
+    0.25 rad, drifting (+-1 m/s sideways, -2 to +0.5 m/s vertically) and turning slowly;
+    most runs touch down under their random thrust."""
+    position = np.stack([rng.uniform(-5, 5, count), rng.uniform(-5, 5, count), rng.uniform(2.0, 10.0, count)], -1)
+    quaternion = _yaw_quaternions(rng.uniform(-np.pi, np.pi, count), rng.uniform(-0.25, 0.25, count),
+                                  rng.uniform(-0.25, 0.25, count))
+    velocity = np.stack([rng.uniform(-1, 1, count), rng.uniform(-1, 1, count), rng.uniform(-2.0, 0.5, count)], -1)
+    angular = rng.uniform(-0.3, 0.3, (count, 3))
+    return np.concatenate([position, quaternion, velocity, angular], axis=1)
+
+
+TRUCK_REST_HEIGHT = 0.5496  # chassis height when the truck stands on level ground (measured)
+_TRUCK_WHEEL_RADIUS = 0.3
+
+
+def _truck_states(model: MujocoModel, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Truck runs start on its wheels anywhere within 5 m, any heading, rolling at -2 to
+    5 m/s (wheels turning with it), the steering anywhere within +-0.4 rad."""
+    heading = rng.uniform(-np.pi, np.pi, count)
+    speed = rng.uniform(-2.0, 5.0, count)
+    position = np.stack([rng.uniform(-5, 5, count), rng.uniform(-5, 5, count), np.full(count, TRUCK_REST_HEIGHT)], -1)
+    quaternion = _yaw_quaternions(heading, np.zeros(count), np.zeros(count))
+    steer = rng.uniform(-0.4, 0.4, count)
+    velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading), np.zeros(count)], -1)
+    angular = np.zeros((count, 3))
+    spin = np.repeat((speed / _TRUCK_WHEEL_RADIUS)[:, None], 4, axis=1)
+    return np.concatenate([position, quaternion, steer[:, None], velocity, angular, np.zeros((count, 1)), spin], axis=1)
+
+
 _MODELS: dict[str, tuple[str, dict]] = {
     "pendulum-passive": ("pendulum-passive.xml", _PENDULUM),
     "pendulum-active": ("pendulum-active.xml", _PENDULUM),
     "pendulum-force": ("pendulum-force.xml", _PENDULUM),
+    "lander": ("lander.xml", {"initial_state_sampler": _lander_states}),
+    "truck": ("truck.xml", {"initial_state_sampler": _truck_states}),
 }
 
 

@@ -15,12 +15,29 @@ import numpy as np
 from tqdm.auto import tqdm
 
 EMULATOR_RGBA = (0.25, 0.55, 1.0, 1.0)
+# A geom named `flame:ACTUATOR` is a firing indicator: drawn with the strength of that
+# actuator's control (0 invisible, the control limit fully), e.g. the lander's thrusters.
+INDICATOR_PREFIX = "flame:"
+
+
+def _indicators(mjmodel: mujoco.MjModel) -> list[tuple[int, int, float]]:
+    """`(geom, actuator, full-scale control)` for every firing-indicator geom."""
+    found = []
+    for g in range(mjmodel.ngeom):
+        name = mujoco.mj_id2name(mjmodel, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+        if name.startswith(INDICATOR_PREFIX):
+            a = mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_ACTUATOR, name[len(INDICATOR_PREFIX):])
+            if a >= 0:
+                full = float(np.max(np.abs(mjmodel.actuator_ctrlrange[a]))) if mjmodel.actuator_ctrllimited[a] else 1.0
+                found.append((g, a, full or 1.0))
+    return found
 
 
 def _tinted(mjmodel: mujoco.MjModel) -> mujoco.MjModel:
     """A copy whose geoms on moving bodies are drawn in the emulator's colour."""
     tinted = copy.copy(mjmodel)
     moving = tinted.geom_bodyid > 0
+    moving[[g for g, _, _ in _indicators(mjmodel)]] = False
     tinted.geom_matid[moving] = -1
     tinted.geom_rgba[moving] = EMULATOR_RGBA
     return tinted
@@ -37,15 +54,25 @@ def render_side_by_side(
     height: int = 304,  # a multiple of 16, so ffmpeg need not resize
     camera: str | int | None = None,
     progress: bool = True,
+    controls: np.ndarray | None = None,
 ) -> Path:
     """Write an mp4: `physical_qpos` frames left, `emulated_qpos` frames right (`(frames, nq)`).
 
+    The camera is the model's `follow` camera (one that tracks a moving body), else its
+    `front` camera, else MuJoCo's free camera. `controls` `(frames, nu)`, the controls in
+    force at each frame, drive the firing indicators (`flame:ACTUATOR` geoms).
     Written to a temporary file and renamed, so a killed run leaves no half video.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if camera is None:
-        camera = "front" if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, "front") >= 0 else -1
+        camera = -1
+        for name in ("follow", "front"):
+            if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
+                camera = name
+                break
+    indicators = _indicators(mjmodel) if controls is not None else []
+    base_alpha = {g: float(mjmodel.geom_rgba[g, 3]) for g, _, _ in indicators}
     views = [(mjmodel, physical_qpos)]
     if emulated_qpos is not None:
         views.append((_tinted(mjmodel), emulated_qpos))
@@ -57,8 +84,11 @@ def render_side_by_side(
     def frame(i: int) -> np.ndarray:
         images = []
         for (m, qpos), data, renderer in zip(views, datas, renderers):
+            for g, a, full in indicators:
+                m.geom_rgba[g, 3] = base_alpha[g] * min(1.0, abs(float(controls[i, a])) / full)
             data.qpos[:] = qpos[i]
             mujoco.mj_kinematics(m, data)
+            mujoco.mj_comPos(m, data)  # centres of mass, which tracking cameras follow
             mujoco.mj_camlight(m, data)  # cameras and lights follow the bodies
             renderer.update_scene(data, camera=camera)
             # Shadows and reflections cost 6x the frame time in software OpenGL.

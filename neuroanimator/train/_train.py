@@ -59,6 +59,9 @@ class TrainConfig:
     # variable's one-step change, and the target becomes the change from the perturbed state
     # to the true next state, so the network learns to pull a drifting emulation back.
     input_noise: float = 0.0
+    # T_0: emulate a free body in its local frame (paper sec. 3.2); False keeps world
+    # coordinates, to measure what the frame buys. No effect on models fixed in the world.
+    local_frame: bool = True
     seed: int = 0
     checkpoint_seconds: float = 2.0
 
@@ -175,7 +178,8 @@ def train(
 
     emulator = Emulator.create(
         dataset.layout, dataset.n, dataset.metadata["dt"],
-        hidden=config.hidden, depth=config.depth, activation=config.activation, key=key,
+        hidden=config.hidden, depth=config.depth, activation=config.activation, local_frame=config.local_frame,
+        key=key,
     )
     emulator = emulator.fit_normalisation(
         *(train_split[k] for k in ("states", "controls", "forces", "next_states")),

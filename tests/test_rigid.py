@@ -1,0 +1,153 @@
+"""Free bodies: the lander and the truck, `T_0` (LocalFrame), rotations composed, not added."""
+
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from neuroanimator import NeuroAnimatorError
+from neuroanimator.data import generate
+from neuroanimator.emulator import LocalFrame, TDelta
+from neuroanimator.emulator import _rotations as rotations
+from neuroanimator.physics import load_model
+from neuroanimator.train import TrainConfig, train
+
+# float32 emulation 100 m from the origin: positions carry ~1e-5 m of rounding per step.
+EQUIVARIANCE_TOLERANCE = 2e-3
+ROUND_TRIP_TOLERANCE = 1e-5  # float32, a handful of operations
+
+
+@pytest.fixture(scope="module")
+def lander():
+    return load_model("lander")
+
+
+@pytest.fixture(scope="module")
+def truck():
+    return load_model("truck")
+
+
+def _move(layout, state, heading, shift):
+    """A state turned by `heading` about the vertical and moved by `shift` (3,)."""
+    p, q, v, _ = layout.root
+    state = jnp.asarray(state)
+    state = state.at[p : p + 3].set(rotations.rotate_z(heading, state[p : p + 3]) + shift)
+    state = state.at[q : q + 4].set(rotations.multiply(rotations.about_z(heading), state[q : q + 4]))
+    return state.at[v : v + 3].set(rotations.rotate_z(heading, state[v : v + 3]))
+
+
+@pytest.fixture(scope="module")
+def lander_emulator(lander, tmp_path_factory):
+    data = generate(lander, 50, 4000, seed=0, progress=False)
+    emulator, _ = train(data, tmp_path_factory.mktemp("l") / "e.npz", TrainConfig(hidden=50, max_epochs=20),
+                        progress=False)
+    return emulator
+
+
+@pytest.fixture(scope="module")
+def truck_emulator(truck, tmp_path_factory):
+    data = generate(truck, 50, 12000, seed=0, progress=False)
+    emulator, _ = train(data, tmp_path_factory.mktemp("t") / "e.npz", TrainConfig(hidden=40, max_epochs=60),
+                        progress=False)
+    return emulator
+
+
+def test_layouts_are_derived_from_the_models(lander, truck):
+    assert lander.layout.state.size == 13 and lander.layout.root == (0, 3, 7, 10)
+    assert lander.layout.quaternion_indices == (3,) and lander.layout.control.size == 4
+    # truck: wheel angles left out (round wheels), their spin rates kept; the limited steering
+    # hinge is a plain value, not a wrapped angle
+    assert truck.layout.state.size == 19 and "wheel_fl" not in truck.layout.state.names
+    assert "wheel_fl.vel" in truck.layout.state.names and truck.layout.angle_indices == ()
+    assert truck.layout.control.names == ("drive", "steering_rate")
+    assert load_model("pendulum-active").layout.root is None
+
+
+def test_rotation_vector_compose_and_difference_round_trip():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rotations.normalise(jnp.asarray(rng.normal(size=4), jnp.float32))
+        r = rng.normal(size=3) * rng.choice([1e-6, 0.1, 2.0])
+        r = jnp.asarray(r * min(1.0, 3.0 / np.linalg.norm(r)), jnp.float32)  # angles below pi are unique
+        q1 = rotations.compose(q, r)
+        assert abs(float(jnp.linalg.norm(q1)) - 1) < ROUND_TRIP_TOLERANCE
+        assert jnp.max(jnp.abs(rotations.difference(q, q1) - r)) < 1e-4 * max(1.0, float(jnp.linalg.norm(r)))
+
+
+def test_tdelta_and_local_frame_round_trip(lander, truck):
+    rng = np.random.default_rng(1)
+    for model in (lander, truck):
+        layout = model.layout
+        delta, frame = TDelta(layout.quaternion_indices), LocalFrame.from_layout(layout)
+        s, s1 = (jnp.asarray(x, jnp.float32) for x in model.sample_initial_states(rng, 2))
+        change = delta(s, s1)
+        assert change.shape == (layout.state.size - 1,)
+        assert jnp.max(jnp.abs(delta.inverse(s, change) - s1)) < ROUND_TRIP_TOLERANCE
+        back = frame.change_to_world(s, frame.change_to_local(s, change))
+        assert jnp.max(jnp.abs(back - change)) < ROUND_TRIP_TOLERANCE
+        # the local state forgets horizontal position and heading
+        moved = _move(layout, s, 2.1, jnp.array([100.0, -40.0, 0.0]))
+        assert jnp.max(jnp.abs(frame(moved) - frame(s))) < 1e-4
+
+
+def test_emulation_is_equivariant_with_local_frame(lander, lander_emulator):
+    layout = lander.layout
+    s0 = jnp.asarray(lander.sample_initial_states(np.random.default_rng(2), 1)[0], jnp.float32)
+    u = jnp.asarray(np.random.default_rng(3).uniform(0, 1, (40, 4)) * [1, 0.3, 0.3, 0.3], jnp.float32)
+    f = jnp.zeros((40, 0))
+    heading, shift = 0.9, jnp.array([70.0, -70.0, 0.0])  # about 100 m away, turned
+    original = lander_emulator.rollout(s0, u, f)
+    moved = lander_emulator.rollout(_move(layout, s0, heading, shift), u, f)
+    expected = jax.vmap(lambda s: _move(layout, s, heading, shift))(original)
+    assert jnp.max(jnp.abs(moved - expected)) < EQUIVARIANCE_TOLERANCE
+
+
+def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):
+    s0 = lander.sample_initial_states(np.random.default_rng(4), 1)
+    u = np.random.default_rng(5).uniform(0, 1, (1, 1000, 4))
+    states = lander_emulator.simulate(s0, u)
+    norms = np.linalg.norm(states[0, :, 3:7], axis=1)
+    assert np.all(np.isfinite(states)) and np.max(np.abs(norms - 1)) < 1e-5
+
+
+def test_non_unit_quaternion_is_normalised_with_a_warning_and_zero_refused(lander):
+    s0 = lander.sample_initial_states(np.random.default_rng(6), 1)
+    scaled = s0.copy()
+    scaled[0, 3:7] *= 1.5
+    with pytest.warns(UserWarning, match="not unit length"):
+        out = lander.simulate(scaled, np.zeros((1, 5, 4)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_allclose(out, lander.simulate(s0, np.zeros((1, 5, 4))), atol=1e-9)
+    zero = s0.copy()
+    zero[0, 3:7] = 0
+    with pytest.raises(NeuroAnimatorError, match="zero quaternion"):
+        lander.simulate(zero, np.zeros((1, 5, 4)))
+    with pytest.raises(NeuroAnimatorError, match=r"shape \(batch, 13\)"):
+        lander.simulate(s0[:, :12], np.zeros((1, 5, 4)))
+
+
+def _truck_run(stepper, truck, drive, steer, steps):
+    """Start at rest, heading +x, straight wheels; return the final state."""
+    s0 = truck.sample_initial_states(np.random.default_rng(0), 1)
+    s0[0, :3] = [0.0, 0.0, s0[0, 2]]
+    s0[0, 3:7] = [1, 0, 0, 0]
+    s0[0, 7] = 0.0
+    s0[0, 8:] = 0.0
+    u = np.zeros((1, steps, 2))
+    u[..., 0], u[..., 1] = drive, steer
+    return stepper.simulate(s0, u)[0, -1]
+
+
+@pytest.mark.parametrize("which", ["physics", "emulator"])
+def test_truck_drives_forward_backward_and_turns(truck, truck_emulator, which):
+    stepper, steps = (truck, 300) if which == "physics" else (truck_emulator, 6)  # 3 s either way
+    forward = _truck_run(stepper, truck, 1.0, 0.0, steps)
+    backward = _truck_run(stepper, truck, -1.0, 0.0, steps)
+    left = _truck_run(stepper, truck, 1.0, 0.8, steps)
+    right = _truck_run(stepper, truck, 1.0, -0.8, steps)
+    assert forward[0] > 1.0 and backward[0] < -1.0
+    heading = lambda s: float(rotations.yaw(jnp.asarray(s[3:7])))  # noqa: E731
+    assert heading(left) > 0.2 and heading(right) < -0.2
