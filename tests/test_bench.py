@@ -1,5 +1,6 @@
 """The benchmark harness on a tiny case: what it writes and how it computes, not the speeds."""
 
+import dataclasses
 import json
 
 import jax
@@ -80,12 +81,13 @@ def test_cache_reuses_and_retrains(options):
 
 
 def test_train_bench_fields(options):
-    result = run_train(options)
+    result = run_train(dataclasses.replace(options, retrain=True))
     rows = json.loads((options.out / "train.json").read_text())["rows"]
     assert rows == result["rows"] and len(rows) == 2
     for r in rows:
         assert r["train_seconds"] > 0 and r["data_seconds"] > 0 and np.isfinite(r["validation_loss"])
-        assert r["examples"] == 400 and r["hidden"] == 8
+        assert r["examples"] == 400 and r["hidden"] == 8 and not r["cached"]
+        assert r["trained_on"]["cores"] >= 1
     assert "## Training time" in (options.out / "BENCHMARKS.md").read_text()
 
 

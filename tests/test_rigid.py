@@ -14,8 +14,11 @@ from neuroanimator.emulator import _rotations as rotations
 from neuroanimator.physics import load_model
 from neuroanimator.train import TrainConfig, train
 
-# float32 emulation 100 m from the origin: positions carry ~1e-5 m of rounding per step.
+# One compiled float32 step 100 m from the origin: positions carry ~1e-5 m of rounding each.
 EQUIVARIANCE_TOLERANCE = 2e-3
+# `simulate` moves each trajectory to its start frame in float64 first, so a far, turned start
+# gives the emulator the same numbers: what is left is float64 rounding of the transforms.
+SIMULATE_EQUIVARIANCE_TOLERANCE = 1e-6
 ROUND_TRIP_TOLERANCE = 1e-5  # float32, a handful of operations
 
 
@@ -102,6 +105,31 @@ def test_emulation_is_equivariant_with_local_frame(lander, lander_emulator):
     moved = lander_emulator.rollout(_move(layout, s0, heading, shift), u, f)
     expected = jax.vmap(lambda s: _move(layout, s, heading, shift))(original)
     assert jnp.max(jnp.abs(moved - expected)) < EQUIVARIANCE_TOLERANCE
+
+
+def test_simulate_far_away_equals_transformed_original(lander, lander_emulator):
+    """Over 300 super steps (150 s), long enough for float32 differences to grow in a
+    sensitive emulation, a trajectory started far away and turned is the near one, moved."""
+    frame = LocalFrame.from_layout(lander.layout)
+    s0 = lander.sample_initial_states(np.random.default_rng(7), 3)
+    u = np.random.default_rng(8).uniform(0, 1, (3, 300, 4)) * [1, 0.3, 0.3, 0.3]
+    # each start moved to (x, y) and turned to a heading, in float64
+    targets = np.array([[70.0, -70.0, 0.9], [-100.0, 5.0, -2.5], [0.0, 100.0, 3.0]])
+    far_start = frame.from_start_frame(frame.to_start_frame(s0)[0][:, None], targets)[:, 0]
+    near, far = lander_emulator.simulate(s0, u), lander_emulator.simulate(far_start, u)
+    near_in_start = _relative(frame, near, frame.to_start_frame(s0)[1])
+    far_in_start = _relative(frame, far, targets)
+    assert np.max(np.abs(far_in_start - near_in_start)) < SIMULATE_EQUIVARIANCE_TOLERANCE
+
+
+def _relative(frame, trajectories, frames):
+    """Trajectories `(batch, T, S)` expressed in the start frames `frames`."""
+    batch, steps, size = trajectories.shape
+    shifted = np.array(trajectories, copy=True)
+    shifted[..., frame.position] -= frames[:, None, 0]
+    shifted[..., frame.position + 1] -= frames[:, None, 1]
+    turned = frame._turned(shifted.reshape(-1, size), np.repeat(-frames[:, 2], steps))
+    return turned.reshape(batch, steps, size)
 
 
 def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):

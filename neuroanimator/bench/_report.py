@@ -19,7 +19,9 @@ RESULT_NAMES = ("table2", "fig12", "train")
 _PHYSICS_NOTE = """\
 The physical model is timed as a user who wants speed would run it: MuJoCo's Euler
 integrator (the cheapest that is stable at the pinned `dt` = 0.01 s; implicit in the joint
-damping), contacts disabled (nothing can touch), no sensors, no rendering, called through
+damping), contacts disabled on the pendulums (nothing can touch) and reduced to what must
+touch on the lander (four foot pads and the hull) and the truck (one sphere per wheel
+against the ground, chassis-wheel pairs excluded), no sensors, no rendering, called through
 `mujoco.rollout` (one call for the whole motion; multi-threaded over a batch, one thread per
 core). The emulator is one `jax.jit`-compiled `lax.scan` over the super timesteps (`vmap`
 over a batch), weights compiled in as constants, inputs already in JAX arrays; compile time
@@ -164,7 +166,9 @@ def _fig12_section(result: dict, relative) -> str:
 
 def _train_section(result: dict, relative) -> str:
     rows = [[r["model"], f"N^{r['n']}", r["examples"], r["hidden"], r["method"], r["epochs"], r["data_seconds"],
-             r["train_seconds"], r["validation_loss"], r["train_seconds"] <= _paper.TRAIN_MAX_SECONDS]
+             r["train_seconds"], r["validation_loss"],
+             r["train_seconds"] <= _paper.TRAIN_MAX_SECONDS if r["model"].startswith("pendulum") else None,
+             (r.get("trained_on") or {}).get("date")]
             for r in result["rows"]]
     return "\n".join([
         "## Training time",
@@ -172,11 +176,12 @@ def _train_section(result: dict, relative) -> str:
         _source(result),
         "",
         "Wall time to sample the data and to train each benchmark emulator (the ones the tables above use), "
-        "compilation included. Validation loss is the mean squared error of the normalised state change. "
+        "compilation included, measured when it was trained (on this machine, at the date given; "
+        "`--retrain` measures again). Validation loss is the mean squared error of the normalised state change. "
         f"Target: each pendulum emulator trained within {_paper.TRAIN_MAX_SECONDS:g} s on 2 cores.",
         "",
         _table(["model", "emulator", "examples", "hidden", "method", "epochs", "sampling s", "training s",
-                "validation loss", "<= 120 s"], rows),
+                "validation loss", "<= 120 s", "trained"], rows),
         "",
     ])
 

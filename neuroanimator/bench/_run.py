@@ -160,18 +160,21 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
 
 
 def run_train(options: BenchOptions) -> dict:
-    """Train every benchmark emulator afresh, timing it (the cache is refreshed)."""
+    """The training wall time of every benchmark emulator, as measured when it was trained
+    (each record names the machine and date); emulators not in the cache are trained now,
+    and `--retrain` trains them all again."""
     rows = []
     with _bar(options, len(options.tasks()), "bench train") as bar:
         for model_name, n in options.tasks():
             bar.set_postfix_str(f"{model_name} N^{n}")
-            _, record = options.emulator(model_name, n, retrain=True)
+            _, record = options.emulator(model_name, n)
             spec = record["spec"]
             rows.append({
                 "model": model_name, "n": n, "examples": spec["examples"], "hidden": spec["training"]["hidden"],
                 "method": spec["training"]["method"], "epochs": record["epochs"],
                 "data_seconds": record["data_seconds"], "train_seconds": record["train_seconds"],
                 "validation_loss": record["validation_loss"],
+                "trained_on": record.get("trained_on"), "cached": record["cached"],
             })
             bar.update(1)
     result = {"command": options.command, "machine": machine_info(), "rows": rows}

@@ -35,7 +35,9 @@ _DEFAULTS = {
     "pendulum-active": {"examples": 150_000, "hidden": 96},
     # Paper Table 1 sizes as the baseline: lander 50 hidden units, truck 40.
     "lander": {"examples": 60_000, "hidden": 50},
-    "truck": {"examples": 60_000, "hidden": 40},
+    # Noise injection keeps the truck's emulation stable: without it the N^50 truck (40 units,
+    # T_0) ran away to 170 m/s within 60 s (Fig. 12 error 27.7); with 0.1 it stayed at 0.70.
+    "truck": {"examples": 60_000, "hidden": 40, "input_noise": 0.1},
 }
 # N^25 takes twice the steps of N^50 for the same motion, so its one-step error compounds
 # twice as often: with 64 units its Fig. 12 error was 2.3x that of N^50 (passive, 0.043 vs
@@ -114,7 +116,11 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     t = time.perf_counter()
     emulator, meta = train(dataset, scratch, spec.config, progress=progress)
     train_seconds = time.perf_counter() - t
+    from ._machine import machine_info
+
+    machine = machine_info()
     record = {
+        "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},
         "data_seconds": data_seconds,
         "train_seconds": train_seconds,
         "validation_loss": meta["validation_loss"],

@@ -253,7 +253,8 @@ def _add_bench_parser(sub):
     helps = {
         "table2": "wall time of 20,000 physical steps on MuJoCo vs the emulator, one trajectory and a batch",
         "fig12": "emulation error over 60 s from releases up to horizontal, 30 trials, per super timestep",
-        "train": "wall time to sample data and train each benchmark emulator (always retrains)",
+        "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
+                 "--retrain measures again)",
     }
     for name, text in helps.items():
         b = benches.add_parser(name, help=text, description=text)

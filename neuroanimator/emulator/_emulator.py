@@ -152,8 +152,12 @@ class Emulator(eqx.Module):
         """The stepper interface, batched with `vmap`: `(batch, state_size)` and
         `(batch, steps, size)` inputs in, `(batch, steps, state_size)` states out (numpy)."""
         s0, u, f = check_inputs(self.layout, initial_states, controls, forces, steps)
+        frames = None
+        if isinstance(self.frame, LocalFrame):
+            s0, frames = self.frame.to_start_frame(s0)  # see there: the same numbers anywhere
         out = batched_rollout(self, jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32), jnp.asarray(f, jnp.float32))
-        return np.asarray(out, dtype=np.float64)
+        out = np.asarray(out, dtype=np.float64)
+        return out if frames is None else self.frame.from_start_frame(out, frames)
 
 
 @eqx.filter_jit

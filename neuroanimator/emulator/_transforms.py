@@ -129,6 +129,48 @@ class LocalFrame(eqx.Module):
     def change_to_world(self, state, change):
         return self._turn(change, self._heading(state))
 
+    # -- whole trajectories, in float64 numpy ------------------------------------------------
+    def to_start_frame(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States `(batch, S)` moved to their own start frame (horizontal position 0,
+        heading 0), and the frames `(batch, 3)`: x, y, heading.
+
+        An emulation runs in float32; 100 m from the origin a position carries 1e-5 m of
+        rounding per step, which a long, sensitive emulation amplifies. Moving each
+        trajectory to its start frame first (in float64) gives the emulator the same numbers
+        wherever and however turned the body starts, so its motion is the same to float
+        precision, and `from_start_frame` puts it back.
+        """
+        states = np.array(states, dtype=np.float64, copy=True)
+        p, q, v = self.position, self.quaternion, self.velocity
+        w, z = states[:, q], states[:, q + 3]
+        qx, qy = states[:, q + 1], states[:, q + 2]
+        heading = np.arctan2(2 * (qx * qy + w * z), 1 - 2 * (qy * qy + z * z))  # as `rotations.yaw`
+        frames = np.stack([states[:, p], states[:, p + 1], heading], axis=1)
+        states[:, p : p + 2] = 0.0
+        return self._turned(states, -heading), frames
+
+    def from_start_frame(self, states: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """Trajectories `(batch, T, S)` in their start frames back to the world."""
+        states = np.array(states, dtype=np.float64, copy=True)
+        batch, steps, size = states.shape
+        flat = self._turned(states.reshape(-1, size), np.repeat(frames[:, 2], steps))
+        flat[:, self.position] += np.repeat(frames[:, 0], steps)
+        flat[:, self.position + 1] += np.repeat(frames[:, 1], steps)
+        return flat.reshape(batch, steps, size)
+
+    def _turned(self, states: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """Float64 states turned by `angle` `(batch,)` about the vertical."""
+        c, s = np.cos(angle), np.sin(angle)
+        for block in (self.position, self.velocity):
+            x, y = states[:, block].copy(), states[:, block + 1].copy()
+            states[:, block], states[:, block + 1] = c * x - s * y, s * x + c * y
+        q = self.quaternion
+        hc, hs = np.cos(0.5 * angle), np.sin(0.5 * angle)  # (hc, 0, 0, hs) * quaternion
+        w, x, y, z = (states[:, q + k].copy() for k in range(4))
+        states[:, q], states[:, q + 1] = hc * w - hs * z, hc * x - hs * y
+        states[:, q + 2], states[:, q + 3] = hc * y + hs * x, hc * z + hs * w
+        return states
+
 
 class AngleEmbedding(eqx.Module):
     """Hinge angles enter the network as `(sin, cos)`, quaternions as their rotation matrix

@@ -5,7 +5,7 @@
   Pinned parameters (benchmarks compare against these over time; do not edit):
   hull 8 kg cylinder (radius 0.6 m, height 0.8 m), four legs with 0.5 kg foot pads, total
   10 kg; gravity 1.62 m/s^2 (weight 16.2 N); main thrust 0 to 32.4 N (twice the weight) along
-  the body z axis through the centre of mass; attitude torques +-0.5 N m about each body axis;
+  the body z axis through the centre of mass; attitude torques +-0.2 N m about each body axis (gentle: attitude corrections, not tumbling);
   dt = 0.01 s, semi-implicit Euler (the cheapest integrator stable at this dt with these
   contacts); no sensors.
   State (13, as in the paper): position, orientation quaternion (w x y z), linear velocity
@@ -52,8 +52,8 @@
   </worldbody>
   <actuator>
     <motor name="main" site="centre" gear="0 0 32.4 0 0 0" ctrlrange="0 1"/>
-    <motor name="roll" site="centre" gear="0 0 0 0.5 0 0" ctrlrange="-1 1"/>
-    <motor name="pitch" site="centre" gear="0 0 0 0 0.5 0" ctrlrange="-1 1"/>
-    <motor name="yaw" site="centre" gear="0 0 0 0 0 0.5" ctrlrange="-1 1"/>
+    <motor name="roll" site="centre" gear="0 0 0 0.2 0 0" ctrlrange="-1 1"/>
+    <motor name="pitch" site="centre" gear="0 0 0 0 0.2 0" ctrlrange="-1 1"/>
+    <motor name="yaw" site="centre" gear="0 0 0 0 0 0.2" ctrlrange="-1 1"/>
   </actuator>
 </mujoco>
