@@ -21,7 +21,7 @@ if "xla_backend_extra_options" not in _os.environ.get("XLA_FLAGS", ""):
         _os.environ.get("XLA_FLAGS", "") + " --xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=100000"
     ).strip()
 
-import jax as _jax  # noqa: E402
+import jax as _jax
 
 # A compiled call on the CPU is by default handed to a worker thread and awaited ("async
 # dispatch"). Our calls (an emulation, a training epoch) are awaited at once, so the hand-off
@@ -30,6 +30,6 @@ import jax as _jax  # noqa: E402
 # before JAX creates its CPU backend.
 _jax.config.update("jax_cpu_enable_async_dispatch", False)
 
-from ._errors import NeuroAnimatorError as NeuroAnimatorError  # noqa: E402
+from ._errors import NeuroAnimatorError as NeuroAnimatorError
 
 __version__ = "0.1.0"

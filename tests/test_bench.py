@@ -7,8 +7,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import run_cli
+
 from neuroanimator.bench import BenchOptions, default_spec, run_fig12, run_table2, run_train, trained_emulator
 from neuroanimator.bench._fig12 import release_trials
 from neuroanimator.physics import load_model
@@ -59,7 +59,7 @@ def test_fig12_fields_curve_and_plot(options):
 
 def test_fig12_trials_follow_the_protocol():
     model = load_model("pendulum-active")
-    s0, u, f = release_trials(model, 30, 60.0, seed=0)
+    s0, u, _ = release_trials(model, 30, 60.0, seed=0)
     assert s0.shape == (30, 6) and u.shape == (30, 6000, 3)
     assert np.all(np.abs(s0[:, :3]) <= np.pi / 2) and np.all(s0[:, 3:] == 0)
     assert np.all(np.abs(u) <= 1.0)

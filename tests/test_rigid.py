@@ -41,20 +41,20 @@ def _move(layout, state, heading, shift):
     return state.at[v : v + 3].set(rotations.rotate_z(heading, state[v : v + 3]))
 
 
+def _trained(model, folder, examples: int, **config):
+    data = generate(model, 50, examples, seed=0, progress=False)
+    return train(data, folder / "emulator.npz", TrainConfig(**config), progress=False)[0]
+
+
 @pytest.fixture(scope="module")
 def lander_emulator(lander, tmp_path_factory):
-    data = generate(lander, 50, 4000, seed=0, progress=False)
-    emulator, _ = train(data, tmp_path_factory.mktemp("l") / "e.npz", TrainConfig(hidden=50, max_epochs=20),
-                        progress=False)
-    return emulator
+    return _trained(lander, tmp_path_factory.mktemp("l"), 4000, hidden=50, max_epochs=20)
 
 
 @pytest.fixture(scope="module")
 def truck_emulator(truck, tmp_path_factory):
-    data = generate(truck, 50, 12000, seed=0, progress=False)
-    emulator, _ = train(data, tmp_path_factory.mktemp("t") / "e.npz", TrainConfig(hidden=40, max_epochs=60),
-                        progress=False)
-    return emulator
+    # noise injection, as the benchmark truck: it keeps a small emulator's driving stable
+    return _trained(truck, tmp_path_factory.mktemp("t"), 12000, hidden=40, max_epochs=60, input_noise=0.1)
 
 
 def test_layouts_are_derived_from_the_models(lander, truck):
@@ -177,5 +177,5 @@ def test_truck_drives_forward_backward_and_turns(truck, truck_emulator, which):
     left = _truck_run(stepper, truck, 1.0, 0.8, steps)
     right = _truck_run(stepper, truck, 1.0, -0.8, steps)
     assert forward[0] > 1.0 and backward[0] < -1.0
-    heading = lambda s: float(rotations.yaw(jnp.asarray(s[3:7])))  # noqa: E731
+    heading = lambda s: float(rotations.yaw(jnp.asarray(s[3:7])))
     assert heading(left) > 0.2 and heading(right) < -0.2

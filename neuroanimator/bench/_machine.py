@@ -6,11 +6,12 @@ import datetime
 import importlib.metadata
 import os
 import platform
-import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from ..emulate._rollout import median_seconds
 
 _LIBRARIES = ("jax", "jaxlib", "equinox", "optax", "mujoco", "numpy")
 
@@ -42,18 +43,8 @@ def machine_info() -> dict:
         "jax_device": str(jax.devices()[0].device_kind),
         "libraries": versions,
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
-        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
     }
-
-
-def median_seconds(fn, repeats: int) -> float:
-    """Median wall time of `repeats` calls of `fn` (already warmed up by the caller)."""
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 def matmul_gflops(size: int = 2048, repeats: int = 5) -> float:

@@ -70,7 +70,7 @@ def time_model_and_emulator(model: MujocoModel, emulator: Emulator, *, batch: in
     uh, fh = hold(u, n), hold(f, n)
     args = tuple(jnp.asarray(a, jnp.float32) for a in (s0, u, f))
     if batch == 1:
-        rollout = lambda *a: emulator.rollout(*a)  # noqa: E731  (a plain function: the weights become constants)
+        rollout = lambda *a: emulator.rollout(*a)
         args = tuple(a[0] for a in args)
     else:
         rollout = jax.vmap(emulator.rollout)

@@ -66,7 +66,7 @@ def state_error(emulator: Emulator, reference: np.ndarray, other: np.ndarray) ->
     """|other - reference| per state-change entry (angles wrapped, orientations as rotation
     vectors), for arrays `(..., state_size)`."""
     if emulator.layout.quaternion_indices:
-        flat = lambda a: jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32)  # noqa: E731
+        flat = lambda a: jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32)
         difference = np.asarray(jax.vmap(emulator.delta)(flat(reference), flat(other)), np.float64)
         difference = difference.reshape(reference.shape[:-1] + (-1,))
     else:
@@ -74,7 +74,8 @@ def state_error(emulator: Emulator, reference: np.ndarray, other: np.ndarray) ->
     return np.abs(wrap_angle_differences(emulator.layout, difference))
 
 
-def _median_seconds(fn, repeats: int) -> float:
+def median_seconds(fn, repeats: int) -> float:
+    """Median wall time of `repeats` calls of `fn` (already warmed up by the caller)."""
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -99,8 +100,8 @@ def time_against_physics(model: MujocoModel, emulator: Emulator, initial_states,
     compile_seconds = time.perf_counter() - t
     run = lambda: compiled(*args).block_until_ready()
     run()
-    physical = _median_seconds(lambda: model.simulate(s0, uh, fh), repeats)
-    emulated = _median_seconds(run, repeats)
+    physical = median_seconds(lambda: model.simulate(s0, uh, fh), repeats)
+    emulated = median_seconds(run, repeats)
     return {
         "physical_seconds": physical,
         "emulator_seconds": emulated,

@@ -141,7 +141,7 @@ class LocalFrame(eqx.Module):
         precision, and `from_start_frame` puts it back.
         """
         states = np.array(states, dtype=np.float64, copy=True)
-        p, q, v = self.position, self.quaternion, self.velocity
+        p, q = self.position, self.quaternion
         w, z = states[:, q], states[:, q + 3]
         qx, qy = states[:, q + 1], states[:, q + 2]
         heading = np.arctan2(2 * (qx * qy + w * z), 1 - 2 * (qy * qy + z * z))  # as `rotations.yaw`

@@ -1,0 +1,98 @@
+"""Objectives `J(u) = mu_u J_u(u) + mu_s J_s(s)` (paper sec. 4), composed from terms.
+
+Each term maps the emulated animation (`states (steps + 1, S)`, the first the initial state;
+`controls (steps, U)`) and the index `end` of its last state to a scalar; an `Objective` is
+their weighted sum. `end` lets a re-planned, shorter remainder of an animation run through
+the same compiled function (steps after `end` count for nothing). Terms are written for one
+animation and compiled with the rollout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ..physics import Layout
+
+Term = Callable[[jnp.ndarray, jnp.ndarray, jnp.ndarray], jnp.ndarray]
+
+
+def _active(controls, end):
+    """1 for the steps before `end`, 0 after: `(steps, 1)`."""
+    return (jnp.arange(controls.shape[0]) < end)[:, None]
+
+
+class Objective(eqx.Module):
+    """A weighted sum of named terms; `parts` gives each weighted term."""
+
+    names: tuple[str, ...] = eqx.field(static=True)
+    weights: tuple[float, ...] = eqx.field(static=True)
+    terms: tuple[Term, ...] = eqx.field(static=True)
+
+    @classmethod
+    def of(cls, **weighted: tuple[float, Term]) -> Objective:
+        names = tuple(weighted)
+        return cls(names, tuple(float(w) for w, _ in weighted.values()), tuple(t for _, t in weighted.values()))
+
+    def parts(self, states, controls, end=None) -> dict[str, jnp.ndarray]:
+        end = controls.shape[0] if end is None else end
+        return {n: w * t(states, controls, end) for n, w, t in zip(self.names, self.weights, self.terms)}
+
+    def __call__(self, states, controls, end=None):
+        return sum(self.parts(states, controls, end).values())
+
+
+def effort(low, high) -> Term:
+    """`1/2 sum |u|^2` over the animation, each control scaled by its half range."""
+    scale = 0.5 * (jnp.asarray(high) - jnp.asarray(low))
+
+    def term(states, controls, end):
+        return 0.5 * jnp.sum(_active(controls, end) * (controls / scale) ** 2)
+
+    return term
+
+
+def final_state(layout: Layout, indices, goal, scales) -> Term:
+    """`1/2 sum ((s_i[end] - goal_i) / scale_i)^2` over `indices` of the final state; a hinge
+    angle's difference counts as `2 sin(d / 2)` (periodic and smooth, `d` near 0)."""
+    indices = tuple(int(i) for i in indices)
+    angles = jnp.asarray([i in layout.angle_indices for i in indices])
+    goal, scales = jnp.asarray(goal, jnp.float32), jnp.asarray(scales, jnp.float32)
+
+    def term(states, controls, end):
+        d = states[end, jnp.asarray(indices)] - goal
+        d = jnp.where(angles, 2 * jnp.sin(0.5 * d), d)
+        return 0.5 * jnp.sum((d / scales) ** 2)
+
+    return term
+
+
+def goal_distance(indices, goal, scale: float = 1.0) -> Term:
+    """`1/2 |p[end] - goal|^2 / scale^2` for a position (e.g. the root's x, y)."""
+    indices, goal = jnp.asarray(indices), jnp.asarray(goal, jnp.float32)
+    return lambda states, controls, end: 0.5 * jnp.sum(((states[end, indices] - goal) / scale) ** 2)
+
+
+def speed_deviation(indices, desired: float) -> Term:
+    """Mean squared deviation of the speed (norm of the velocity entries) from `desired`."""
+    indices = jnp.asarray(indices)
+    def term(states, controls, end):
+        active = _active(controls, end)[:, 0]
+        deviation = (jnp.linalg.norm(states[1:, indices], axis=-1) - desired) ** 2
+        return jnp.sum(active * deviation) / jnp.maximum(jnp.sum(active), 1)
+
+    return term
+
+
+def actuator_work(velocity_indices) -> Term:
+    """Sum of |control x actuated velocity| over the animation (work-like; the controls map
+    one to one onto the velocities given)."""
+    indices = jnp.asarray(velocity_indices)
+    return lambda states, controls, end: jnp.sum(_active(controls, end) * jnp.abs(controls * states[1:, indices]))
+
+
+def forward_distance(index: int) -> Term:
+    """Minus the distance travelled along a state entry (minimising it goes forward)."""
+    return lambda states, controls, end: -(states[end, index] - states[0, index])
