@@ -128,7 +128,7 @@ def _relative(frame, trajectories, frames):
     shifted = np.array(trajectories, copy=True)
     shifted[..., frame.position] -= frames[:, None, 0]
     shifted[..., frame.position + 1] -= frames[:, None, 1]
-    turned = frame._turned(shifted.reshape(-1, size), np.repeat(-frames[:, 2], steps))
+    turned = frame.turned(shifted.reshape(-1, size), np.repeat(-frames[:, 2], steps))
     return turned.reshape(batch, steps, size)
 
 

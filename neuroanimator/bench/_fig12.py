@@ -15,8 +15,7 @@ import numpy as np
 
 from ..data import smooth_random_inputs
 from ..emulate import compare
-from ..emulator import Emulator
-from ..emulator import _rotations as rotations
+from ..emulator import Emulator, LocalFrame
 from ..physics import Layout, MujocoModel
 
 RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)
@@ -50,12 +49,19 @@ def drift(model: MujocoModel, emulator: Emulator, s0, u, f) -> dict:
     n = emulator.n
     steps = u.shape[1] // n
     comparison = compare(model, emulator, s0, u[:, : steps * n : n], f[:, : steps * n : n])
+    result = summarise(model, comparison)
+    result["emulated"] = comparison.emulated  # not written to JSON; for the far-away check
+    result["physical"] = comparison.physical
+    return result
+
+
+def summarise(model: MujocoModel, comparison) -> dict:
     per_time = comparison.error.mean(axis=(0, 2))
     names = model.layout.change_names
     groups = {name: float(comparison.error[:, 1:, idx].mean()) for name, idx in state_groups(model.layout).items()}
     return {
         "groups": groups,
-        "times": (np.arange(steps + 1) * comparison.super_step_seconds).tolist(),
+        "times": (np.arange(comparison.error.shape[1]) * comparison.super_step_seconds).tolist(),
         "curve": per_time.tolist(),
         "mean_abs_error": float(per_time[1:].mean()),
         "per_variable": dict(zip(names, comparison.error[:, 1:].mean(axis=(0, 1)).tolist())),
@@ -88,21 +94,31 @@ def state_groups(layout: Layout) -> dict[str, list[int]]:
     return groups
 
 
-def far_away(layout: Layout, states: np.ndarray, distance: float, seed: int) -> np.ndarray:
-    """States moved `distance` metres in a random horizontal direction and turned by a
-    random heading about the vertical (each trial its own), a free root's velocity with it."""
-    p, q, v, _ = layout.root
+def far_away(layout: Layout, states: np.ndarray, distance: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """States turned by a random heading about the vertical and moved `distance` metres in a
+    random horizontal direction (each trial its own), in float64.
+
+    Returns the moved states and the moves `(trials, 3)`: x and y shift, turn."""
+    frame = LocalFrame.from_layout(layout)
     rng = np.random.default_rng([seed, _STREAM, 1])
     count = states.shape[0]
     direction = rng.uniform(-np.pi, np.pi, count)
-    turn = rng.uniform(-np.pi, np.pi, count)
-    out = np.array(states, dtype=np.float64, copy=True)
-    c, s = np.cos(turn), np.sin(turn)
-    for block in (p, v):
-        x, y = out[:, block].copy(), out[:, block + 1].copy()
-        out[:, block], out[:, block + 1] = c * x - s * y, s * x + c * y
-    out[:, p] += distance * np.cos(direction)
-    out[:, p + 1] += distance * np.sin(direction)
-    out[:, q : q + 4] = np.stack([np.asarray(rotations.multiply(rotations.about_z(t), qq)) for t, qq in
-                                  zip(turn, out[:, q : q + 4])])
+    moves = np.stack([distance * np.cos(direction), distance * np.sin(direction), rng.uniform(-np.pi, np.pi, count)], 1)
+    return moved(frame, states, moves), moves
+
+
+def moved(frame: LocalFrame, states: np.ndarray, moves: np.ndarray) -> np.ndarray:
+    """States `(trials, S)` turned by `moves[:, 2]` and shifted by `moves[:, :2]`."""
+    out = frame.turned(states, moves[:, 2])
+    out[:, frame.position] += moves[:, 0]
+    out[:, frame.position + 1] += moves[:, 1]
     return out
+
+
+def moved_back(frame: LocalFrame, trajectories: np.ndarray, moves: np.ndarray) -> np.ndarray:
+    """Trajectories `(trials, T, S)` of moved starts, undone: shifted back, turned back."""
+    trials, steps, size = trajectories.shape
+    out = np.array(trajectories, dtype=np.float64, copy=True)
+    out[..., frame.position] -= moves[:, None, 0]
+    out[..., frame.position + 1] -= moves[:, None, 1]
+    return frame.turned(out.reshape(-1, size), np.repeat(-moves[:, 2], steps)).reshape(trials, steps, size)

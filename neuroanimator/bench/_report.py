@@ -118,8 +118,9 @@ def _fig12_section(result: dict, relative) -> str:
             if "far" in v:
                 world = v["world_frame"]
                 frame_rows.append([model, f"N^{n}", v["mean_abs_error"], v["far"]["mean_abs_error"],
-                                   abs(v["far"]["mean_abs_error"] - v["mean_abs_error"]),
-                                   world["near"]["mean_abs_error"], world["far"]["mean_abs_error"]])
+                                   v["far"]["emulator_far_vs_near"], v["far"].get("physics_far_vs_near"),
+                                   world["near"]["mean_abs_error"],
+                                   world["far"]["mean_abs_error"], world["far"]["emulator_far_vs_near"]])
             if "groups" in v and "far" in v:
                 group_rows += [[model, f"N^{n}", g, e] for g, e in v["groups"].items()]
     text = [
@@ -148,12 +149,18 @@ def _fig12_section(result: dict, relative) -> str:
             "The lander and truck trials start where their training runs start (inside the training range), "
             f"and again from the same states moved {result.get('far_distance', 100):g} m away in a random horizontal "
             "direction and turned by a random heading (controls unchanged: they act in the body frame). "
-            "With `T_0` the emulator sees the same local states either way, so the far error must equal the near "
-            "error up to float32 rounding; an emulator of the same size trained in world coordinates (no `T_0`) "
-            "has never seen the far states. Mean abs error over all state-change entries (m, rad, m/s, rad/s mixed).",
+            "With `T_0` the emulator sees the same local states either way: its far-away animation, moved back, "
+            "is its near one to float precision (the `far vs near` columns: the largest difference of any entry "
+            "at any time, in m, rad, m/s or rad/s). An emulator of the same size trained in world coordinates "
+            "(no `T_0`) has never seen the far states. The errors against MuJoCo (mean abs over all state-change "
+            "entries, positions and velocities along and across the physical body's heading, so that they do not "
+            "depend on which way the world's axes point) can still differ near and far: MuJoCo's own float64 "
+            "rounding at 100 m grows over 60 s of bouncing contacts, so the far physical motion is not exactly "
+            "the near one moved.",
             "",
-            _table(["model", "emulator", "with T_0, near", "with T_0, far", "difference",
-                    "without T_0, near", "without T_0, far"], frame_rows),
+            _table(["model", "emulator", "with T_0: error near", "error far", "emulator far vs near",
+                    "MuJoCo far vs near", "without T_0: error near", "error far", "emulator far vs near"],
+                   frame_rows),
             "",
             "Per state group, with `T_0`, near, in each group's own unit (orientation: the angle of the rotation "
             "between emulated and physical; hinge angles wrapped):",
@@ -220,5 +227,8 @@ def write_report(folder: str | Path, report_path: str | Path) -> Path:
     for name in RESULT_NAMES:
         if name in results:
             parts.append(_SECTIONS[name](results[name], relative))
+    notes = Path(folder) / "NOTES.md"
+    if notes.exists():
+        parts.append(notes.read_text())
     atomic_write_bytes(report_path, "\n".join(parts).encode())
     return report_path

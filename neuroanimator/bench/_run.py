@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
@@ -106,16 +107,22 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
 
 
 def plot_fig12(models: dict, path: Path) -> Path:
-    figure, axes = plt.subplots(1, len(models), figsize=(5.2 * len(models), 3.8), squeeze=False, sharey=True)
-    for ax, (model, by_n) in zip(axes[0], models.items()):
+    columns = min(2, len(models))
+    rows = -(-len(models) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(6.0 * columns, 3.6 * rows), squeeze=False)
+    for ax, (model, by_n) in zip(axes.flat, models.items()):
         for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
             ax.plot(v["times"], v["curve"], lw=1.4, label=f"N^{n}: mean {v['mean_abs_error']:.3f}")
         ax.set_title(model)
         ax.set_xlabel("time (s)")
+        ax.set_ylabel("mean |emulated - physical|")
+        ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    axes[0][0].set_ylabel("mean |emulated - physical|  (rad, rad/s)")
-    figure.suptitle("Fig. 12: emulation error over 60 s (30 trials, released from up to horizontal)", fontsize=10)
+    for ax in list(axes.flat)[len(models):]:
+        ax.set_visible(False)
+    figure.suptitle("Fig. 12: emulation error over 60 s, 30 trials (pendulums released from up to horizontal; "
+                    "units: rad, rad/s, m, m/s mixed)", fontsize=10)
     figure.tight_layout()
     return save_figure(figure, path)
 
@@ -125,6 +132,24 @@ FAR_DISTANCE = 100.0  # metres: the far-away trials of a free body
 
 def _summary(d: dict) -> dict:
     return {k: d[k] for k in ("mean_abs_error", "groups")}
+
+
+def _near_and_far(model, emulator, s0, u, f, seed: int) -> dict:
+    """An emulator's Fig. 12 error near and far, and how far its far-away animation, moved
+    back, is from its near one (`emulator_far_vs_near`: the largest entry of `state_error`)."""
+    from ..emulate._rollout import state_error
+    from ..emulator import LocalFrame
+
+    near = _fig12.drift(model, emulator, s0, u, f)
+    far_states, moves = _fig12.far_away(model.layout, s0, FAR_DISTANCE, seed)
+    far = _fig12.drift(model, emulator, far_states, u, f)
+    frame = LocalFrame.from_layout(model.layout)
+    deviation = {
+        f"{side}_far_vs_near": float(np.max(state_error(emulator, near[side], _fig12.moved_back(frame, far[side], moves))))
+        for side in ("emulated", "physical")
+    }
+    return near, {**_summary(far), "emulator_far_vs_near": deviation["emulated_far_vs_near"],
+                  "physics_far_vs_near": deviation["physical_far_vs_near"]}
 
 
 def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0) -> dict:
@@ -142,14 +167,15 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
             for n in options.steps_for(model_name):
                 bar.set_postfix_str(f"{model_name} N^{n}")
                 emulator, _ = options.emulator(model_name, n)
-                result = _fig12.drift(model, emulator, s0, u, f)
-                if model.layout.root is not None:
-                    far = _fig12.far_away(model.layout, s0, FAR_DISTANCE, options.seed)
-                    result["far"] = _summary(_fig12.drift(model, emulator, far, u, f))
+                if model.layout.root is None:
+                    result = _fig12.drift(model, emulator, s0, u, f)
+                else:
+                    result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed)
                     bar.set_postfix_str(f"{model_name} N^{n} without T_0")
                     world, _ = options.emulator(model_name, n, local_frame=False)
-                    result["world_frame"] = {"near": _summary(_fig12.drift(model, world, s0, u, f)),
-                                             "far": _summary(_fig12.drift(model, world, far, u, f))}
+                    world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed)
+                    result["world_frame"] = {"near": _summary(world_near), "far": world_far}
+                result.pop("emulated"), result.pop("physical")
                 models[model_name][str(n)] = result
                 bar.update(1)
     plot = plot_fig12(models, options.out / "fig12.png")

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..emulator import Emulator
+from ..emulator import Emulator, LocalFrame
 from ..physics import MujocoModel, check_inputs, hold, wrap_angle_differences
 
 
@@ -64,11 +64,18 @@ def compare(model: MujocoModel, emulator: Emulator, initial_states, controls=Non
 
 def state_error(emulator: Emulator, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
     """|other - reference| per state-change entry (angles wrapped, orientations as rotation
-    vectors), for arrays `(..., state_size)`."""
-    if emulator.layout.quaternion_indices:
-        flat = lambda a: jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32)
-        difference = np.asarray(jax.vmap(emulator.delta)(flat(reference), flat(other)), np.float64)
-        difference = difference.reshape(reference.shape[:-1] + (-1,))
+    vectors), for arrays `(..., state_size)`.
+
+    For a free body the position and velocity differences are taken in the reference's
+    heading frame (along and across its heading), so the error does not depend on which way
+    the world's axes point: the same motion turned about the vertical has the same error."""
+    layout = emulator.layout
+    if layout.quaternion_indices:
+        ref, oth = (jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32) for a in (reference, other))
+        difference = jax.vmap(emulator.delta)(ref, oth)
+        if layout.root is not None:
+            difference = jax.vmap(LocalFrame.from_layout(layout).change_to_local)(ref, difference)
+        difference = np.asarray(difference, np.float64).reshape(reference.shape[:-1] + (-1,))
     else:
         difference = other - reference
     return np.abs(wrap_angle_differences(emulator.layout, difference))

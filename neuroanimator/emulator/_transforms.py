@@ -147,19 +147,21 @@ class LocalFrame(eqx.Module):
         heading = np.arctan2(2 * (qx * qy + w * z), 1 - 2 * (qy * qy + z * z))  # as `rotations.yaw`
         frames = np.stack([states[:, p], states[:, p + 1], heading], axis=1)
         states[:, p : p + 2] = 0.0
-        return self._turned(states, -heading), frames
+        return self.turned(states, -heading), frames
 
     def from_start_frame(self, states: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """Trajectories `(batch, T, S)` in their start frames back to the world."""
         states = np.array(states, dtype=np.float64, copy=True)
         batch, steps, size = states.shape
-        flat = self._turned(states.reshape(-1, size), np.repeat(frames[:, 2], steps))
+        flat = self.turned(states.reshape(-1, size), np.repeat(frames[:, 2], steps))
         flat[:, self.position] += np.repeat(frames[:, 0], steps)
         flat[:, self.position + 1] += np.repeat(frames[:, 1], steps)
         return flat.reshape(batch, steps, size)
 
-    def _turned(self, states: np.ndarray, angle: np.ndarray) -> np.ndarray:
-        """Float64 states turned by `angle` `(batch,)` about the vertical."""
+    def turned(self, states: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """Float64 states `(batch, S)` turned by `angle` `(batch,)` about the vertical (about
+        the world origin: position, velocity and orientation alike)."""
+        states = np.array(states, dtype=np.float64, copy=True)
         c, s = np.cos(angle), np.sin(angle)
         for block in (self.position, self.velocity):
             x, y = states[:, block].copy(), states[:, block + 1].copy()

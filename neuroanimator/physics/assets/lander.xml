@@ -7,13 +7,16 @@
   10 kg; gravity 1.62 m/s^2 (weight 16.2 N); main thrust 0 to 32.4 N (twice the weight) along
   the body z axis through the centre of mass; attitude torques +-0.2 N m about each body axis (gentle: attitude corrections, not tumbling);
   dt = 0.01 s, semi-implicit Euler (the cheapest integrator stable at this dt with these
-  contacts); no sensors.
+  contacts); no sensors; elliptic friction cones:
+  friction the same in every horizontal direction, so the physics itself does not depend on
+  which way the body faces (MuJoCo's default pyramidal cones do, slightly, and a truck turned
+  by a random heading drifted 10 m from the same motion turned back within 60 s).
   State (13, as in the paper): position, orientation quaternion (w x y z), linear velocity
   (world frame), angular velocity (body frame), MuJoCo's free-joint convention.
 -->
 <mujoco model="lander">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.01" gravity="0 0 -1.62" integrator="Euler"/>
+  <option timestep="0.01" gravity="0 0 -1.62" integrator="Euler" cone="elliptic"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
   </visual>

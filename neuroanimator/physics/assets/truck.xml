@@ -9,7 +9,10 @@
   contact point each, which rolls and grips like a tyre's contact patch at a third of the cost), wheelbase
   1.6 m, track 1.3 m; steering angle limited to +-0.5 rad, steering rate +-0.8 rad/s; drive
   torque +-20 N m on the rear axle (both rear wheels, one tendon); tyre friction 1.0;
-  gravity 9.81 m/s^2, dt = 0.01 s, semi-implicit Euler; no sensors.
+  gravity 9.81 m/s^2, dt = 0.01 s, semi-implicit Euler; no sensors; elliptic friction cones:
+  friction the same in every horizontal direction, so the physics itself does not depend on
+  which way the body faces (MuJoCo's default pyramidal cones do, slightly, and a truck turned
+  by a random heading drifted 10 m from the same motion turned back within 60 s).
   Emulated state (documented in README): the chassis pose (position, orientation quaternion)
   and velocity, the steering angle and rate, and the four wheel spin rates. The wheels'
   rotation angles are left out: a round wheel looks and rolls the same at any angle, so they
@@ -17,7 +20,7 @@
 -->
 <mujoco model="truck">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.01" gravity="0 0 -9.81" integrator="Euler"/>
+  <option timestep="0.01" gravity="0 0 -9.81" integrator="Euler" cone="elliptic"/>
   <visual>
     <global offwidth="1280" offheight="720"/>
   </visual>
