@@ -43,7 +43,8 @@
     <light pos="0 -10 20" dir="0 0.5 -1" diffuse="0.9 0.9 0.9" directional="true"/>
     <geom name="ground" type="plane" size="400 400 0.1" material="grid"/>
     <body name="chassis" pos="0 0 0.55">
-      <camera name="follow" mode="track" pos="-7 0 4" xyaxes="0 -1 0 0.5 0 0.87"/>
+      <!-- rides with the chassis: always seen from behind and above -->
+      <camera name="follow" pos="-7 0 4" xyaxes="0 -1 0 0.5 0 0.87"/>
       <freejoint name="root"/>
       <geom name="frame" type="box" size="1.2 0.6 0.2" mass="40" material="body"/>
       <geom name="cab" type="box" size="0.35 0.55 0.3" pos="0.75 0 0.45" mass="0" material="cab" contype="0" conaffinity="0"/>
