@@ -42,9 +42,13 @@ _DEFAULTS = {
 # N^25 takes twice the steps of N^50 for the same motion, so its one-step error compounds
 # twice as often: with 64 units its Fig. 12 error was 2.3x that of N^50 (passive, 0.043 vs
 # 0.019); 96 units brought it to 0.021. It has the speed to spare (Table 2).
-# The active N^50 had the largest error of the three (0.047 with 150k examples); 300k
-# examples brought it to 0.039.
-_PER_SUPER_STEP = {"pendulum-passive": {25: {"hidden": 96}}, "pendulum-active": {50: {"examples": 300_000}}}
+# The active N^50 and N^100 had the largest errors (0.047 and 0.038 with 150k examples):
+# 300k examples brought them to 0.039 and 0.033, and noise injection of 0.03 the N^50 on to
+# 0.032 (it changed nothing for N^100: 0.0387, and made the passive N^25 worse: 0.025).
+_PER_SUPER_STEP = {
+    "pendulum-passive": {25: {"hidden": 96}},
+    "pendulum-active": {50: {"examples": 300_000, "input_noise": 0.03}, 100: {"examples": 300_000}},
+}
 _TRAINING = {"method": "adam", "activation": "sigmoid", "max_epochs": 300, "patience": 40}
 
 
