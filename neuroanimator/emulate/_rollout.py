@@ -91,30 +91,59 @@ def median_seconds(fn, repeats: int) -> float:
     return float(np.median(times))
 
 
-def time_against_physics(model: MujocoModel, emulator: Emulator, initial_states, controls, forces, *, repeats=7) -> dict:
+def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[float, float, int]:
+    """Medians over `blocks` alternating blocks of back-to-back calls (physical x k, then
+    emulator x k, ...), and the number of calls each. Each side is timed warm, as it runs in
+    a loop: measured right after a 35 ms MuJoCo call, a 0.2 ms emulator call takes 3x longer
+    (its threads and caches are cold), which is not the emulator's speed. Alternating blocks
+    spreads machine noise over both sides."""
+    per_block = max(1, -(-repeats // blocks))
+    times = {physical: [], emulated: []}
+    for _ in range(blocks):
+        for fn in (physical, emulated):
+            for _ in range(per_block):
+                t = time.perf_counter()
+                fn()
+                times[fn].append(time.perf_counter() - t)
+    return float(np.median(times[physical])), float(np.median(times[emulated])), per_block * blocks
+
+
+def time_against_physics(model: MujocoModel, emulator: Emulator, initial_states, controls, forces, *,
+                         repeats: int = 7) -> dict:
     """Wall time of the same motion on MuJoCo and on the emulator, measured in one run.
 
-    Compilation is done (and timed) first; each timing is the median of `repeats`.
+    - `initial_states` `(batch, S)`, super-step `controls` / `forces` `(batch, steps, size)`,
+      held for `n` simulator steps on MuJoCo (`mujoco.rollout`, multi-threaded over a batch).
+    - One trajectory is the emulator's `rollout` under `jax.jit`, a batch its `vmap`; the
+      weights are closed over, so a call passes only the input arrays (the least dispatch
+      work, as a user who wants speed would call it).
+
+    Compilation is done (and timed) first; the timings are medians of about `repeats`
+    calls each, in alternating blocks.
     """
     s0, u, f = check_inputs(emulator.layout, initial_states, controls, forces)
     n = emulator.n
     uh, fh = hold(u, n), hold(f, n)
-    args = (jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32), jnp.asarray(f, jnp.float32))
+    args = tuple(jnp.asarray(a, jnp.float32) for a in (s0, u, f))
+    if s0.shape[0] == 1:
+        rollout = lambda *a: emulator.rollout(*a)  # a plain function: the weights become constants
+        args = tuple(a[0] for a in args)
+    else:
+        rollout = jax.vmap(emulator.rollout)
     t = time.perf_counter()
-    # The weights are closed over, so a call passes only the three input arrays: the least
-    # dispatch work, as a user who wants speed would call it.
-    compiled = jax.jit(jax.vmap(emulator.rollout)).lower(*args).compile()
+    compiled = jax.jit(rollout).lower(*args).compile()
     compile_seconds = time.perf_counter() - t
-    run = lambda: compiled(*args).block_until_ready()
-    run()
-    physical = median_seconds(lambda: model.simulate(s0, uh, fh), repeats)
-    emulated = median_seconds(run, repeats)
+    emulate = lambda: compiled(*args).block_until_ready()
+    simulate = lambda: model.simulate(s0, uh, fh)
+    emulate(), simulate()  # warm up both (first-call allocation, thread pool start)
+    physical, emulated, calls = _block_medians(simulate, emulate, repeats)
     return {
         "physical_seconds": physical,
         "emulator_seconds": emulated,
         "speedup": physical / emulated,
         "compile_seconds": compile_seconds,
-        "repeats": repeats,
-        "simulator_steps": int(uh.shape[1]),
+        "repeats": calls,
+        "physical_steps": int(uh.shape[1]),
+        "super_steps": int(u.shape[1]),
         "trajectories": int(s0.shape[0]),
     }
