@@ -117,19 +117,9 @@ def test_simulate_far_away_equals_transformed_original(lander, lander_emulator):
     targets = np.array([[70.0, -70.0, 0.9], [-100.0, 5.0, -2.5], [0.0, 100.0, 3.0]])
     far_start = frame.from_start_frame(frame.to_start_frame(s0)[0][:, None], targets)[:, 0]
     near, far = lander_emulator.simulate(s0, u), lander_emulator.simulate(far_start, u)
-    near_in_start = _relative(frame, near, frame.to_start_frame(s0)[1])
-    far_in_start = _relative(frame, far, targets)
+    near_in_start = frame.into_frames(near, frame.to_start_frame(s0)[1])
+    far_in_start = frame.into_frames(far, targets)
     assert np.max(np.abs(far_in_start - near_in_start)) < SIMULATE_EQUIVARIANCE_TOLERANCE
-
-
-def _relative(frame, trajectories, frames):
-    """Trajectories `(batch, T, S)` expressed in the start frames `frames`."""
-    batch, steps, size = trajectories.shape
-    shifted = np.array(trajectories, copy=True)
-    shifted[..., frame.position] -= frames[:, None, 0]
-    shifted[..., frame.position + 1] -= frames[:, None, 1]
-    turned = frame.turned(shifted.reshape(-1, size), np.repeat(-frames[:, 2], steps))
-    return turned.reshape(batch, steps, size)
 
 
 def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):

@@ -98,27 +98,10 @@ def far_away(layout: Layout, states: np.ndarray, distance: float, seed: int) -> 
     """States turned by a random heading about the vertical and moved `distance` metres in a
     random horizontal direction (each trial its own), in float64.
 
-    Returns the moved states and the moves `(trials, 3)`: x and y shift, turn."""
-    frame = LocalFrame.from_layout(layout)
+    Returns the moved states and the moves `(trials, 3)`: x and y shift, turn, as frames for
+    `LocalFrame.from_start_frame` (which made them) and `LocalFrame.into_frames` (undoes them)."""
     rng = np.random.default_rng([seed, _STREAM, 1])
     count = states.shape[0]
     direction = rng.uniform(-np.pi, np.pi, count)
     moves = np.stack([distance * np.cos(direction), distance * np.sin(direction), rng.uniform(-np.pi, np.pi, count)], 1)
-    return moved(frame, states, moves), moves
-
-
-def moved(frame: LocalFrame, states: np.ndarray, moves: np.ndarray) -> np.ndarray:
-    """States `(trials, S)` turned by `moves[:, 2]` and shifted by `moves[:, :2]`."""
-    out = frame.turned(states, moves[:, 2])
-    out[:, frame.position] += moves[:, 0]
-    out[:, frame.position + 1] += moves[:, 1]
-    return out
-
-
-def moved_back(frame: LocalFrame, trajectories: np.ndarray, moves: np.ndarray) -> np.ndarray:
-    """Trajectories `(trials, T, S)` of moved starts, undone: shifted back, turned back."""
-    trials, steps, size = trajectories.shape
-    out = np.array(trajectories, dtype=np.float64, copy=True)
-    out[..., frame.position] -= moves[:, None, 0]
-    out[..., frame.position + 1] -= moves[:, None, 1]
-    return frame.turned(out.reshape(-1, size), np.repeat(-moves[:, 2], steps)).reshape(trials, steps, size)
+    return LocalFrame.from_layout(layout).from_start_frame(np.asarray(states)[:, None], moves)[:, 0], moves

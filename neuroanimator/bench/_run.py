@@ -13,6 +13,8 @@ from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
 from .._io import atomic_write_bytes
+from ..emulate._rollout import state_error
+from ..emulator import LocalFrame
 from ..physics import load_model, model_names
 from ..render._plot import save_figure
 from . import _fig12, _table2
@@ -134,18 +136,15 @@ def _summary(d: dict) -> dict:
     return {k: d[k] for k in ("mean_abs_error", "groups")}
 
 
-def _near_and_far(model, emulator, s0, u, f, seed: int) -> dict:
-    """An emulator's Fig. 12 error near and far, and how far its far-away animation, moved
-    back, is from its near one (`emulator_far_vs_near`: the largest entry of `state_error`)."""
-    from ..emulate._rollout import state_error
-    from ..emulator import LocalFrame
-
+def _near_and_far(model, emulator, s0, u, f, seed: int) -> tuple[dict, dict]:
+    """An emulator's Fig. 12 result near, and far with how far its far-away animation (and
+    MuJoCo's), moved back, is from the near one (the largest entry of `state_error`)."""
     near = _fig12.drift(model, emulator, s0, u, f)
     far_states, moves = _fig12.far_away(model.layout, s0, FAR_DISTANCE, seed)
     far = _fig12.drift(model, emulator, far_states, u, f)
     frame = LocalFrame.from_layout(model.layout)
     deviation = {
-        f"{side}_far_vs_near": float(np.max(state_error(emulator, near[side], _fig12.moved_back(frame, far[side], moves))))
+        f"{side}_far_vs_near": float(np.max(state_error(emulator, near[side], frame.into_frames(far[side], moves))))
         for side in ("emulated", "physical")
     }
     return near, {**_summary(far), "emulator_far_vs_near": deviation["emulated_far_vs_near"],

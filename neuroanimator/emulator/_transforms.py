@@ -140,23 +140,32 @@ class LocalFrame(eqx.Module):
         wherever and however turned the body starts, so its motion is the same to float
         precision, and `from_start_frame` puts it back.
         """
-        states = np.array(states, dtype=np.float64, copy=True)
+        states = np.asarray(states, dtype=np.float64)
         p, q = self.position, self.quaternion
         w, z = states[:, q], states[:, q + 3]
         qx, qy = states[:, q + 1], states[:, q + 2]
         heading = np.arctan2(2 * (qx * qy + w * z), 1 - 2 * (qy * qy + z * z))  # as `rotations.yaw`
         frames = np.stack([states[:, p], states[:, p + 1], heading], axis=1)
-        states[:, p : p + 2] = 0.0
-        return self.turned(states, -heading), frames
+        return self.into_frames(states[:, None], frames)[:, 0], frames
 
     def from_start_frame(self, states: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        """Trajectories `(batch, T, S)` in their start frames back to the world."""
+        """Trajectories `(batch, T, S)` in frames `(batch, 3)` (x, y, heading of each frame in
+        the world) back to the world: turned by the heading, then shifted."""
         states = np.array(states, dtype=np.float64, copy=True)
         batch, steps, size = states.shape
         flat = self.turned(states.reshape(-1, size), np.repeat(frames[:, 2], steps))
         flat[:, self.position] += np.repeat(frames[:, 0], steps)
         flat[:, self.position + 1] += np.repeat(frames[:, 1], steps)
         return flat.reshape(batch, steps, size)
+
+    def into_frames(self, states: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """The inverse of `from_start_frame`: world trajectories `(batch, T, S)` expressed in
+        frames `(batch, 3)`, shifted back, then turned back."""
+        states = np.array(states, dtype=np.float64, copy=True)
+        batch, steps, size = states.shape
+        states[..., self.position] -= frames[:, None, 0]
+        states[..., self.position + 1] -= frames[:, None, 1]
+        return self.turned(states.reshape(-1, size), np.repeat(-frames[:, 2], steps)).reshape(batch, steps, size)
 
     def turned(self, states: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Float64 states `(batch, S)` turned by `angle` `(batch,)` about the vertical (about
