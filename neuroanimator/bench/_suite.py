@@ -17,6 +17,7 @@ from ..data import generate
 from ..emulator import Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
 from ..train import TrainConfig, train
+from ._machine import machine_info
 
 PENDULUMS = ("pendulum-passive", "pendulum-active")
 RIGID_BODIES = ("lander", "truck")
@@ -120,8 +121,6 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     t = time.perf_counter()
     emulator, meta = train(dataset, scratch, spec.config, progress=progress)
     train_seconds = time.perf_counter() - t
-    from ._machine import machine_info
-
     machine = machine_info()
     record = {
         "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},

@@ -67,8 +67,7 @@ def _parse_forces(m: mujoco.MjModel) -> list[ExternalForce]:
         name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TEXT, i) or ""
         if not name.startswith(FORCE_PREFIX):
             continue
-        adr, size = m.text_adr[i], m.text_size[i]
-        data = bytes(m.text_data[adr : adr + size]).split(b"\0")[0].decode()
+        data = _text_data(m, i)
         try:
             fields = dict(_split_fields(data))
             body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, fields["body"][0])
@@ -100,12 +99,15 @@ def _split_fields(data: str):
         yield key, values
 
 
-def _custom_text(m: mujoco.MjModel, name: str) -> str | None:
-    i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXT, name)
-    if i < 0:
-        return None
+def _text_data(m: mujoco.MjModel, i: int) -> str:
+    """The `data` of custom text element `i`."""
     adr, size = m.text_adr[i], m.text_size[i]
     return bytes(m.text_data[adr : adr + size]).split(b"\0")[0].decode()
+
+
+def _custom_text(m: mujoco.MjModel, name: str) -> str | None:
+    i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXT, name)
+    return None if i < 0 else _text_data(m, i)
 
 
 def _excluded_positions(m: mujoco.MjModel) -> set[int]:
