@@ -18,7 +18,6 @@ from ..emulate import compare
 from ..emulator import Emulator, LocalFrame
 from ..physics import Layout, MujocoModel
 
-RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)
 # The trials' generator: `default_rng([seed, _STREAM])`; training data uses `default_rng(seed)`.
 _STREAM = 12
 
@@ -29,10 +28,7 @@ def release_trials(model: MujocoModel, trials: int, seconds: float, seed: int):
     where its training runs start, from its own sampler."""
     rng = np.random.default_rng([seed, _STREAM])
     steps = int(round(seconds / model.dt))
-    if model.layout.root is not None:
-        s0 = model.sample_initial_states(rng, trials)
-    else:
-        s0 = model.sample_initial_states(rng, trials, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
+    s0 = model.sample_release_states(rng, trials)
     u = smooth_random_inputs(rng, model.layout.control, trials, steps, model.dt)
     f = smooth_random_inputs(rng, model.layout.force, trials, steps, model.dt)
     return s0, u, f

@@ -22,7 +22,7 @@ BATCH_PHYSICAL_STEPS = 2_000  # 20 s per trajectory: 1,024 x 20,000 steps would 
 
 def _inputs(model: MujocoModel, batch: int, super_steps: int, n: int, seed: int):
     rng = np.random.default_rng([seed, 2])
-    s0 = model.sample_initial_states(rng, batch, angle_range=(-np.pi / 2, np.pi / 2), velocity_range=(0.0, 0.0))
+    s0 = model.sample_release_states(rng, batch)
     u = smooth_random_inputs(rng, model.layout.control, batch, super_steps, emulator_dt := model.dt * n)
     f = smooth_random_inputs(rng, model.layout.force, batch, super_steps, emulator_dt)
     return s0, u, f

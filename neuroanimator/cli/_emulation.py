@@ -15,18 +15,11 @@ from ..emulator import Emulator
 from ..physics import MujocoModel
 from ..render import plot_state_error, render_side_by_side
 
-# Where emulation starts: the pendulum released from rest anywhere up to horizontal
-# (the paper's Fig. 12 protocol), and the same for any hinge model.
-ANIMATION_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)
-
 
 def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: np.random.Generator):
     """A fresh initial state (a hinge model at rest, a free body from its own sampler) and
     fresh smooth random controls and forces."""
-    if model.layout.root is not None:
-        s0 = model.sample_initial_states(rng, 1)
-    else:
-        s0 = model.sample_initial_states(rng, 1, angle_range=ANIMATION_ANGLE_RANGE, velocity_range=(0.0, 0.0))
+    s0 = model.sample_release_states(rng, 1)
     layout = emulator.layout
     u = smooth_random_inputs(rng, layout.control, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     f = smooth_random_inputs(rng, layout.force, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))

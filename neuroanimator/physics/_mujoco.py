@@ -39,6 +39,7 @@ from ._base import Group, Layout, check_inputs
 
 FORCE_PREFIX = "neuroanimator:force:"
 STATE_TEXT = "neuroanimator:state"
+RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)  # animations start anywhere up to horizontal
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _QPOS = int(mujoco.mjtState.mjSTATE_QPOS)
 _QVEL = int(mujoco.mjtState.mjSTATE_QVEL)
@@ -325,6 +326,13 @@ class MujocoModel:
                 qpos[:, m.jnt_qposadr[j]] = rng.uniform(lo, hi, count)
         qvel = rng.uniform(*velocity_range, size=(count, m.nv))
         return np.concatenate([qpos[:, self._qpos_kept], qvel], axis=1)
+
+    def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """Where animations and the Fig. 12 trials start: a hinge model released at rest
+        with each joint anywhere up to horizontal; a free body from its own sampler."""
+        if self.layout.root is not None:
+            return self.sample_initial_states(rng, count)
+        return self.sample_initial_states(rng, count, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
 
     def qpos(self, state: np.ndarray) -> np.ndarray:
         """Full MuJoCo `qpos` of states `(..., state_size)`; left-out positions at `qpos0`."""
