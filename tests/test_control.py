@@ -1,15 +1,21 @@
 """Controller synthesis by backpropagation through time (paper sec. 4)."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from neuroanimator import NeuroAnimatorError
 from neuroanimator.control import (
+    TASKS,
     Controller,
     Objective,
+    actuator_work,
     animation_function,
+    get_task,
     effort,
     final_state,
     load_controller,
@@ -17,6 +23,9 @@ from neuroanimator.control import (
     save_controller,
     synthesise,
 )
+from neuroanimator.control._baselines import BASELINES, run_baseline
+from neuroanimator.control._solve import TaskProblem, solve
+from neuroanimator.physics import load_model
 
 # Central differences in float32 with h = 1e-2 on an O(1) objective: ~1e-3 rounding and
 # O(h^2) truncation; a wrong gradient is off by O(1).
@@ -97,3 +106,143 @@ def test_controller_file_round_trips_and_replays(active_model, tmp_path):
     assert states.shape == (9, 6) and np.array_equal(states[0], s0)
     direct = active_model.simulate(s0[None], np.repeat(controls[None], 50, axis=1))[0, 49::50]
     np.testing.assert_array_equal(states[1:], direct)
+
+
+def test_objective_residuals_are_the_objective(trained):
+    emulator = trained[0]
+    controller, objective = _task(emulator, [0.4, -0.2, 0.1])
+    assert objective.least_squares
+    states = jnp.asarray(np.random.default_rng(4).normal(size=(11, 6)), jnp.float32)
+    controls = jnp.asarray(np.random.default_rng(5).uniform(-1, 1, (10, 3)), jnp.float32)
+    r = objective.residuals(states, controls)
+    assert float(0.5 * jnp.sum(r**2)) == pytest.approx(float(objective(states, controls)), rel=1e-5)
+    work = Objective.of(work=(1.0, actuator_work([3, 4, 5])))
+    assert not work.least_squares
+    with pytest.raises(NeuroAnimatorError, match="not sums of squares"):
+        work.residuals(states, controls)
+
+
+def test_levenberg_marquardt_reaches_an_easy_goal_in_few_iterations(trained):
+    emulator = trained[0]
+    goal = np.array([0.3, 0.0, 0.0])
+    controller, objective = _task(emulator, goal)
+
+    def met(states):
+        d = states[-1] - np.r_[goal, 0, 0, 0]
+        return bool(np.all(np.abs(d[:3]) < 0.1) and np.all(np.abs(d[3:]) < 0.3))
+
+    result = synthesise(emulator, controller, objective, np.zeros(6), method="levenberg-marquardt",
+                        iterations=30, success=met, progress=False)
+    assert result.succeeded, result.message
+    momentum = synthesise(emulator, controller, objective, np.zeros(6), method="momentum", learning_rate=0.3,
+                          iterations=300, success=met, progress=False)
+    assert result.iterations < momentum.iterations  # what the option is for
+
+
+@pytest.mark.parametrize("goal, message", [
+    ([0.3, 0.1], "has 3 values"),
+    ([0.3, float("nan"), 0.0], "must be finite"),
+    ([2.0, 0.0, 0.0], "outside the reachable range"),
+    ("abc", "must be numbers"),
+])
+def test_task_goal_validation(goal, message):
+    with pytest.raises(NeuroAnimatorError, match=message):
+        get_task("pendulum-reach").check_goal(goal)
+
+
+def test_tasks_are_well_formed(active_model):
+    for task in TASKS.values():
+        assert len(task.default_goal) == len(task.goal_names) == len(task.goal_low) == len(task.goal_high)
+        task.check_goal(task.default_goal)
+        rng = np.random.default_rng(0)
+        for _ in range(20):
+            task.check_goal(task.goal_sampler(rng))  # the benchmark's goals are valid goals
+        assert task.steps == 40 and task.knots == 20  # 20 s of N^50, 20 variables per actuator (paper)
+
+
+def test_task_errors_measure_the_goal(active_model):
+    task = get_task("pendulum-reach")
+    goal = task.check_goal([0.4, 0.1, -0.1])
+    at_goal = np.zeros((41, 6))
+    at_goal[-1, :3] = goal
+    errors = task.errors(active_model, goal, at_goal, at_goal)
+    assert errors == {"angle": pytest.approx(0.0), "speed": 0.0} and task.met(errors)
+    at_goal[-1, 0] += 0.15
+    assert not task.met(task.errors(active_model, goal, at_goal, at_goal))
+
+
+def test_closed_loop_replays_its_own_controls(trained, active_model):
+    task = get_task("pendulum-reach")
+    problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
+    result = solve(task, active_model, trained[0], problem.goal, iterations=5, replan_every=10, replan_iterations=2,
+                   progress=False, problem=problem)
+    closed = result.closed_loop
+    assert closed.controls.shape == (40, 3) and np.all(np.abs(closed.controls) <= 1.0)
+    # the first 10 super steps are the open-loop plan's, the rest re-planned
+    np.testing.assert_allclose(closed.controls[:10], result.open_loop.controls[:10])
+    states, fine = problem.physics(closed.controls)
+    np.testing.assert_allclose(closed.states, states, atol=1e-9)
+    assert closed.errors == task.errors(active_model, problem.goal, states, fine)
+    assert result.synthesis.compile_seconds > 0 and closed.iterations == result.synthesis.iterations + 3 * 2
+
+
+def test_baselines_run_on_physics_and_stop_at_the_target(trained, active_model):
+    task = get_task("pendulum-reach")
+    problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
+    zero = problem.controls(np.zeros(problem.controller.shape))
+    start = problem.score(problem.physics(zero)[0], zero)
+    for name in BASELINES:
+        easy = run_baseline(name, problem, start * 0.999, max_evaluations=400, max_seconds=30)
+        assert easy.reached and easy.evaluations_to_target <= easy.evaluations <= 400 and easy.best <= start * 0.999
+        hard = run_baseline(name, problem, -1.0, max_evaluations=30, max_seconds=30)  # J >= 0: unreachable
+        assert not hard.reached and hard.seconds_to_target is None and hard.evaluations >= 30
+    with pytest.raises(NeuroAnimatorError, match="unknown baseline"):
+        run_baseline("hill-climbing", problem, 0.0)
+
+
+def test_control_cli_bad_goal_writes_nothing(tmp_path):
+    out = tmp_path / "c"
+    for goal, message in (("0.1,0.2", "has 3 values"), ("0.1,nan,0", "must be finite"), ("3,0,0", "outside")):
+        r = run_cli("control", "pendulum-reach", "--goal", goal, "--out", out)
+        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("control", "pendulum-reach", "--goal", "x,y,z", "--out", out)
+    assert r.returncode == 2 and "comma-separated numbers" in r.stderr
+    r = run_cli("control", "no-such-task", "--out", out)
+    assert r.returncode == 2
+    assert not out.exists()
+
+
+def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
+    out = tmp_path / "c"
+    r = run_cli("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 8,
+                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["goal"] == {"angle1": 0.3, "angle2": 0.0, "angle3": 0.0}
+    assert summary["synthesis"]["iterations"] <= 8 and (out / "convergence.png").stat().st_size > 0
+    arrays, meta = load_controller(out / "controller.npz")
+    assert meta["task"] == "pendulum-reach" and meta["closed_loop"]
+    model = load_model("pendulum-active")
+    states = replay(model, arrays["initial_state"], arrays["controls"], meta["n"])
+    errors = get_task("pendulum-reach").errors(model, np.array([0.3, 0, 0]), states, states)
+    assert errors["angle"] == pytest.approx(summary["closed_loop"]["errors"]["angle"], abs=1e-9)
+    r = run_cli("control", "pendulum-reach", "--checkpoint", trained[2], "--out", out, "--no-video")
+    assert r.returncode == 2 and "exists" in r.stderr  # nothing overwritten
+
+
+def test_bench_control_tiny(trained, tmp_path):
+    from neuroanimator.bench import BenchOptions, run_control
+
+    options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False,
+                           overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
+    result = run_control(options, tasks=("pendulum-reach",), goals=2, replan_every=20, replan_iterations=1,
+                         baseline_evaluations=20, baseline_seconds=20, video=False)
+    saved = json.loads((tmp_path / "control.json").read_text())
+    t = saved["tasks"]["pendulum-reach"]
+    assert t == json.loads(json.dumps(result["tasks"]["pendulum-reach"]))
+    assert set(t["baselines"]) == set(BASELINES) and t["random_goals"]["count"] == 2
+    assert t["synthesis"]["compile_seconds"] > 0 and t["synthesis"]["iterations"] >= 1
+    for b in t["baselines"].values():
+        assert b["evaluations"] >= 1 and (b["reached"] or b["evaluations"] >= 20 or b["seconds"] >= 20)
+    report = (tmp_path / "B.md").read_text()
+    assert "## Controller synthesis" in report and "| pendulum-reach |" in report

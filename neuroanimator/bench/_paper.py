@@ -32,3 +32,10 @@ def paper_speedup(model: str, n) -> float | None:
     if row is None or n not in row:
         return None
     return row["physical"] / row[n]
+
+# Controller synthesis (issue 6; paper sec. 6): iterations the paper needed per task, and
+# our targets.
+CONTROL_PAPER_ITERATIONS = {"pendulum-reach": 20, "truck-park": 15, "lander-land": 15, "dolphin-swim": 20}
+CONTROL_MAX_SECONDS = 2.0  # wall time per controller, compilation included (paper: under 10 s)
+CONTROL_MIN_SPEEDUP = 100.0  # over the best gradient-free baseline on physics, same objective value
+CONTROL_MIN_SUCCESS = 0.9  # share of random goals met on the physical model

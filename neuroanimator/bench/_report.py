@@ -14,7 +14,7 @@ from pathlib import Path
 from .._io import atomic_write_bytes
 from . import _paper
 
-RESULT_NAMES = ("table2", "fig12", "train")
+RESULT_NAMES = ("table2", "fig12", "train", "control")
 
 _PHYSICS_NOTE = """\
 The physical model is timed as a user who wants speed would run it: MuJoCo's Euler
@@ -193,7 +193,84 @@ def _train_section(result: dict, relative) -> str:
     ])
 
 
-_SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section}
+def _control_section(result: dict, relative) -> str:
+    p = _paper
+    rows, goal_rows, base_rows = [], [], []
+    for name, t in result["tasks"].items():
+        s = t["synthesis"]
+        wall = s["seconds"] + s["compile_seconds"]
+        closed = t["closed_loop"] or {}
+        rows.append([name, s["iterations"], p.CONTROL_PAPER_ITERATIONS.get(name), s["iterations"] <= t["paper_iterations"],
+                     s["seconds"], s["compile_seconds"], wall, wall <= p.CONTROL_MAX_SECONDS,
+                     s["objective"], t["open_loop"]["objective"], t["open_loop"]["met"], closed.get("objective"),
+                     closed.get("met"), closed.get("seconds")])
+        g = t["random_goals"]
+        goal_rows.append([name, g["count"], g["open_loop_met"], g["closed_loop_met"],
+                          g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
+                          g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
+                          g["median_closed_loop_seconds"],
+                          ", ".join(f"{k} {v:g}" for k, v in t["tolerances"].items())])
+        for b, r in t["baselines"].items():
+            ratio = (r["seconds_to_target"] / max(s["seconds"], 1e-9)) if r["reached"] else None
+            base_rows.append([name, b, r["evaluations"], r["iterations"], r["seconds"], r["best"], t["open_loop"]["objective"],
+                              r["reached"], r["evaluations_to_target"], r["seconds_to_target"], ratio])
+        sp = t["speedup_over_baselines"]
+        base_rows.append([name, "**BPTT vs best baseline**", None, None, None, None, None, None, None, None,
+                          (">" if t["speedup_is_lower_bound"] else "") + f"{sp:,.0f}x"
+                          + (" (met)" if sp >= p.CONTROL_MIN_SPEEDUP else " (**missed**)")])
+    text = [
+        "## Controller synthesis (paper sec. 6)",
+        "",
+        _source(result),
+        "",
+        "Each task's example goal (`neuroanimator control TASK`): synthesis by backpropagation through the "
+        "emulator (Levenberg-Marquardt steps on the sum-of-squares objective unless stated), the controller "
+        "replayed on the physical model open loop (the paper's protocol) and closed loop (re-planned from the "
+        f"physical state every {result['replan_every']} super step(s), {result['replan_iterations']} iterations "
+        "each, warm-started). Seconds exclude compilation, which is reported beside them (with the first "
+        f"call's set-up). Targets: iterations within the paper's, wall time with compilation <= "
+        f"{p.CONTROL_MAX_SECONDS:g} s.",
+        "",
+        _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s", "<= 2 s",
+                "J emulator", "J physics (open)", "goal met (open)", "J physics (closed)", "goal met (closed)",
+                "closed-loop s"], rows),
+        "",
+        f"Random goals (seeded; each task's goal range in `neuroanimator/control/_tasks.py`): goals met on the "
+        f"physical model, target >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted).",
+        "",
+        _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations", "max iterations",
+                "median s", "median compile s", "median closed-loop s", "tolerances"], goal_rows),
+        "",
+        f"Gradient-free baselines on the physical model from the same start (zero variables), same objective "
+        f"and parametrisation, each evaluation one whole physical animation (CMA-ES evaluates its population "
+        f"in one multi-threaded `mujoco.rollout`). They run until they reach the objective value BPTT's "
+        f"controller reached on physics, or the budget ({result['baseline_budget']['evaluations']:,} evaluations "
+        f"or {result['baseline_budget']['seconds']:g} s). Ratio: the baseline's seconds to that value over "
+        f"BPTT's (compilation excluded from both); target >= {p.CONTROL_MIN_SPEEDUP:g}x against the best.",
+        "",
+        _table(["task", "method", "evaluations", "iterations", "seconds", "best J", "BPTT J (physics)", "reached",
+                "evaluations to it", "seconds to it", "BPTT speed-up"], base_rows),
+        "",
+    ]
+    for name, t in result["tasks"].items():
+        if t.get("files", {}).get("video"):
+            text.append(f"- `{name}`: [video]({relative(t['files']['video'])}) (physical replay left, emulated "
+                        f"plan right), [convergence]({relative(t['files']['convergence'])})")
+    fig = result.get("fig14")
+    if fig:
+        text += ["", "### Fig. 14: gradient descent with and without momentum (lander-land)", "",
+                 "The paper's rates (eta 1.0 plain, 1.5 with momentum alpha 0.5) fit its objective's scale, not "
+                 f"ours: the plain rate is the best of {', '.join(fig['rates_tried'])} (lowest objective reached), "
+                 "momentum runs at 1.5x it, the paper's ratio.", "",
+                 f"![Fig. 14]({relative(fig['plot'])})", ""]
+        text.append(_table(["run", "J at start", "J after 10", "J after 20", "lowest J"],
+                           [[k, v[0], v[min(10, len(v) - 1)], v[min(20, len(v) - 1)], min(v)] for k, v in fig["runs"].items()]))
+        text.append("")
+    return "\n".join(text)
+
+
+_SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section,
+             "control": _control_section}
 
 
 def load_results(folder: str | Path) -> dict[str, dict]:

@@ -66,13 +66,17 @@ class EmulatorSpec:
     run_seconds: float = 5.0
     angle_range: tuple[float, float] | None = None  # None: the model's training ranges
     velocity_range: tuple[float, float] | None = None
+    rest_fraction: float = 0.0  # runs that start at rest (see `data.generate`)
 
     def to_json(self) -> dict:
-        return {
+        spec = {
             "model": self.model, "n": self.n, "examples": self.examples, "data_seed": self.data_seed,
             "run_seconds": self.run_seconds, "angle_range": self.angle_range, "velocity_range": self.velocity_range,
             "training": dataclasses.asdict(self.config),
         }
+        if self.rest_fraction:  # only when set, so that earlier cache keys stay valid
+            spec["rest_fraction"] = self.rest_fraction
+        return spec
 
     def cache_key(self, model_hash: str) -> str:
         text = json.dumps({**self.to_json(), "model_hash": model_hash}, sort_keys=True)
@@ -86,7 +90,8 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
     settings.update(_PER_SUPER_STEP.get(model, {}).get(int(n), {}))
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
-    data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range") if k in settings}
+    data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction")
+            if k in settings}
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = set(settings) - fields
     if unknown:
@@ -114,7 +119,8 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     cache_dir.mkdir(parents=True, exist_ok=True)
     t = time.perf_counter()
     dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
-                       angle_range=spec.angle_range, velocity_range=spec.velocity_range, progress=progress)
+                       angle_range=spec.angle_range, velocity_range=spec.velocity_range,
+                       rest_fraction=spec.rest_fraction, progress=progress)
     data_seconds = time.perf_counter() - t
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)

@@ -233,6 +233,25 @@ def cmd_bench(args):
             for n, v in by_n.items():
                 print(f"{model:<18}{n:>5}{v['mean_abs_error']:>14.4f}")
         print(f"plot: {result['plot']}")
+    elif args.benchmark == "control":
+        from ..control import get_task
+
+        for t in args.tasks:
+            get_task(t)
+        if args.goals < 1 or args.replan_every < 0 or args.baseline_evaluations < 1:
+            raise NeuroAnimatorError("--goals and --baseline-evaluations must be positive, --replan-every >= 0")
+        result = bench.run_control(options, tasks=args.tasks, goals=args.goals, replan_every=args.replan_every,
+                                   replan_iterations=args.replan_iterations,
+                                   baseline_evaluations=args.baseline_evaluations,
+                                   baseline_seconds=args.baseline_seconds, video=not args.no_video)
+        print(f"\n{'task':<16}{'iterations':>11}{'s':>7}{'compile s':>10}{'open met':>9}{'closed met':>11}"
+              f"{'goals open':>11}{'goals closed':>13}{'vs baseline':>13}")
+        for name, t in result["tasks"].items():
+            s, g = t["synthesis"], t["random_goals"]
+            print(f"{name:<16}{s['iterations']:>11}{s['seconds']:>7.2f}{s['compile_seconds']:>10.2f}"
+                  f"{str(t['open_loop']['met']):>9}{str((t['closed_loop'] or {}).get('met')):>11}"
+                  f"{g['open_loop_met']:>8}/{g['count']:<2}{g['closed_loop_met']:>10}/{g['count']:<2}"
+                  f"{'>' if t['speedup_is_lower_bound'] else '':>4}{t['speedup_over_baselines']:.0f}x")
     else:
         result = bench.run_train(options)
         print(f"\n{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}")
@@ -240,6 +259,92 @@ def cmd_bench(args):
             print(f"{r['model']:<18}{r['n']:>5}{r['data_seconds']:>12.1f}{r['train_seconds']:>12.1f}"
                   f"{r['validation_loss']:>12.2e}")
     print(f"results: {options.out / (args.benchmark + '.json')}" + ("" if args.no_report else f", report: {args.report}"))
+
+
+def _control_emulator(task, args):
+    """The emulator a control task runs on: `--checkpoint`, or the task's benchmark emulator
+    from the cache (trained there on first use)."""
+    from ..bench._suite import default_spec, trained_emulator
+    from ..emulator import check_checkpoint_matches, load_checkpoint
+    from ..physics import load_model
+
+    model = load_model(task.model)
+    if args.checkpoint:
+        emulator, meta, _ = load_checkpoint(args.checkpoint)
+        check_checkpoint_matches(meta, model.name, model.content_hash, task.n, path=args.checkpoint)
+        return model, emulator, {"emulator": str(args.checkpoint)}
+    spec = default_spec(task.model, task.n, seed=args.seed, **task.emulator)
+    cache = Path(args.cache)
+    print(f"emulator: {task.model} N^{task.n} from {cache} (trained there on first use)")
+    emulator, record = trained_emulator(spec, cache)
+    return model, emulator, {"emulator": record["path"]}
+
+
+def cmd_control(args):
+    from ..control import get_task
+    from ..control._solve import TaskProblem, solve
+    from ._control import write_outputs
+
+    task = get_task(args.task)
+    goal = task.check_goal(task.default_goal if args.goal is None else args.goal)
+    out = Path(args.out)
+    if not args.overwrite:
+        _refuse_existing(out / "summary.json")
+    model, emulator, source = _control_emulator(task, args)
+    problem = TaskProblem(task, model, emulator, goal, args.method)
+    result = solve(task, model, emulator, goal, learning_rate=args.lr, momentum=args.momentum,
+                   iterations=args.iterations, replan_every=args.replan_every,
+                   replan_iterations=args.replan_iterations, progress=True, problem=problem)
+    summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, progress=True,
+                            metadata={**source, "model_hash": model.content_hash, "method": args.method,
+                                      "seed": args.seed})
+    s = result.synthesis
+    print(f"\n{task.name}: goal {', '.join(f'{k}={v:g}' for k, v in summary['goal'].items())}")
+    print(f"  synthesis: {s.iterations} iterations, {s.seconds:.2f} s (+ {s.compile_seconds:.2f} s compilation); "
+          f"{s.message}")
+    rows = [("emulator", result.emulator_errors, None), ("physics, open loop", result.open_loop.errors, result.open_loop.met)]
+    if result.closed_loop is not None:
+        rows.append((f"physics, re-planned every {args.replan_every}", result.closed_loop.errors, result.closed_loop.met))
+    for label, errors, met in rows:
+        text = ", ".join(f"{k} {v:.3g}" for k, v in errors.items())
+        print(f"  {label:<30} {text}" + ("" if met is None else ("  -> goal met" if met else "  -> goal missed")))
+    print(f"  tolerances: {', '.join(f'{k} {v:g}' for k, v in task.tolerances.items())}")
+    for k, v in summary["files"].items():
+        print(f"  {k:<12} {v}")
+    print(f"  summary      {out / 'summary.json'}")
+
+
+def _add_control_parser(sub):
+    from ..control import METHODS, TASKS
+
+    lines = "; ".join(f"{t.name}: {t.description}, goal {','.join(t.goal_names)} (e.g. "
+                      f"{','.join(f'{g:g}' for g in t.default_goal)})" for t in TASKS.values())
+    p = sub.add_parser("control", help="synthesise a controller by backpropagation through the emulator (paper sec. 4, 6)",
+                       description="Find the controls that meet a task's goal on the emulator, replay them on the "
+                                   "physical model, and write controller.npz, convergence.png, control.mp4 "
+                                   f"(physical left, emulated plan right) and summary.json. Tasks: {lines}.")
+    p.add_argument("task", choices=list(TASKS), metavar="TASK", help=f"one of {', '.join(TASKS)}")
+    p.add_argument("--goal", type=_csv("numbers", float), default=None,
+                   help="comma-separated goal (see above; default: the task's example goal)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --out")
+    p.add_argument("--method", default="levenberg-marquardt", choices=METHODS,
+                   help="update rule: gradient-descent (paper eq. 13), momentum (eq. 14-15), adam, or "
+                        "levenberg-marquardt (default; Gauss-Newton steps on the sum-of-squares objective)")
+    p.add_argument("--lr", type=float, default=None,
+                   help="learning rate eta for gradient-descent, momentum and adam (default: the task's)")
+    p.add_argument("--momentum", type=float, default=0.5, help="momentum alpha (paper: 0.5; default 0.5)")
+    p.add_argument("--iterations", type=int, default=None, help="iteration budget (default: the task's, 30)")
+    p.add_argument("--replan-every", type=int, default=0,
+                   help="close the loop: re-plan from the physical state every this many super steps "
+                        "(0, the default: open loop, as in the paper)")
+    p.add_argument("--replan-iterations", type=int, default=5, help="iterations per re-plan (default 5)")
+    p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
+    p.add_argument("--cache", default="benchmarks/cache", help="folder of cached benchmark emulators (default benchmarks/cache)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the benchmark emulator's data and training (default 0)")
+    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--no-video", action="store_true", help="skip rendering the mp4")
+    p.set_defaults(func=cmd_control)
 
 
 def _add_bench_parser(sub):
@@ -255,6 +360,8 @@ def _add_bench_parser(sub):
         "fig12": "emulation error over 60 s from releases up to horizontal, 30 trials, per super timestep",
         "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
                  "--retrain measures again)",
+        "control": "controller synthesis per task: BPTT iterations and time, replay on physics (open and "
+                   "closed loop), random goals, gradient-free baselines on physics, Fig. 14",
     }
     for name, text in helps.items():
         b = benches.add_parser(name, help=text, description=text)
@@ -281,6 +388,20 @@ def _add_bench_parser(sub):
             b.add_argument("--batch", type=int, default=1024, help="trajectories in the batched line (default 1024)")
             b.add_argument("--batch-steps", type=int, default=2000,
                            help="physical timesteps per trajectory in the batched line (default 2000)")
+        if name == "control":
+            from ..control import TASKS
+
+            b.add_argument("--tasks", type=_csv("task names"), default=tuple(TASKS),
+                           help=f"comma-separated tasks (default {','.join(TASKS)})")
+            b.add_argument("--goals", type=int, default=20, help="random goals per task (default 20)")
+            b.add_argument("--replan-every", type=int, default=1,
+                           help="closed loop: re-plan every this many super steps (default 1; 0: open loop only)")
+            b.add_argument("--replan-iterations", type=int, default=5, help="iterations per re-plan (default 5)")
+            b.add_argument("--baseline-evaluations", type=int, default=5000,
+                           help="evaluation budget of each gradient-free baseline (default 5000)")
+            b.add_argument("--baseline-seconds", type=float, default=120.0,
+                           help="time budget of each gradient-free baseline (default 120)")
+            b.add_argument("--no-video", action="store_true", help="skip the mp4 of each task")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
             b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60, paper)")
@@ -353,6 +474,7 @@ def build_parser() -> argparse.ArgumentParser:
     _train_arguments(p, hidden=64)
     p.set_defaults(func=cmd_demo)
 
+    _add_control_parser(sub)
     _add_bench_parser(sub)
 
     return parser

@@ -2,6 +2,7 @@
 
 from ._controller import Controller as Controller
 from ._objective import Objective as Objective
+from ._objective import Squares as Squares
 from ._objective import actuator_work as actuator_work
 from ._objective import effort as effort
 from ._objective import final_state as final_state
@@ -16,3 +17,6 @@ from ._synthesis import Synthesis as Synthesis
 from ._synthesis import animation_function as animation_function
 from ._synthesis import compile_synthesis as compile_synthesis
 from ._synthesis import synthesise as synthesise
+from ._tasks import TASKS as TASKS
+from ._tasks import Task as Task
+from ._tasks import get_task as get_task

@@ -14,9 +14,20 @@ from collections.abc import Callable
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._errors import NeuroAnimatorError
 from ..physics import Layout
 
 Term = Callable[[jnp.ndarray, jnp.ndarray, jnp.ndarray], jnp.ndarray]
+
+
+class Squares(eqx.Module):
+    """A term that is half a sum of squares, `1/2 |r|^2`, of residuals `r(states, controls, end)`;
+    least-squares optimisers (Levenberg-Marquardt) use the residuals themselves."""
+
+    residuals: Callable = eqx.field(static=True)
+
+    def __call__(self, states, controls, end):
+        return 0.5 * jnp.sum(self.residuals(states, controls, end) ** 2)
 
 
 def _active(controls, end):
@@ -43,15 +54,25 @@ class Objective(eqx.Module):
     def __call__(self, states, controls, end=None):
         return sum(self.parts(states, controls, end).values())
 
+    @property
+    def least_squares(self) -> bool:
+        return all(isinstance(t, Squares) for t in self.terms)
+
+    def residuals(self, states, controls, end=None):
+        """All residuals, each term's scaled by `sqrt(weight)`: `J = 1/2 |residuals|^2`."""
+        if not self.least_squares:
+            others = [n for n, t in zip(self.names, self.terms) if not isinstance(t, Squares)]
+            raise NeuroAnimatorError(f"terms {', '.join(others)} are not sums of squares")
+        end = controls.shape[0] if end is None else end
+        return jnp.concatenate([jnp.sqrt(w) * jnp.ravel(t.residuals(states, controls, end))
+                                for w, t in zip(self.weights, self.terms)])
+
 
 def effort(low, high) -> Term:
     """`1/2 sum |u|^2` over the animation, each control scaled by its half range."""
     scale = 0.5 * (jnp.asarray(high) - jnp.asarray(low))
 
-    def term(states, controls, end):
-        return 0.5 * jnp.sum(_active(controls, end) * (controls / scale) ** 2)
-
-    return term
+    return Squares(lambda states, controls, end: _active(controls, end) * (controls / scale))
 
 
 def final_state(layout: Layout, indices, goal, scales) -> Term:
@@ -61,29 +82,29 @@ def final_state(layout: Layout, indices, goal, scales) -> Term:
     angles = jnp.asarray([i in layout.angle_indices for i in indices])
     goal, scales = jnp.asarray(goal, jnp.float32), jnp.asarray(scales, jnp.float32)
 
-    def term(states, controls, end):
+    def residuals(states, controls, end):
         d = states[end, jnp.asarray(indices)] - goal
-        d = jnp.where(angles, 2 * jnp.sin(0.5 * d), d)
-        return 0.5 * jnp.sum((d / scales) ** 2)
+        return jnp.where(angles, 2 * jnp.sin(0.5 * d), d) / scales
 
-    return term
+    return Squares(residuals)
 
 
 def goal_distance(indices, goal, scale: float = 1.0) -> Term:
     """`1/2 |p[end] - goal|^2 / scale^2` for a position (e.g. the root's x, y)."""
     indices, goal = jnp.asarray(indices), jnp.asarray(goal, jnp.float32)
-    return lambda states, controls, end: 0.5 * jnp.sum(((states[end, indices] - goal) / scale) ** 2)
+    return Squares(lambda states, controls, end: (states[end, indices] - goal) / scale)
 
 
 def speed_deviation(indices, desired: float) -> Term:
     """Mean squared deviation of the speed (norm of the velocity entries) from `desired`."""
     indices = jnp.asarray(indices)
-    def term(states, controls, end):
-        active = _active(controls, end)[:, 0]
-        deviation = (jnp.linalg.norm(states[1:, indices], axis=-1) - desired) ** 2
-        return jnp.sum(active * deviation) / jnp.maximum(jnp.sum(active), 1)
 
-    return term
+    def residuals(states, controls, end):
+        active = _active(controls, end)[:, 0]
+        speed = jnp.sqrt(jnp.sum(states[1:, indices] ** 2, axis=-1) + 1e-12)  # smooth at rest
+        return jnp.sqrt(2 * active / jnp.maximum(jnp.sum(active), 1)) * (speed - desired)
+
+    return Squares(residuals)
 
 
 def actuator_work(velocity_indices) -> Term:

@@ -6,7 +6,12 @@ fixed) gives the gradient; the function is compiled once. Update rules:
 
 - `gradient-descent` (eq. 13): `v <- v - eta dJ/dv`;
 - `momentum` (eq. 14-15): `dv <- -eta dJ/dv + alpha dv; v <- v + dv`;
-- any optax optimiser by name (`adam`, ...), as an option.
+- `adam` (optax), as an option;
+- `levenberg-marquardt`, beyond the paper, for objectives that are sums of squares (every
+  term a `Squares`): each iteration takes the residuals and their Jacobian with respect to
+  the variables (`jax.jacfwd`, one forward pass per variable, batched) and solves
+  `(J^T J + lambda diag(J^T J)) dv = -J^T r`; a step that does not lower the objective is
+  refused and `lambda` raised. An iteration is one such evaluation, refused or not.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ from ..emulator import Emulator
 from ._controller import Controller
 from ._objective import Objective
 
-METHODS = ("gradient-descent", "momentum", "adam")
+METHODS = ("gradient-descent", "momentum", "adam", "levenberg-marquardt")
 
 
 @dataclasses.dataclass
@@ -66,15 +71,70 @@ def animation_function(emulator: Emulator, controller: Controller, objective: Ob
     return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0)
 
 
-def compile_synthesis(emulator: Emulator, controller: Controller, objective: Objective):
-    """The compiled `(variables, initial_state, start) -> ((J, states), dJ/dvariables)` and
-    its compile time; one function serves every start state and re-planning step."""
-    animate = animation_function(emulator, controller, objective)
+def _residual_function(emulator: Emulator, controller: Controller, objective: Objective):
+    """`(variables, initial_state, start) -> ((J, states), (r, dr/dvariables))`, the
+    Jacobian flattened to `(residuals, variables)`."""
+    steps = controller.matrix.shape[0]
+    forces = jnp.zeros((steps, emulator.layout.force.size), jnp.float32)
+
+    def residuals(flat, s0, start):
+        controls = jnp.roll(controller.controls(flat.reshape(controller.shape)), -start, axis=0)
+        s0 = jnp.asarray(s0, jnp.float32)
+        states = jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces)])
+        r = objective.residuals(states, controls, steps - start)
+        return r, (r, states)
+
+    def evaluate(variables, s0, start):
+        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(variables.reshape(-1), s0, start)
+        return (0.5 * jnp.sum(r**2), states), (r, jac)
+
+    return evaluate
+
+
+def compile_synthesis(emulator: Emulator, controller: Controller, objective: Objective, method: str = "momentum"):
+    """The compiled `(variables, initial_state, start) -> ((J, states), dJ/dvariables)` (for
+    `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time (with
+    the first call's one-time set-up); one function serves every start state and re-planning
+    step."""
+    if method == "levenberg-marquardt":
+        if not objective.least_squares:
+            raise NeuroAnimatorError("levenberg-marquardt needs an objective made of sums of squares")
+        function = _residual_function(emulator, controller, objective)
+    else:
+        function = jax.value_and_grad(animation_function(emulator, controller, objective), has_aux=True)
     v = jnp.zeros(controller.shape, jnp.float32)
     s0 = jnp.zeros(emulator.layout.state.size, jnp.float32)
     t = time.perf_counter()
-    compiled = jax.jit(jax.value_and_grad(animate, has_aux=True)).lower(v, s0, jnp.int32(0)).compile()
+    compiled = jax.jit(function).lower(v, s0, jnp.int32(0)).compile()
+    jax.block_until_ready(compiled(v, s0, jnp.int32(0)))  # the first call's one-time set-up counts here too
     return compiled, time.perf_counter() - t
+
+
+class _LevenbergMarquardt:
+    """Damping control after Nielsen (1999): the gain ratio of actual to predicted decrease
+    scales `lambda` down after a good step; a refused step raises it by a growing factor."""
+
+    def __init__(self, damping: float = 1e-3):
+        self.damping, self.factor = damping, 2.0
+        self.point = None  # (J, variables, residuals, Jacobian) of the last accepted point
+        self.predicted = None
+
+    def next(self, value, v, residual, jacobian):
+        if self.point is None or value < self.point[0]:
+            if self.point is not None:
+                rho = (self.point[0] - value) / max(self.predicted, 1e-30)
+                self.damping *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
+                self.factor = 2.0
+            self.point = (value, v, np.asarray(residual, np.float64), np.asarray(jacobian, np.float64))
+        else:
+            self.damping *= self.factor
+            self.factor *= 2
+        value, v, r, jac = self.point
+        a, g = jac.T @ jac, jac.T @ r
+        a[np.diag_indices_from(a)] += self.damping * np.diag(a) + 1e-9
+        step = np.linalg.solve(a, -g)
+        self.predicted = 0.5 * (r @ r - np.sum((r + jac @ step) ** 2))
+        return v + jnp.asarray(step.reshape(v.shape), v.dtype)
 
 
 def synthesise(emulator: Emulator, controller: Controller, objective: Objective, initial_state, *,
@@ -91,7 +151,7 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
     if method not in METHODS:
         raise NeuroAnimatorError(f"unknown synthesis method {method!r}: use one of {', '.join(METHODS)}")
     if compiled is None:
-        value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective)
+        value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method)
     else:
         value_and_grad, compile_seconds = compiled, 0.0
     v = jnp.zeros(controller.shape, jnp.float32) if initial_variables is None else jnp.asarray(initial_variables)
@@ -100,6 +160,7 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
     optimizer = optax.adam(learning_rate) if method == "adam" else None
     opt_state = optimizer.init(v) if optimizer else None
     step = jnp.zeros_like(v)
+    marquardt = _LevenbergMarquardt()
     history, best = [], (np.inf, v, None)
     message, succeeded = f"stopped after {iterations} iterations", False
     started = time.perf_counter()
@@ -107,7 +168,7 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
     for i in range(iterations):
         (value, states), grad = value_and_grad(v, s0, start_index)
         value, states = float(value), np.asarray(states)[: end + 1]
-        if not np.isfinite(value) or not bool(jnp.all(jnp.isfinite(grad))):
+        if not np.isfinite(value) or not all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grad)):
             message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
             break
         history.append(value)
@@ -119,7 +180,9 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
             succeeded, message = True, f"goal met after {i} iterations"
             best = (value, v, states)
             break
-        if method == "gradient-descent":
+        if method == "levenberg-marquardt":
+            v = marquardt.next(value, v, *grad)
+        elif method == "gradient-descent":
             v = v - learning_rate * grad  # eq. 13
         elif method == "momentum":
             step = -learning_rate * grad + momentum * step  # eq. 14

@@ -79,12 +79,15 @@ def generate(
     chunk_runs: int = 256,
     angle_range: tuple[float, float] | None = None,
     velocity_range: tuple[float, float] | None = None,
+    rest_fraction: float = 0.0,
     progress: bool = True,
 ) -> Dataset:
     """Sample `examples` transitions over a super timestep of `n` simulator steps.
 
     Runs start from states with hinge angles in `angle_range` and velocities in
     `velocity_range` (default: the model's training ranges) and restart every `run_seconds`.
+    A `rest_fraction` of the runs start at rest instead (every velocity zero), where tasks
+    such as parking start and end.
     """
     angle_range = tuple(angle_range or model.initial_angle_range)
     velocity_range = tuple(velocity_range or model.initial_velocity_range)
@@ -102,6 +105,8 @@ def generate(
         while collected < examples:
             runs = int(min(chunk_runs, np.ceil((examples - collected) / per_run * 1.2) + 1))
             s0 = model.sample_initial_states(rng, runs, angle_range=angle_range, velocity_range=velocity_range)
+            if rest_fraction:
+                s0[rng.uniform(size=runs) < rest_fraction, layout.position_size:] = 0.0
             times = _sample_times(rng, runs, run_steps, n)
             u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt), times, n)
             f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
@@ -135,6 +140,7 @@ def generate(
                 "lag_super_steps": list(LAG_RANGE),
                 "initial_angle_range": list(angle_range),
                 "initial_velocity_range": list(velocity_range),
+                "rest_fraction": rest_fraction,
             },
         },
     )

@@ -41,3 +41,19 @@ def plot_state_error(times: np.ndarray, error: np.ndarray, names, path: str | Pa
     ax.legend(fontsize=7, ncol=2, loc="upper left")
     figure.tight_layout()
     return save_figure(figure, path)
+
+
+def plot_convergence(histories: dict[str, list[float]], path: str | Path, *, title: str,
+                     ylabel: str = "objective J") -> Path:
+    """Objective per iteration for one or more runs (log scale), e.g. paper Fig. 14."""
+    figure, ax = plt.subplots(figsize=(7, 4))
+    for label, history in histories.items():
+        ax.plot(np.arange(len(history)), history, marker="o", ms=3, lw=1.5, label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    return save_figure(figure, path)

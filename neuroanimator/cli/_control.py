@@ -1,0 +1,72 @@
+"""The `neuroanimator control TASK` job: synthesise, replay on the physical model, write the
+controller, the convergence plot, the side-by-side video and summary.json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import _io
+from ..control import save_controller
+from ..control._solve import TaskResult
+from ..emulate import resample
+from ..render import render_side_by_side
+from ..render._plot import plot_convergence
+
+
+def _unit(frames: np.ndarray, quaternion_indices) -> np.ndarray:
+    frames = np.array(frames, copy=True)
+    for q in quaternion_indices:
+        frames[:, q : q + 4] /= np.linalg.norm(frames[:, q : q + 4], axis=1, keepdims=True)
+    return frames
+
+
+def replay_summary(replay) -> dict:
+    return {"objective": replay.objective, "errors": replay.errors, "met": replay.met, "seconds": replay.seconds,
+            "iterations": replay.iterations}
+
+
+def result_summary(result: TaskResult) -> dict:
+    s = result.synthesis
+    return {
+        "task": result.task.name, "model": result.task.model, "goal": dict(zip(result.task.goal_names, result.goal.tolist())),
+        "tolerances": result.task.tolerances,
+        "synthesis": {"iterations": s.iterations, "seconds": s.seconds, "compile_seconds": s.compile_seconds,
+                      "succeeded_on_emulator": s.succeeded, "message": s.message,
+                      "objective": s.history[-1] if s.history else None, "history": s.history},
+        "emulator_errors": result.emulator_errors,
+        "open_loop": replay_summary(result.open_loop),
+        "closed_loop": None if result.closed_loop is None else {**replay_summary(result.closed_loop),
+                                                                 "replan_every": result.replan_every},
+    }
+
+
+def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: bool, progress: bool,
+                  metadata: dict) -> dict:
+    """controller.npz, convergence.png, control.mp4 (physical replay left, emulated plan
+    right) and summary.json under `out`."""
+    task, model = result.task, problem.model
+    final = result.closed_loop or result.open_loop
+    out.mkdir(parents=True, exist_ok=True)
+    save_controller(out / "controller.npz", controls=final.controls, variables=result.synthesis.variables,
+                    initial_state=result.initial_state,
+                    metadata={**metadata, "task": task.name, "goal": result.goal.tolist(), "n": task.n,
+                              "closed_loop": result.closed_loop is not None})
+    files = {"controller": str(out / "controller.npz")}
+    files["convergence"] = str(plot_convergence(
+        {result.synthesis.message: result.synthesis.history}, out / "convergence.png",
+        title=f"{task.name}: objective on the emulator per iteration"))
+    if video:
+        physical = np.concatenate([result.initial_state[None], final.fine])
+        physical_frames = _unit(resample(physical, model.dt, fps), model.layout.quaternion_indices)
+        emulated_frames = _unit(resample(result.synthesis.states, task.n * model.dt, fps), model.layout.quaternion_indices)
+        frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / (task.n * model.dt) + 1e-9).astype(int),
+                                 task.steps - 1)
+        files["video"] = str(render_side_by_side(model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames),
+                                                 out / "control.mp4", fps=fps, progress=progress,
+                                                 controls=final.controls[frame_steps]))
+    summary = {**result_summary(result), **metadata, "files": files}
+    _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
+    return summary

@@ -1,0 +1,115 @@
+"""Gradient-free baselines on the physical model (paper sec. 6: simulated annealing and the
+simplex method; CMA-ES beyond the paper): the same objective and controller
+parametrisation, every evaluation a whole physical animation.
+
+Each runs until it reaches a target objective value (the one BPTT's controller reached on
+physics), or its evaluation or time budget runs out; the result says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import cma
+import numpy as np
+import scipy.optimize
+
+from .._errors import NeuroAnimatorError
+
+BASELINES = ("simulated-annealing", "nelder-mead", "cma-es")
+# Simulated annealing searches a box of variables; +-4 maps to 2%-98% of each actuator's range.
+_BOX = 4.0
+
+
+class _Reached(Exception):
+    pass
+
+
+@dataclasses.dataclass
+class BaselineResult:
+    name: str
+    evaluations: int  # physical animations simulated
+    iterations: int  # the method's own iterations (CMA-ES generations; else evaluations)
+    seconds: float
+    best: float
+    reached: bool  # reached the target objective within the budget
+    evaluations_to_target: int | None
+    seconds_to_target: float | None
+    history: list[tuple[int, float]]  # (evaluations, best so far), at each improvement
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+class _Tracker:
+    def __init__(self, target, max_evaluations, max_seconds):
+        self.target, self.max_evaluations, self.max_seconds = target, max_evaluations, max_seconds
+        self.evaluations, self.best, self.history = 0, np.inf, []
+        self.started = time.perf_counter()
+        self.hit = None
+
+    def record(self, values):
+        for value in np.atleast_1d(values):
+            self.evaluations += 1
+            value = float(value) if np.isfinite(value) else np.inf
+            if value < self.best:
+                self.best = value
+                self.history.append((self.evaluations, value))
+            if self.hit is None and value <= self.target:
+                self.hit = (self.evaluations, time.perf_counter() - self.started)
+        if self.hit is not None:
+            raise _Reached
+        if self.evaluations >= self.max_evaluations or time.perf_counter() - self.started >= self.max_seconds:
+            raise _Reached
+
+
+def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 5000, max_seconds: float = 120.0,
+                 seed: int = 0) -> BaselineResult:
+    """Minimise `problem`'s objective on physics from zero variables (the same start as
+    BPTT) until `target` or the budget."""
+    if name not in BASELINES:
+        raise NeuroAnimatorError(f"unknown baseline {name!r}: use one of {', '.join(BASELINES)}")
+    shape = problem.controller.shape
+    size = int(np.prod(shape))
+    tracker = _Tracker(target, max_evaluations, max_seconds)
+
+    def objective(flat):
+        controls = problem.controls(np.asarray(flat).reshape(shape))
+        states, _ = problem.physics(controls)
+        value = problem.score(states, controls)
+        tracker.record(value)
+        return value
+
+    def batch(population):
+        controls = np.stack([problem.controls(np.asarray(p).reshape(shape)) for p in population])
+        states = problem.physics_batch(controls)
+        values = [problem.score(s, u) for s, u in zip(states, controls)]
+        tracker.record(values)
+        return values
+
+    iterations = 0
+    try:
+        if name == "nelder-mead":
+            # scipy's default first simplex is 5% of each coordinate: from zero, no size at all.
+            # A unit step per variable (a quarter of each actuator's range) instead.
+            simplex = np.vstack([np.zeros(size), np.eye(size)])
+            scipy.optimize.minimize(objective, np.zeros(size), method="Nelder-Mead",
+                                    options={"maxfev": max_evaluations, "xatol": 1e-6, "fatol": 1e-9,
+                                             "adaptive": True, "initial_simplex": simplex})
+        elif name == "simulated-annealing":
+            scipy.optimize.dual_annealing(objective, [(-_BOX, _BOX)] * size, maxfun=max_evaluations, seed=seed,
+                                          no_local_search=True, x0=np.zeros(size))
+        else:
+            es = cma.CMAEvolutionStrategy(np.zeros(size), 1.0, {"seed": seed + 1, "verbose": -9,
+                                                                "maxfevals": max_evaluations})
+            while not es.stop():
+                population = es.ask()
+                iterations += 1
+                es.tell(population, batch(population))
+    except _Reached:
+        pass
+    seconds = time.perf_counter() - tracker.started
+    hit = tracker.hit
+    return BaselineResult(name, tracker.evaluations, iterations or tracker.evaluations, seconds, tracker.best,
+                          hit is not None, hit[0] if hit else None, hit[1] if hit else None, tracker.history)

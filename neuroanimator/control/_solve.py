@@ -1,0 +1,136 @@
+"""Solve a task: synthesise a controller on the emulator, replay it on the physical model open
+loop, and optionally close the loop by re-planning from the physical state every few super
+steps, warm-started from the plan so far (beyond the paper)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import numpy as np
+
+from ..emulator import Emulator
+from ..physics import MujocoModel, hold
+from ._controller import Controller
+from ._synthesis import Synthesis, compile_synthesis, synthesise
+from ._tasks import Task
+
+
+@dataclasses.dataclass
+class Replay:
+    """A controller driving the physical model: states at the super steps `(steps + 1, S)`,
+    at every simulator step `(steps * n, S)`, the objective and the goal errors."""
+
+    controls: np.ndarray
+    states: np.ndarray
+    fine: np.ndarray
+    objective: float
+    errors: dict[str, float]
+    met: bool
+    seconds: float  # synthesis and simulation wall time (closed loop: all re-plans)
+    iterations: int
+
+
+@dataclasses.dataclass
+class TaskResult:
+    task: Task
+    goal: np.ndarray
+    initial_state: np.ndarray
+    synthesis: Synthesis
+    emulator_errors: dict[str, float]
+    open_loop: Replay
+    closed_loop: Replay | None
+    replan_every: int
+
+
+class TaskProblem:
+    """A task with its goal, on one physical model and emulator: the controller, the
+    objective, the compiled synthesis function, and the objective on physical states."""
+
+    def __init__(self, task: Task, model: MujocoModel, emulator: Emulator, goal, method: str):
+        self.task, self.model, self.emulator = task, model, emulator
+        self.goal = task.check_goal(goal)
+        self.method = method
+        self.controller = Controller.create(model.layout.control, task.steps, task.knots)
+        self.objective = task.objective(model, self.goal)
+        self.compiled, self.compile_seconds = compile_synthesis(emulator, self.controller, self.objective, method)
+        self._score = jax.jit(lambda states, controls: self.objective(states, controls))
+        self.initial_state = np.asarray(task.initial_state(model), np.float64)
+
+    def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
+        """The physical animation of per-super-step controls: super-step states (with the
+        start) and every simulator step."""
+        s0 = self.initial_state if initial_state is None else initial_state
+        n = self.task.n
+        fine = self.model.simulate(s0[None], hold(np.asarray(controls)[None], n))[0]
+        return np.concatenate([s0[None], fine[n - 1 :: n]]), fine
+
+    def physics_batch(self, controls) -> np.ndarray:
+        """Super-step states of a batch of controls `(batch, steps, U)` (multi-threaded)."""
+        n, batch = self.task.n, len(controls)
+        s0 = np.repeat(self.initial_state[None], batch, axis=0)
+        fine = self.model.simulate(s0, hold(np.asarray(controls), n))
+        return np.concatenate([s0[:, None], fine[:, n - 1 :: n]], axis=1)
+
+    def score(self, states, controls) -> float:
+        return float(self._score(np.asarray(states, np.float32), np.asarray(controls, np.float32)))
+
+    def controls(self, variables) -> np.ndarray:
+        return np.asarray(self.controller.controls(np.asarray(variables, np.float32)), np.float64)
+
+    def replay(self, controls, seconds: float, iterations: int) -> Replay:
+        states, fine = self.physics(controls)
+        errors = self.task.errors(self.model, self.goal, states, fine)
+        return Replay(np.asarray(controls), states, fine, self.score(states, controls), errors,
+                      self.task.met(errors), seconds, iterations)
+
+    def synthesise(self, *, learning_rate=None, momentum=0.5, iterations=None, progress=False, **kwargs) -> Synthesis:
+        task = self.task
+
+        def success(states):
+            return task.met(task.errors(self.model, self.goal, states, states), task.emulator_margin)
+
+        return synthesise(self.emulator, self.controller, self.objective, self.initial_state, method=self.method,
+                          learning_rate=task.learning_rate if learning_rate is None else learning_rate,
+                          momentum=momentum, iterations=task.iterations if iterations is None else iterations,
+                          success=kwargs.pop("success", success), compiled=self.compiled, progress=progress, **kwargs)
+
+    def closed_loop(self, variables, every: int, iterations: int) -> Replay:
+        """Replay with re-planning: run `every` super steps on the physical model, then
+        re-synthesise the rest from the physical state (warm-started, `iterations` at most)."""
+        steps, n = self.task.steps, self.task.n
+        t = time.perf_counter()
+        state, controls, total = self.initial_state, self.controls(variables), 0
+        for start in range(every, steps, every):
+            _, fine = self.physics(controls[start - every : start], state)
+            state = fine[-1]
+            plan = synthesise(self.emulator, self.controller, self.objective, state, method=self.method,
+                              learning_rate=self.task.learning_rate, iterations=iterations, initial_variables=variables,
+                              start=start, compiled=self.compiled, progress=False)
+            total += plan.iterations
+            variables = plan.variables
+            controls[start:] = self.controls(variables)[start:]
+        replay = self.replay(controls, time.perf_counter() - t, total)
+        return replay
+
+
+def solve(task: Task, model: MujocoModel, emulator: Emulator, goal, *, method: str | None = None,
+          learning_rate: float | None = None, momentum: float = 0.5, iterations: int | None = None,
+          replan_every: int = 0, replan_iterations: int = 3, progress: bool = True,
+          problem: TaskProblem | None = None) -> TaskResult:
+    """Synthesise on the emulator, replay on physics open loop and (with `replan_every`)
+    closed loop."""
+    problem = problem or TaskProblem(task, model, emulator, goal, method or task.method)
+    result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
+                                progress=progress)
+    result.compile_seconds = problem.compile_seconds
+    emulator_errors = task.errors(model, problem.goal, result.states, result.states)
+    open_loop = problem.replay(result.controls, result.seconds, result.iterations)
+    closed = None
+    if replan_every:
+        closed = problem.closed_loop(result.variables, replan_every, replan_iterations)
+        closed.seconds += result.seconds
+        closed.iterations += result.iterations
+    return TaskResult(task, problem.goal, problem.initial_state, result, emulator_errors, open_loop, closed,
+                      replan_every)

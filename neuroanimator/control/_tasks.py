@@ -1,0 +1,292 @@
+"""The paper's control tasks (sec. 6, Fig. 11, 13): each is a physical model, a start, a goal
+given as a parameter, an objective built from the goal, and the goal errors measured on the
+physical model's replay.
+
+- `pendulum-reach`: the active 3-link pendulum, released hanging at rest, must end at goal
+  joint angles with zero velocity after 20 s. Its motors give at most 1 N m against 22 N m of
+  gravity torque on the first joint with the links horizontal: one push lifts the first link
+  by under 0.1 rad, so a goal far from hanging is reached only by pumping, swinging back and
+  forth in resonance.
+- `truck-park`: the truck, at rest at the origin facing +x, must end at a goal position and
+  heading, at rest.
+- `lander-land`: the lander, hovering 8 m up at the origin, must touch down softly at a goal
+  position and heading, upright.
+
+Every objective is a sum of squares (`Squares`), so any of the update rules applies,
+Levenberg-Marquardt included.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import NeuroAnimatorError
+from ..physics import MujocoModel
+from ..physics._registry import TRUCK_REST_HEIGHT
+from ._objective import Objective, Squares, effort, final_state, goal_distance
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """A control task. `goal_low`/`goal_high` bound the goals accepted; `goal_sampler` draws
+    the random goals of the benchmark; `errors` measures a physical animation (states at the
+    super steps, and at every simulator step) against the goal; `met` says whether those
+    errors are within the task's tolerances."""
+
+    name: str
+    model: str
+    description: str
+    goal_names: tuple[str, ...]
+    default_goal: tuple[float, ...]
+    goal_low: tuple[float, ...]
+    goal_high: tuple[float, ...]
+    goal_sampler: Callable[[np.random.Generator], np.ndarray]
+    initial_state: Callable[[MujocoModel], np.ndarray]
+    objective: Callable[[MujocoModel, np.ndarray], Objective]
+    errors: Callable[[MujocoModel, np.ndarray, np.ndarray, np.ndarray], dict[str, float]]
+    tolerances: dict[str, float]
+    knots: int = 20
+    seconds: float = 20.0
+    n: int = 50
+    paper_iterations: int = 15
+    method: str = "levenberg-marquardt"
+    learning_rate: float = 1.0
+    iterations: int = 30
+    # Synthesis stops when the emulated animation is within this fraction of the tolerances,
+    # leaving room for the emulator's own error on the physical model.
+    emulator_margin: float = 0.5
+    # The emulator's settings beyond the benchmark defaults (`bench._suite.default_spec`).
+    emulator: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.seconds / 0.01 / self.n))
+
+    def check_goal(self, goal) -> np.ndarray:
+        """The goal as an array, or a one-line error: wrong size, not finite, out of range."""
+        try:
+            goal = np.asarray(goal, np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise NeuroAnimatorError(f"{self.name}: the goal must be numbers ({', '.join(self.goal_names)})") from None
+        if goal.size != len(self.goal_names):
+            raise NeuroAnimatorError(f"{self.name}: the goal has {len(self.goal_names)} values "
+                                     f"({', '.join(self.goal_names)}), got {goal.size}")
+        if not np.all(np.isfinite(goal)):
+            raise NeuroAnimatorError(f"{self.name}: the goal must be finite, got {goal.tolist()}")
+        for name, value, low, high in zip(self.goal_names, goal, self.goal_low, self.goal_high):
+            if not low <= value <= high:
+                raise NeuroAnimatorError(f"{self.name}: goal {name} = {value:g} is outside the reachable "
+                                         f"range [{low:g}, {high:g}]")
+        return goal
+
+    def met(self, errors: dict[str, float], margin: float = 1.0) -> bool:
+        """Whether the errors are within the tolerances (scaled by `margin`)."""
+        return all(errors[k] <= margin * v for k, v in self.tolerances.items())
+
+
+# --- pendulum-reach -------------------------------------------------------------------------
+
+def _pendulum_goal(rng):
+    first = rng.choice([-1, 1]) * rng.uniform(0.3, 0.55)
+    return np.array([first, *rng.uniform(-0.2, 0.2, 2)])
+
+
+def _pendulum_objective(model, goal):
+    layout = model.layout
+    return Objective.of(
+        effort=(1e-3, effort(layout.control.low, layout.control.high)),
+        final=(1.0, final_state(layout, range(6), np.r_[goal, 0, 0, 0], [0.05] * 3 + [0.1] * 3)),
+    )
+
+
+def _pendulum_errors(model, goal, states, fine):
+    d = states[-1, :3] - goal
+    return {"angle": float(np.max(np.abs(np.arctan2(np.sin(d), np.cos(d))))),
+            "speed": float(np.max(np.abs(states[-1, 3:6])))}
+
+
+# --- rigid bodies: heading and tilt from the quaternion (w, x, y, z) --------------------------
+
+def _heading_vector(q):
+    """The body x axis projected on the ground, unit: `(cos yaw, sin yaw)`."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    v = jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z)], -1)
+    return v / jnp.sqrt(jnp.sum(v * v, -1, keepdims=True) + 1e-12)
+
+
+def _up_tilt(q):
+    """The body z axis's horizontal components (0, 0 when upright)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return jnp.stack([2 * (x * z + w * y), 2 * (y * z - w * x)], -1)
+
+
+def _yaw(q):
+    v = np.asarray(_heading_vector(np.asarray(q)))
+    return np.arctan2(v[..., 1], v[..., 0])
+
+
+def _angle_error(a, b):
+    return float(np.abs(np.arctan2(np.sin(a - b), np.cos(a - b))))
+
+
+def _heading_term(root, heading, scale):
+    target = jnp.asarray([np.cos(heading), np.sin(heading)], jnp.float32)
+    return Squares(lambda states, controls, end: (_heading_vector(states[end, root[1]:root[1] + 4]) - target) / scale)
+
+
+def _at_rest_term(indices, scale):
+    indices = jnp.asarray(indices)
+    return Squares(lambda states, controls, end: states[end, indices] / scale)
+
+
+# --- truck-park ---------------------------------------------------------------------------------
+
+def _truck_start(model):
+    s = np.zeros(model.layout.state.size)
+    s[2], s[3] = TRUCK_REST_HEIGHT, 1.0
+    return s
+
+
+def _truck_goal(rng):
+    return np.array([rng.uniform(4.0, 9.0), rng.uniform(-3.0, 3.0), rng.uniform(-0.6, 0.6)])
+
+
+def _truck_objective(model, goal):
+    layout = model.layout
+    p, q, v, w = layout.root
+    return Objective.of(
+        effort=(1e-3, effort(layout.control.low, layout.control.high)),
+        position=(1.0, goal_distance([p, p + 1], goal[:2], 0.05)),
+        heading=(1.0, _heading_term(layout.root, goal[2], 0.03)),
+        rest=(1.0, _at_rest_term([v, v + 1, w + 2], 0.03)),
+    )
+
+
+def _truck_errors(model, goal, states, fine):
+    p, q, v, w = model.layout.root
+    end = states[-1]
+    return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
+            "heading": _angle_error(_yaw(end[q:q + 4]), goal[2]),
+            "speed": float(np.linalg.norm(end[v:v + 3]))}
+
+
+# --- lander-land --------------------------------------------------------------------------------
+
+_LANDER_START_HEIGHT = 8.0
+_TOUCHDOWN_BAND = 0.05  # m above the resting height: "touching down"
+
+
+_REST_HEIGHTS: dict[str, float] = {}
+
+
+def _lander_rest_height(model) -> float:
+    """The root's height when the lander stands upright on flat ground (simulated once per
+    model file)."""
+    if model.content_hash not in _REST_HEIGHTS:
+        s = np.zeros(model.layout.state.size)
+        s[2], s[3] = 1.0, 1.0
+        settled = model.simulate(s[None], np.zeros((1, 600, model.layout.control.size)))[0, -1]
+        _REST_HEIGHTS[model.content_hash] = float(settled[2])
+    return _REST_HEIGHTS[model.content_hash]
+
+
+def _lander_start(model):
+    s = np.zeros(model.layout.state.size)
+    s[2], s[3] = _LANDER_START_HEIGHT, 1.0
+    return s
+
+
+def _lander_goal(rng):
+    radius, angle = rng.uniform(1.0, 5.0), rng.uniform(-np.pi, np.pi)
+    return np.array([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(-0.6, 0.6)])
+
+
+def _soft_descent(height_index, velocity_index, rest_height, speed):
+    """Near the ground (within 1.5 m of resting height) descent faster than `speed` costs."""
+    def residuals(states, controls, end):
+        near = jnp.clip((rest_height + 1.5 - states[1:, height_index]) / 1.5, 0.0, 1.0)
+        active = (jnp.arange(controls.shape[0]) < end)
+        return active * near * jnp.maximum(-states[1:, velocity_index] - speed, 0.0) / 0.05
+
+    return Squares(residuals)
+
+
+def _steady_attitude(quaternion_index, angular_index, tilt, turning):
+    """The whole way down: tilt and turning rates small (RMS over the steps, in units of
+    `tilt` and `turning`), so that the lander flies upright instead of tumbling."""
+    def residuals(states, controls, end):
+        active = (jnp.arange(controls.shape[0]) < end)[:, None] / jnp.sqrt(jnp.maximum(end, 1))
+        s = states[1:]
+        return jnp.concatenate([active * _up_tilt(s[:, quaternion_index:quaternion_index + 4]) / tilt,
+                                active * s[:, angular_index:angular_index + 3] / turning], axis=1)
+
+    return Squares(residuals)
+
+
+def _lander_objective(model, goal):
+    layout = model.layout
+    p, q, v, w = layout.root
+    rest = _lander_rest_height(model)
+    return Objective.of(
+        effort=(1e-3, effort(layout.control.low, layout.control.high)),
+        position=(1.0, goal_distance([p, p + 1, p + 2], [goal[0], goal[1], rest], 0.1)),
+        heading=(1.0, _heading_term(layout.root, goal[2], 0.05)),
+        upright=(1.0, Squares(lambda states, controls, end: _up_tilt(states[end, q:q + 4]) / 0.05)),
+        rest=(1.0, _at_rest_term(range(v, v + 6), 0.1)),
+        descent=(1.0, _soft_descent(p + 2, v + 2, rest, 0.3)),
+        steady=(1.0, _steady_attitude(q, w, 0.1, 0.3)),
+    )
+
+
+def _lander_errors(model, goal, states, fine):
+    p, q, v, w = model.layout.root
+    rest = _lander_rest_height(model)
+    near = fine[:, p + 2] <= rest + _TOUCHDOWN_BAND
+    touchdown = float(np.max(-fine[near, v + 2])) if near.any() else float("inf")
+    end = states[-1]
+    tilt = float(np.arcsin(min(1.0, np.linalg.norm(np.asarray(_up_tilt(end[q:q + 4]))))))
+    return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
+            "touchdown_speed": max(touchdown, 0.0), "tilt": tilt,
+            "height": float(abs(end[p + 2] - rest)),
+            "heading": _angle_error(_yaw(end[q:q + 4]), goal[2])}
+
+
+TASKS: dict[str, Task] = {
+    "pendulum-reach": Task(
+        name="pendulum-reach", model="pendulum-active",
+        description="swing the active pendulum from hanging to goal joint angles, ending at rest",
+        goal_names=("angle1", "angle2", "angle3"), default_goal=(0.5, -0.15, 0.15),
+        goal_low=(-0.5 * np.pi,) * 3, goal_high=(0.5 * np.pi,) * 3,
+        goal_sampler=_pendulum_goal, initial_state=lambda model: np.zeros(model.layout.state.size),
+        objective=_pendulum_objective, errors=_pendulum_errors,
+        tolerances={"angle": 0.1, "speed": 0.2}, paper_iterations=20,
+    ),
+    "truck-park": Task(
+        name="truck-park", model="truck",
+        description="drive the truck from rest at the origin to a goal position and heading, ending at rest",
+        goal_names=("x", "y", "heading"), default_goal=(6.0, 2.0, 0.3),
+        goal_low=(-12.0, -12.0, -np.pi), goal_high=(12.0, 12.0, np.pi),
+        goal_sampler=_truck_goal, initial_state=_truck_start,
+        objective=_truck_objective, errors=_truck_errors,
+        tolerances={"position": 0.25, "heading": 0.1, "speed": 0.1}, paper_iterations=15,
+    ),
+    "lander-land": Task(
+        name="lander-land", model="lander",
+        description="land the lander from 8 m up softly on a goal spot with a goal heading, upright",
+        goal_names=("x", "y", "heading"), default_goal=(3.0, -2.0, 0.4),
+        goal_low=(-8.0, -8.0, -np.pi), goal_high=(8.0, 8.0, np.pi),
+        goal_sampler=_lander_goal, initial_state=_lander_start,
+        objective=_lander_objective, errors=_lander_errors,
+        tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
+    ),
+}
+
+
+def get_task(name: str) -> Task:
+    if name not in TASKS:
+        raise NeuroAnimatorError(f"unknown task {name!r}: use one of {', '.join(TASKS)}")
+    return TASKS[name]
