@@ -67,6 +67,7 @@ class EmulatorSpec:
     angle_range: tuple[float, float] | None = None  # None: the model's training ranges
     velocity_range: tuple[float, float] | None = None
     rest_fraction: float = 0.0  # runs that start at rest (see `data.generate`)
+    control_amplitude: tuple[float, float] = (1.0, 1.0)  # per-run control amplitudes (ditto)
 
     def to_json(self) -> dict:
         spec = {
@@ -76,6 +77,8 @@ class EmulatorSpec:
         }
         if self.rest_fraction:  # only when set, so that earlier cache keys stay valid
             spec["rest_fraction"] = self.rest_fraction
+        if tuple(self.control_amplitude) != (1.0, 1.0):
+            spec["control_amplitude"] = list(self.control_amplitude)
         return spec
 
     def cache_key(self, model_hash: str) -> str:
@@ -90,8 +93,8 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
     settings.update(_PER_SUPER_STEP.get(model, {}).get(int(n), {}))
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
-    data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction")
-            if k in settings}
+    data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction",
+                                         "control_amplitude") if k in settings}
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = set(settings) - fields
     if unknown:
@@ -120,7 +123,8 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     t = time.perf_counter()
     dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
                        angle_range=spec.angle_range, velocity_range=spec.velocity_range,
-                       rest_fraction=spec.rest_fraction, progress=progress)
+                       rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude,
+                       progress=progress)
     data_seconds = time.perf_counter() - t
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)

@@ -114,7 +114,7 @@ class _LevenbergMarquardt:
     """Damping control after Nielsen (1999): the gain ratio of actual to predicted decrease
     scales `lambda` down after a good step; a refused step raises it by a growing factor."""
 
-    def __init__(self, damping: float = 1e-3):
+    def __init__(self, damping: float = 1.0):
         self.damping, self.factor = damping, 2.0
         self.point = None  # (J, variables, residuals, Jacobian) of the last accepted point
         self.predicted = None
@@ -134,7 +134,7 @@ class _LevenbergMarquardt:
         a[np.diag_indices_from(a)] += self.damping * np.diag(a) + 1e-9
         step = np.linalg.solve(a, -g)
         self.predicted = 0.5 * (r @ r - np.sum((r + jac @ step) ** 2))
-        return v + jnp.asarray(step.reshape(v.shape), v.dtype)
+        return v + step.reshape(v.shape).astype(v.dtype)
 
 
 def synthesise(emulator: Emulator, controller: Controller, objective: Objective, initial_state, *,
@@ -154,12 +154,13 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
         value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method)
     else:
         value_and_grad, compile_seconds = compiled, 0.0
-    v = jnp.zeros(controller.shape, jnp.float32) if initial_variables is None else jnp.asarray(initial_variables)
-    s0, start_index = jnp.asarray(initial_state, jnp.float32), jnp.int32(start)
+    # The loop works in numpy: eager JAX operations would each compile on first use.
+    v = np.zeros(controller.shape, np.float32) if initial_variables is None else np.asarray(initial_variables, np.float32)
+    s0, start_index = np.asarray(initial_state, np.float32), np.int32(start)
     end = controller.matrix.shape[0] - start  # the remainder's last state
     optimizer = optax.adam(learning_rate) if method == "adam" else None
     opt_state = optimizer.init(v) if optimizer else None
-    step = jnp.zeros_like(v)
+    step = np.zeros_like(v)
     marquardt = _LevenbergMarquardt()
     history, best = [], (np.inf, v, None)
     message, succeeded = f"stopped after {iterations} iterations", False
@@ -168,7 +169,8 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
     for i in range(iterations):
         (value, states), grad = value_and_grad(v, s0, start_index)
         value, states = float(value), np.asarray(states)[: end + 1]
-        if not np.isfinite(value) or not all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(grad)):
+        grad = jax.tree.map(np.asarray, grad)
+        if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
             message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
             break
         history.append(value)
@@ -177,7 +179,7 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
         bar.update(1)
         bar.set_postfix(objective=f"{value:.4g}")
         if success is not None and success(states):
-            succeeded, message = True, f"goal met after {i} iterations"
+            succeeded, message = True, f"goal met at iteration {i + 1}"
             best = (value, v, states)
             break
         if method == "levenberg-marquardt":
@@ -189,7 +191,7 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
             v = v + step  # eq. 15
         else:
             updates, opt_state = optimizer.update(grad, opt_state, v)
-            v = optax.apply_updates(v, updates)
+            v = np.asarray(optax.apply_updates(v, updates))
     bar.close()
     seconds = time.perf_counter() - started
     _, variables, states = best

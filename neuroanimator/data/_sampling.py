@@ -27,11 +27,14 @@ def smooth_random_inputs(
     steps: int,
     dt: float,
     knot_seconds: tuple[float, float] = (0.25, 2.0),
+    amplitude_range: tuple[float, float] = (1.0, 1.0),
 ) -> np.ndarray:
     """Piecewise-linear random signals through knots uniform in the group's range.
 
     Each trajectory draws its own knot spacing from `knot_seconds`, so the data holds slow
-    and fast inputs alike. Returns shape `(batch, steps, group.size)`.
+    and fast inputs alike, and its own amplitude from `amplitude_range`: the knots are
+    scaled towards the middle of the range by it (1: the whole range), so that gentle inputs
+    are in the data too. Returns shape `(batch, steps, group.size)`.
     """
     if group.size == 0:
         return np.zeros((batch, steps, 0))
@@ -39,6 +42,9 @@ def smooth_random_inputs(
     spacing = rng.uniform(*knot_seconds, size=(batch, 1)) / dt  # in steps
     knots = int(np.ceil(steps / spacing.min())) + 2
     values = rng.uniform(low, high, size=(batch, knots, group.size))
+    if tuple(amplitude_range) != (1.0, 1.0):
+        middle = 0.5 * (low + high)
+        values = middle + rng.uniform(*amplitude_range, size=(batch, 1, 1)) * (values - middle)
     position = (np.arange(steps)[None, :] + rng.uniform(0, 1, (batch, 1)) * spacing) / spacing
     left = np.floor(position).astype(np.int64)
     frac = (position - left)[..., None]
@@ -80,6 +86,7 @@ def generate(
     angle_range: tuple[float, float] | None = None,
     velocity_range: tuple[float, float] | None = None,
     rest_fraction: float = 0.0,
+    control_amplitude: tuple[float, float] = (1.0, 1.0),
     progress: bool = True,
 ) -> Dataset:
     """Sample `examples` transitions over a super timestep of `n` simulator steps.
@@ -87,7 +94,8 @@ def generate(
     Runs start from states with hinge angles in `angle_range` and velocities in
     `velocity_range` (default: the model's training ranges) and restart every `run_seconds`.
     A `rest_fraction` of the runs start at rest instead (every velocity zero), where tasks
-    such as parking start and end.
+    such as parking start and end. Each run's random controls have an amplitude drawn from
+    `control_amplitude` (see `smooth_random_inputs`).
     """
     angle_range = tuple(angle_range or model.initial_angle_range)
     velocity_range = tuple(velocity_range or model.initial_velocity_range)
@@ -108,7 +116,8 @@ def generate(
             if rest_fraction:
                 s0[rng.uniform(size=runs) < rest_fraction, layout.position_size:] = 0.0
             times = _sample_times(rng, runs, run_steps, n)
-            u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt), times, n)
+            u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt,
+                                                   amplitude_range=control_amplitude), times, n)
             f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
             states = model.simulate(s0, u, f)
             trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
@@ -141,6 +150,7 @@ def generate(
                 "initial_angle_range": list(angle_range),
                 "initial_velocity_range": list(velocity_range),
                 "rest_fraction": rest_fraction,
+                "control_amplitude": list(control_amplitude),
             },
         },
     )
