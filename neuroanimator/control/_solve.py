@@ -52,7 +52,7 @@ class TaskProblem:
         self.task, self.model, self.emulator = task, model, emulator
         self.goal = task.check_goal(goal)
         self.method = method
-        self.controller = Controller.create(model.layout.control, task.steps, task.knots)
+        self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
         self.objective = task.objective(model, self.goal)
         self.compiled, self.compile_seconds = compile_synthesis(emulator, self.controller, self.objective, method)
         self._score = jax.jit(lambda states, controls: self.objective(states, controls))

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
-from ..physics import MujocoModel
+from ..physics import Group, MujocoModel
 from ..physics._registry import TRUCK_REST_HEIGHT
 from ._objective import Objective, Squares, effort, final_state, goal_distance
 
@@ -61,6 +61,17 @@ class Task:
     emulator_margin: float = 0.5
     # The emulator's settings beyond the benchmark defaults (`bench._suite.default_spec`).
     emulator: dict = dataclasses.field(default_factory=dict)
+    # Per actuator, the fraction of its range (about the middle) the controller may use:
+    # the task's actuator limits, inside the model's (and the emulator's training range).
+    control_fraction: tuple[float, ...] | None = None
+
+    def control_group(self, model: MujocoModel) -> Group:
+        group = model.layout.control
+        if self.control_fraction is None:
+            return group
+        low, high = np.asarray(group.low), np.asarray(group.high)
+        middle, half = 0.5 * (low + high), 0.5 * (high - low) * np.asarray(self.control_fraction)
+        return dataclasses.replace(group, low=tuple((middle - half).tolist()), high=tuple((middle + half).tolist()))
 
     @property
     def steps(self) -> int:
@@ -282,6 +293,7 @@ TASKS: dict[str, Task] = {
         goal_sampler=_lander_goal, initial_state=_lander_start,
         objective=_lander_objective, errors=_lander_errors,
         tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
+        emulator={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3, "control_amplitude": (0.05, 1.0)},
     ),
 }
 
