@@ -241,6 +241,7 @@ def test_bench_control_tiny(trained, tmp_path):
     t = saved["tasks"]["pendulum-reach"]
     assert t == json.loads(json.dumps(result["tasks"]["pendulum-reach"]))
     assert set(t["baselines"]) == set(BASELINES) and t["random_goals"]["count"] == 2
+    assert set(t["speedups"]) == {"open loop", "closed loop"} and all(v["speedup"] > 0 for v in t["speedups"].values())
     assert t["synthesis"]["compile_seconds"] > 0 and t["synthesis"]["iterations"] >= 1
     for b in t["baselines"].values():
         assert b["evaluations"] >= 1 and (b["reached"] or b["evaluations"] >= 20 or b["seconds"] >= 20)

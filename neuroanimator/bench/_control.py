@@ -5,6 +5,7 @@ same objective value, success over random goals, and the Fig. 14 convergence plo
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,8 @@ FIG14_TASK = "lander-land"
 
 
 def _emulator(options, task):
-    spec = default_spec(task.model, task.n, seed=options.seed, **{**task.emulator, **options.overrides})
+    given = {k: v for k, v in options.overrides.items() if v is not None}
+    spec = default_spec(task.model, task.n, seed=options.seed, **{**task.emulator, **given})
     return trained_emulator(spec, options.cache, retrain=options.retrain, progress=options.progress)
 
 
@@ -58,27 +60,32 @@ def fig14(options, emulator, model, *, iterations: int = 60, rates=(3e-5, 1e-4, 
     """Paper Fig. 14 on the lander: plain gradient descent against momentum (alpha 0.5).
 
     The paper's rates (eta 1.0 plain, 1.5 with momentum) belong to its objective's scale, not
-    ours, so the plain rate is the best of `rates` (lowest objective after `iterations`) and
-    momentum runs at 1.5x it, the paper's ratio; Levenberg-Marquardt is drawn for reference."""
+    ours: each rule runs at each of `rates`, and the plot shows the best plain run, momentum
+    at 1.5x that rate (the paper's ratio), the best momentum run, and Levenberg-Marquardt."""
     task = get_task(FIG14_TASK)
-    runs = {}
-    plain = TaskProblem(task, model, emulator, task.default_goal, "gradient-descent")
-    trials = {}
-    for eta in rates:
-        s = plain.synthesise(learning_rate=eta, iterations=iterations, success=lambda states: False)
-        trials[eta] = s.history
-    best_eta = min(rates, key=lambda e: min(trials[e]) if trials[e] else np.inf)
-    runs[f"gradient descent, eta {best_eta:g}"] = trials[best_eta]
-    momentum = TaskProblem(task, model, emulator, task.default_goal, "momentum")
-    s = momentum.synthesise(learning_rate=1.5 * best_eta, momentum=0.5, iterations=iterations,
-                            success=lambda states: False)
-    runs[f"momentum, eta {1.5 * best_eta:g}, alpha 0.5"] = s.history
-    lm = TaskProblem(task, model, emulator, task.default_goal, "levenberg-marquardt")
-    runs["Levenberg-Marquardt (ours)"] = lm.synthesise(iterations=iterations, success=lambda states: False).history
+    never = lambda states: False  # noqa: E731  (spend the whole budget)
+    problems = {m: TaskProblem(task, model, emulator, task.default_goal, m) for m in ("gradient-descent", "momentum")}
+
+    def run(method, eta):
+        return problems[method].synthesise(learning_rate=eta, momentum=0.5, iterations=iterations,
+                                           success=never).history
+
+    trials = {(m, eta): run(m, eta) for m in problems for eta in rates}
+    lowest = lambda key: min(trials[key], default=np.inf)  # noqa: E731
+    best_plain = min(rates, key=lambda e: lowest(("gradient-descent", e)))
+    trials["momentum", 1.5 * best_plain] = run("momentum", 1.5 * best_plain)
+    best_momentum = min((e for m, e in trials if m == "momentum"), key=lambda e: lowest(("momentum", e)))
+    runs = {
+        f"gradient descent, best eta {best_plain:g}": trials["gradient-descent", best_plain],
+        f"momentum, eta {1.5 * best_plain:g} (1.5x), alpha 0.5": trials["momentum", 1.5 * best_plain],
+        f"momentum, best eta {best_momentum:g}, alpha 0.5": trials["momentum", best_momentum],
+        "Levenberg-Marquardt (ours)": TaskProblem(task, model, emulator, task.default_goal, "levenberg-marquardt")
+        .synthesise(iterations=iterations, success=never).history,
+    }
     path = plot_convergence(runs, options.out / "fig14.png",
                             title="Fig. 14: lander-land, objective on the emulator per iteration")
-    return {"rates_tried": {str(k): (min(v) if v else None) for k, v in trials.items()}, "best_rate": best_eta,
-            "runs": runs, "plot": str(path)}
+    return {"rates_tried": {f"{m} {e:g}": lowest((m, e)) for m, e in trials}, "best_rate": best_plain,
+            "best_momentum_rate": best_momentum, "runs": runs, "plot": str(path)}
 
 
 def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
@@ -108,30 +115,44 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
             out = write_outputs(main, problem, options.out / "control" / task.name, fps=30.0, video=True,
                                 progress=options.progress, metadata={"emulator": record["path"]})
             entry["files"] = out["files"]
-        target = main.open_loop.objective
+        # The baselines chase what BPTT delivered on physics: the closed-loop controller's
+        # objective (its time counts the re-plans and physical steps) where the loop is
+        # closed, timing on the way when they pass the open-loop controller's (the paper's).
+        loops = {"open loop": main.open_loop, **({"closed loop": main.closed_loop} if main.closed_loop else {})}
+        goal_loop = "closed loop" if main.closed_loop else "open loop"
+        entry["baseline_targets"] = {k: {"objective": r.objective, "seconds": r.seconds} for k, r in loops.items()}
         entry["baselines"] = {}
         for b in baselines:
-            res = run_baseline(b, problem, target, max_evaluations=baseline_evaluations, max_seconds=baseline_seconds,
-                               seed=options.seed)
+            res = run_baseline(b, problem, loops[goal_loop].objective, max_evaluations=baseline_evaluations,
+                               max_seconds=baseline_seconds, seed=options.seed,
+                               milestones={k: r.objective for k, r in loops.items()})
             entry["baselines"][b] = res.to_json()
-        reached = [r for r in entry["baselines"].values() if r["reached"]]
-        best = min(reached, key=lambda r: r["seconds_to_target"]) if reached else None
-        entry["best_baseline"] = None if best is None else best["name"]
-        # Against the fastest baseline to the same value; with none there, against the
-        # shortest budget spent (a lower bound on the ratio).
-        baseline_seconds_used = best["seconds_to_target"] if best else min(r["seconds"] for r in entry["baselines"].values())
-        entry["speedup_over_baselines"] = baseline_seconds_used / max(main.synthesis.seconds, 1e-9)
-        entry["speedup_is_lower_bound"] = best is None
+        entry["speedups"] = {}
+        for loop, target in entry["baseline_targets"].items():
+            hits = [(r["milestones"][loop]["seconds"], name) for name, r in entry["baselines"].items()
+                    if r["milestones"][loop]["seconds"] is not None]
+            # Against the fastest baseline to the same value; with none there, against the
+            # shortest budget spent (a lower bound on the ratio).
+            seconds, best = min(hits) if hits else (min(r["seconds"] for r in entry["baselines"].values()), None)
+            entry["speedups"][loop] = {"best_baseline": best, "baseline_seconds": seconds,
+                                       "speedup": seconds / max(target["seconds"], 1e-9), "lower_bound": best is None}
         entry["random_goals"] = _random_goals(options, task, factory, goals, replan_every, replan_iterations,
                                               options.progress)
         results[name] = entry
         if name == FIG14_TASK:
             results["fig14"] = fig14(options, emulator, model)
     fig = results.pop("fig14", None)
-    result = {"command": options.command, "machine": machine_info(), "replan_every": replan_every,
-              "replan_iterations": replan_iterations, "baseline_budget": {"evaluations": baseline_evaluations,
-                                                                           "seconds": baseline_seconds},
-              "tasks": results, "fig14": fig}
+    settings = {"replan_every": replan_every, "replan_iterations": replan_iterations,
+                "baseline_budget": {"evaluations": baseline_evaluations, "seconds": baseline_seconds}}
+    for entry in results.values():
+        entry.update(command=options.command, machine=machine_info(), settings=settings)
+    # A run over some tasks keeps the other tasks' last results (each records its own run).
+    path = options.out / "control.json"
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    tasks = {**earlier.get("tasks", {}), **results}
+    result = {"command": options.command, "machine": machine_info(), **settings,
+              "tasks": {name: tasks[name] for name in TASKS if name in tasks},
+              "fig14": fig if fig is not None else earlier.get("fig14")}
     _write(options, "control", result)
     return result
 

@@ -210,19 +210,27 @@ def _control_section(result: dict, relative) -> str:
                           g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
                           g["median_closed_loop_seconds"],
                           ", ".join(f"{k} {v:g}" for k, v in t["tolerances"].items())])
+        for loop, target in t["baseline_targets"].items():
+            sp = t["speedups"][loop]
+            base_rows.append([name, f"BPTT, {loop}", target["objective"], target["seconds"], None, None, None, None,
+                              None, (">" if sp["lower_bound"] else "") + f"{sp['speedup']:,.0f}x "
+                              + ("(met)" if sp["speedup"] >= p.CONTROL_MIN_SPEEDUP else "(**missed**)")
+                              + (f" vs {sp['best_baseline']}" if sp["best_baseline"] else "")])
         for b, r in t["baselines"].items():
-            ratio = (r["seconds_to_target"] / max(s["seconds"], 1e-9)) if r["reached"] else None
-            base_rows.append([name, b, r["evaluations"], r["iterations"], r["seconds"], r["best"], t["open_loop"]["objective"],
-                              r["reached"], r["evaluations_to_target"], r["seconds_to_target"], ratio])
-        sp = t["speedup_over_baselines"]
-        base_rows.append([name, "**BPTT vs best baseline**", None, None, None, None, None, None, None, None,
-                          (">" if t["speedup_is_lower_bound"] else "") + f"{sp:,.0f}x"
-                          + (" (met)" if sp >= p.CONTROL_MIN_SPEEDUP else " (**missed**)")])
+            cells = []
+            for loop, target in t["baseline_targets"].items():
+                m = r["milestones"][loop]
+                cells += [m["evaluations"], m["seconds"]]
+            cells += [None] * (4 - len(cells))
+            base_rows.append([name, b, r["best"], r["seconds"], r["evaluations"], *cells, None])
+    commands = sorted({t.get("command", result["command"]) for t in result["tasks"].values()})
     text = [
         "## Controller synthesis (paper sec. 6)",
         "",
         _source(result),
         "",
+        *(["Tasks from other runs: " + "; ".join(f"`{c}`" for c in commands if c != result["command"]), ""]
+          if len(commands) > 1 else []),
         "Each task's example goal (`neuroanimator control TASK`): synthesis by backpropagation through the "
         "emulator (Levenberg-Marquardt steps on the sum-of-squares objective unless stated), the controller "
         "replayed on the physical model open loop (the paper's protocol) and closed loop (re-planned from the "
@@ -244,12 +252,15 @@ def _control_section(result: dict, relative) -> str:
         f"Gradient-free baselines on the physical model from the same start (zero variables), same objective "
         f"and parametrisation, each evaluation one whole physical animation (CMA-ES evaluates its population "
         f"in one multi-threaded `mujoco.rollout`). They run until they reach the objective value BPTT's "
-        f"controller reached on physics, or the budget ({result['baseline_budget']['evaluations']:,} evaluations "
-        f"or {result['baseline_budget']['seconds']:g} s). Ratio: the baseline's seconds to that value over "
-        f"BPTT's (compilation excluded from both); target >= {p.CONTROL_MIN_SPEEDUP:g}x against the best.",
+        f"closed-loop controller reached on physics, or the budget ({result['baseline_budget']['evaluations']:,} "
+        f"evaluations or {result['baseline_budget']['seconds']:g} s), and are timed on the way to the open-loop "
+        f"controller's value. BPTT's rows give its objective on physics and its seconds (synthesis; closed loop: "
+        f"with every re-plan and physical step); the ratio is the fastest baseline's seconds to the same value over "
+        f"BPTT's, compilation excluded from both; target >= {p.CONTROL_MIN_SPEEDUP:g}x.",
         "",
-        _table(["task", "method", "evaluations", "iterations", "seconds", "best J", "BPTT J (physics)", "reached",
-                "evaluations to it", "seconds to it", "BPTT speed-up"], base_rows),
+        _table(["task", "method", "J on physics (best)", "seconds", "evaluations", "evaluations to open-loop J",
+                "seconds to open-loop J", "evaluations to closed-loop J", "seconds to closed-loop J",
+                "BPTT speed-up"], base_rows),
         "",
     ]
     for name, t in result["tasks"].items():
@@ -260,8 +271,9 @@ def _control_section(result: dict, relative) -> str:
     if fig:
         text += ["", "### Fig. 14: gradient descent with and without momentum (lander-land)", "",
                  "The paper's rates (eta 1.0 plain, 1.5 with momentum alpha 0.5) fit its objective's scale, not "
-                 f"ours: the plain rate is the best of {', '.join(fig['rates_tried'])} (lowest objective reached), "
-                 "momentum runs at 1.5x it, the paper's ratio.", "",
+                 "ours: each rule ran at each rate below; shown are the best plain run, momentum at 1.5x its rate "
+                 "(the paper's ratio), the best momentum run, and Levenberg-Marquardt. Lowest objective per run: "
+                 + ", ".join(f"{k}: {_fmt(v)}" for k, v in fig["rates_tried"].items()) + ".", "",
                  f"![Fig. 14]({relative(fig['plot'])})", ""]
         text.append(_table(["run", "J at start", "J after 10", "J after 20", "lowest J"],
                            [[k, v[0], v[min(10, len(v) - 1)], v[min(20, len(v) - 1)], min(v)] for k, v in fig["runs"].items()]))

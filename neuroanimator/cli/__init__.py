@@ -245,13 +245,13 @@ def cmd_bench(args):
                                    baseline_evaluations=args.baseline_evaluations,
                                    baseline_seconds=args.baseline_seconds, video=not args.no_video)
         print(f"\n{'task':<16}{'iterations':>11}{'s':>7}{'compile s':>10}{'open met':>9}{'closed met':>11}"
-              f"{'goals open':>11}{'goals closed':>13}{'vs baseline':>13}")
+              f"{'goals open':>11}{'goals closed':>13}  vs best baseline (open, closed loop)")
         for name, t in result["tasks"].items():
             s, g = t["synthesis"], t["random_goals"]
             print(f"{name:<16}{s['iterations']:>11}{s['seconds']:>7.2f}{s['compile_seconds']:>10.2f}"
                   f"{str(t['open_loop']['met']):>9}{str((t['closed_loop'] or {}).get('met')):>11}"
                   f"{g['open_loop_met']:>8}/{g['count']:<2}{g['closed_loop_met']:>10}/{g['count']:<2}"
-                  f"{'>' if t['speedup_is_lower_bound'] else '':>4}{t['speedup_over_baselines']:.0f}x")
+                  "  " + ", ".join(f"{'>' if v['lower_bound'] else ''}{v['speedup']:.0f}x" for v in t["speedups"].values()))
     else:
         result = bench.run_train(options)
         print(f"\n{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}")

@@ -3,7 +3,8 @@ simplex method; CMA-ES beyond the paper): the same objective and controller
 parametrisation, every evaluation a whole physical animation.
 
 Each runs until it reaches a target objective value (the one BPTT's controller reached on
-physics), or its evaluation or time budget runs out; the result says which.
+physics), or its evaluation or time budget runs out; the result says which. Further,
+easier `milestones` (e.g. the open-loop controller's value) are timed on the way.
 """
 
 from __future__ import annotations
@@ -37,17 +38,20 @@ class BaselineResult:
     evaluations_to_target: int | None
     seconds_to_target: float | None
     history: list[tuple[int, float]]  # (evaluations, best so far), at each improvement
+    milestones: dict  # name -> {"objective", "evaluations", "seconds"} (None where not reached)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
 
 class _Tracker:
-    def __init__(self, target, max_evaluations, max_seconds):
+    def __init__(self, target, max_evaluations, max_seconds, milestones):
         self.target, self.max_evaluations, self.max_seconds = target, max_evaluations, max_seconds
         self.evaluations, self.best, self.history = 0, np.inf, []
         self.started = time.perf_counter()
         self.hit = None
+        self.milestones = {name: {"objective": float(v), "evaluations": None, "seconds": None}
+                           for name, v in milestones.items()}
 
     def record(self, values):
         for value in np.atleast_1d(values):
@@ -56,6 +60,9 @@ class _Tracker:
             if value < self.best:
                 self.best = value
                 self.history.append((self.evaluations, value))
+            for m in self.milestones.values():
+                if m["evaluations"] is None and value <= m["objective"]:
+                    m["evaluations"], m["seconds"] = self.evaluations, time.perf_counter() - self.started
             if self.hit is None and value <= self.target:
                 self.hit = (self.evaluations, time.perf_counter() - self.started)
         if self.hit is not None:
@@ -65,14 +72,14 @@ class _Tracker:
 
 
 def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 5000, max_seconds: float = 120.0,
-                 seed: int = 0) -> BaselineResult:
+                 seed: int = 0, milestones: dict | None = None) -> BaselineResult:
     """Minimise `problem`'s objective on physics from zero variables (the same start as
     BPTT) until `target` or the budget."""
     if name not in BASELINES:
         raise NeuroAnimatorError(f"unknown baseline {name!r}: use one of {', '.join(BASELINES)}")
     shape = problem.controller.shape
     size = int(np.prod(shape))
-    tracker = _Tracker(target, max_evaluations, max_seconds)
+    tracker = _Tracker(target, max_evaluations, max_seconds, milestones or {})
 
     def objective(flat):
         controls = problem.controls(np.asarray(flat).reshape(shape))
@@ -112,4 +119,5 @@ def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 50
     seconds = time.perf_counter() - tracker.started
     hit = tracker.hit
     return BaselineResult(name, tracker.evaluations, iterations or tracker.evaluations, seconds, tracker.best,
-                          hit is not None, hit[0] if hit else None, hit[1] if hit else None, tracker.history)
+                          hit is not None, hit[0] if hit else None, hit[1] if hit else None, tracker.history,
+                          tracker.milestones)

@@ -136,8 +136,15 @@ def _up_tilt(q):
 
 
 def _yaw(q):
-    v = np.asarray(_heading_vector(np.asarray(q)))
-    return np.arctan2(v[..., 1], v[..., 0])
+    """Heading of a quaternion (w, x, y, z), in numpy (errors are measured outside JAX)."""
+    w, x, y, z = np.moveaxis(np.asarray(q), -1, 0)
+    return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+
+
+def _tilt(q) -> float:
+    """Angle between the body's z axis and the vertical."""
+    w, x, y, z = np.asarray(q)
+    return float(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0)))
 
 
 def _angle_error(a, b):
@@ -259,7 +266,7 @@ def _lander_errors(model, goal, states, fine):
     near = fine[:, p + 2] <= rest + _TOUCHDOWN_BAND
     touchdown = float(np.max(-fine[near, v + 2])) if near.any() else float("inf")
     end = states[-1]
-    tilt = float(np.arcsin(min(1.0, np.linalg.norm(np.asarray(_up_tilt(end[q:q + 4]))))))
+    tilt = _tilt(end[q:q + 4])
     return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
             "touchdown_speed": max(touchdown, 0.0), "tilt": tilt,
             "height": float(abs(end[p + 2] - rest)),

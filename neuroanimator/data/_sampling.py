@@ -116,8 +116,11 @@ def generate(
             if rest_fraction:
                 s0[rng.uniform(size=runs) < rest_fraction, layout.position_size:] = 0.0
             times = _sample_times(rng, runs, run_steps, n)
-            u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt,
-                                                   amplitude_range=control_amplitude), times, n)
+            if hasattr(model, "typical_controls"):  # a model with its own typical inputs (the dolphin's strokes)
+                u = _hold_windows(model.typical_controls(rng, runs, run_steps), times, n)
+            else:
+                u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt,
+                                                       amplitude_range=control_amplitude), times, n)
             f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
             states = model.simulate(s0, u, f)
             trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]

@@ -68,7 +68,7 @@ _MODELS: dict[str, tuple[str, dict]] = {
 
 
 def model_names() -> list[str]:
-    return sorted(_MODELS)
+    return sorted([*_MODELS, "dolphin"])
 
 
 def register_model(name: str, xml_path: str | Path, **sampling) -> None:
@@ -78,6 +78,10 @@ def register_model(name: str, xml_path: str | Path, **sampling) -> None:
 
 def load_model(name_or_path: str, **kwargs) -> MujocoModel:
     """A registered model by name, or any MJCF file by path."""
+    if name_or_path == "dolphin":
+        from ._dolphin import DolphinModel
+
+        return DolphinModel()
     if name_or_path in _MODELS:
         asset, sampling = _MODELS[name_or_path]
         path = Path(asset)

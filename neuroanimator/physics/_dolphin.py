@@ -1,0 +1,354 @@
+"""The deformable dolphin (paper sec. 3.3, Fig. 7): 23 point masses joined by structural,
+cross and muscle springs with dampers, driven by 6 muscles that shorten their springs' rest
+lengths, pushed along by the water on its surface faces. Written in JAX: jitted, batched
+with `vmap`, differentiable.
+
+Parameters are data (`assets/dolphin.json`); the topology is built from them here:
+
+- nodes: a nose, six triangular rings (top, bottom-left, bottom-right) and a four-node
+  horizontal tail fluke;
+- structural springs: ring edges, ring-to-ring longitudinals, nose to ring 1, ring 6 to the
+  fluke root, fluke edges; cross springs: ring-to-ring diagonals, fluke diagonals and fluke
+  tips to ring 6;
+- muscles: the longitudinal springs along one side (dorsal, left, right) of the front or the
+  rear half; control `u` in [0, 1] shortens them by `max_contraction * u`;
+- water: every outward-facing surface triangle moving into the water feels a drag against
+  its normal velocity, proportional to its area; the fluke is a two-sided plate. A wave of
+  body bending travelling tailwards pushes water back, which is thrust.
+
+Integration: linearised backward (semi-implicit) Euler (Baraff and Witkin 1998),
+`(M - dt df/dv - dt^2 df/dx) dv = dt (f + dt df/dx v)`, `v += dv`, `x += dt v`, with the
+Jacobians assembled from each spring's and face's 3x3 blocks and a Cholesky solve. Internal forces act in equal and opposite pairs, so the step
+conserves linear momentum exactly when there is no water.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from importlib import resources
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import NeuroAnimatorError
+from ._base import Group, Layout, check_inputs
+
+NODES = 23
+RINGS = 6
+SEGMENTS = 6
+# Node indices: 0 the nose; ring r (1..6) is 1 + 3 (r - 1) + (0 top, 1 bottom-left,
+# 2 bottom-right); then the fluke's root-left, root-right, tip-left, tip-right.
+NOSE = 0
+FLUKE = (19, 20, 21, 22)
+
+
+def ring(r: int) -> tuple[int, int, int]:
+    base = 1 + 3 * (r - 1)
+    return (base, base + 1, base + 2)
+
+
+@dataclasses.dataclass(frozen=True)
+class DolphinStructure:
+    rest_positions: np.ndarray  # (23, 3)
+    masses: np.ndarray  # (23,)
+    springs: np.ndarray  # (S, 2) node pairs
+    rest_lengths: np.ndarray  # (S,)
+    stiffness: np.ndarray  # (S,)
+    damping: np.ndarray  # (S,)
+    muscle: np.ndarray  # (S,) muscle index, -1 for passive springs
+    body_faces: np.ndarray  # (F, 3), counter-clockwise seen from outside
+    fluke_faces: np.ndarray  # (2, 3)
+    segments: tuple[tuple[int, ...], ...]  # the nodes of each body segment
+    muscle_names: tuple[str, ...]
+
+
+def _build(p: dict) -> DolphinStructure:
+    nodes = [[p["nose"]["x"], 0.0, 0.0]]
+    masses = [p["nose"]["mass"]]
+    for r in p["rings"]:
+        h, w = r["half_height"], r["half_width"]
+        nodes += [[r["x"], 0.0, h], [r["x"], w, -0.5 * h], [r["x"], -w, -0.5 * h]]
+        masses += [r["mass"]] * 3
+    f = p["fluke"]
+    nodes += [[f["root_x"], f["root_half_span"], 0.0], [f["root_x"], -f["root_half_span"], 0.0],
+              [f["tip_x"], f["tip_half_span"], 0.0], [f["tip_x"], -f["tip_half_span"], 0.0]]
+    masses += [f["mass"]] * 4
+    x = np.asarray(nodes, np.float64)
+    assert len(x) == NODES
+    structural, cross, muscle_of = [], [], {}
+    for r in range(1, RINGS + 1):
+        a = ring(r)
+        structural += [(a[0], a[1]), (a[1], a[2]), (a[2], a[0])]
+    structural += [(NOSE, i) for i in ring(1)]
+    for r in range(1, RINGS):
+        a, b = ring(r), ring(r + 1)
+        structural += [(a[i], b[i]) for i in range(3)]
+        cross += [(a[i], b[j]) for i in range(3) for j in range(3) if i != j]
+    rl, rr, tl, tr = FLUKE
+    structural += [(i, rl) for i in ring(RINGS)] + [(i, rr) for i in ring(RINGS)]
+    structural += [(rl, rr), (rl, tl), (rr, tr)]
+    cross += [(tl, rr), (tr, rl)] + [(i, tl) for i in ring(RINGS)] + [(i, tr) for i in ring(RINGS)]
+    m = p["muscles"]
+    for half, pairs in enumerate((m["front_ring_pairs"], m["rear_ring_pairs"])):
+        for side in range(3):
+            for r0, r1 in pairs:
+                muscle_of[(ring(r0)[side], ring(r1)[side])] = 3 * half + side
+    springs = structural + cross
+    s = p["springs"]
+    stiffness, damping, muscle = [], [], []
+    for k, pair in enumerate(springs):
+        index = muscle_of.get(pair, -1)
+        kind = "muscle" if index >= 0 else ("structural" if k < len(structural) else "cross")
+        stiffness.append(s[f"{kind}_stiffness"])
+        damping.append(s[f"{kind}_damping"])
+        muscle.append(index)
+    springs = np.asarray(springs, np.int64)
+    lengths = np.linalg.norm(x[springs[:, 1]] - x[springs[:, 0]], axis=1)
+
+    # Surface triangles, oriented so that their normals point out of the body.
+    faces, references = [], []
+    for i in range(3):
+        faces.append((NOSE, ring(1)[i], ring(1)[(i + 1) % 3]))
+        references.append(x[list(ring(1))].mean(0))
+    for r in range(1, RINGS):
+        a, b = ring(r), ring(r + 1)
+        centre = 0.5 * (x[list(a)].mean(0) + x[list(b)].mean(0))
+        for i in range(3):
+            j = (i + 1) % 3
+            faces += [(a[i], a[j], b[j]), (a[i], b[j], b[i])]
+            references += [centre, centre]
+    faces.append(ring(RINGS))
+    references.append(x[list(ring(RINGS - 1))].mean(0))
+    oriented = []
+    for face, ref in zip(faces, references):
+        p0, p1, p2 = x[list(face)]
+        normal = np.cross(p1 - p0, p2 - p0)
+        oriented.append(face if normal @ ((p0 + p1 + p2) / 3 - ref) > 0 else (face[0], face[2], face[1]))
+    segments = tuple((NOSE, *ring(1)) if r == 1 else (*ring(r), *FLUKE) if r == RINGS else ring(r)
+                     for r in range(1, RINGS + 1))
+    return DolphinStructure(
+        rest_positions=x, masses=np.asarray(masses, np.float64), springs=springs, rest_lengths=lengths,
+        stiffness=np.asarray(stiffness), damping=np.asarray(damping), muscle=np.asarray(muscle, np.int64),
+        body_faces=np.asarray(oriented, np.int64), fluke_faces=np.asarray([(rl, tl, rr), (rr, tl, tr)], np.int64),
+        segments=segments, muscle_names=tuple(m["names"]),
+    )
+
+
+class DolphinPhysics:
+    """The force model and the integrator, as pure functions of `(23, 3)` positions and
+    velocities and the 6 muscle controls."""
+
+    def __init__(self, structure: DolphinStructure, params: dict, dt: float):
+        s = structure
+        self.structure, self.dt = s, float(dt)
+        f32 = jnp.float32
+        self.i, self.j = jnp.asarray(s.springs[:, 0]), jnp.asarray(s.springs[:, 1])
+        self.rest = jnp.asarray(s.rest_lengths, f32)
+        self.k, self.c = jnp.asarray(s.stiffness, f32), jnp.asarray(s.damping, f32)
+        self.muscle = jnp.asarray(np.maximum(s.muscle, 0))
+        self.is_muscle = jnp.asarray(s.muscle >= 0)
+        self.contraction = float(params["muscles"]["max_contraction"])
+        self.mass = jnp.asarray(np.repeat(s.masses, 3), f32)
+        self.body_faces, self.fluke_faces = jnp.asarray(s.body_faces), jnp.asarray(s.fluke_faces)
+        # Gathers and scatters as small dense matrices: the Jacobians below batch them into
+        # matrix products, far faster on a CPU than batched scatter-adds.
+        incidence = np.zeros((len(s.springs), NODES))
+        incidence[np.arange(len(s.springs)), s.springs[:, 1]] = 1.0
+        incidence[np.arange(len(s.springs)), s.springs[:, 0]] = -1.0
+        self.incidence = jnp.asarray(incidence, f32)  # d = B x: each spring's end minus start
+        self.corners = [jnp.asarray(np.eye(NODES)[faces[:, k]], f32) for faces in (s.body_faces, s.fluke_faces)
+                        for k in range(3)]  # (faces, nodes) selectors of each face's k-th corner
+        w = params["water"]
+        self.water = tuple(float(w[k]) for k in ("quadratic", "linear", "fluke_quadratic", "fluke_linear"))
+
+    def with_water(self, scale: float) -> DolphinPhysics:
+        """A copy with the water's coefficients scaled (0: in a vacuum)."""
+        other = object.__new__(DolphinPhysics)
+        other.__dict__.update(self.__dict__)
+        other.water = tuple(scale * w for w in self.water)
+        return other
+
+    def without_damping(self) -> DolphinPhysics:
+        other = object.__new__(DolphinPhysics)
+        other.__dict__.update(self.__dict__)
+        other.c = jnp.zeros_like(self.c)
+        return other
+
+    def spring_forces(self, x, v, u):
+        d = self.incidence @ x
+        length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
+        e = d / length[:, None]
+        rest = self.rest * jnp.where(self.is_muscle, 1 - self.contraction * u[self.muscle], 1.0)
+        tension = self.k * (length - rest) + self.c * jnp.sum((self.incidence @ v) * e, -1)
+        return -self.incidence.T @ (tension[:, None] * e)  # pulls each end towards the other
+
+    def _faces(self, x, v, corners):
+        p0, p1, p2 = (c @ x for c in corners)
+        normal = jnp.cross(p1 - p0, p2 - p0)
+        norm = jnp.sqrt(jnp.sum(normal**2, -1, keepdims=True) + 1e-20)
+        n, area = normal / norm, 0.5 * norm[:, 0]
+        w = jnp.sum(n * sum(c @ v for c in corners) / 3, -1)
+        return n, area, w
+
+    def water_forces(self, x, v):
+        quadratic, linear, fluke_quadratic, fluke_linear = self.water
+        body, fluke = self.corners[:3], self.corners[3:]
+        n, area, w = self._faces(x, v, body)
+        into = jnp.maximum(w, 0.0)
+        push = -(area * (quadratic * into**2 + linear * into))[:, None] * n / 3
+        force = sum(c.T @ push for c in body)
+        n, area, w = self._faces(x, v, fluke)
+        push = -(area * (fluke_quadratic * jnp.abs(w) + fluke_linear) * w)[:, None] * n / 3
+        return force + sum(c.T @ push for c in fluke)
+
+    def forces(self, x, v, u):
+        return self.spring_forces(x, v, u) + self.water_forces(x, v)
+
+    def jacobians(self, x, v, u):
+        """`df/dx` and `df/dv`, `(69, 69)` each, assembled from 3x3 blocks: each spring's
+        stiffness `k (e e^T + max(0, 1 - rest/L) (I - e e^T))` and damping `c e e^T`, and
+        the water's drag against each face's normal velocity (its dependence on the face's
+        turning left out: the water is treated semi-implicitly)."""
+        d = self.incidence @ x
+        length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
+        e = d / length[:, None]
+        rest = self.rest * jnp.where(self.is_muscle, 1 - self.contraction * u[self.muscle], 1.0)
+        outer = e[:, :, None] * e[:, None, :]
+        eye = jnp.eye(3)
+        stiffness = self.k[:, None, None] * (outer + jnp.maximum(0.0, 1 - rest / length)[:, None, None] * (eye - outer))
+        damping = self.c[:, None, None] * outer
+        pairs = self.incidence[:, :, None] * self.incidence[:, None, :]  # (S, N, N)
+        dfdx = -jnp.einsum("snm,sab->namb", pairs, stiffness).reshape(3 * NODES, 3 * NODES)
+        dfdv = -jnp.einsum("snm,sab->namb", pairs, damping)
+        quadratic, linear, fluke_quadratic, fluke_linear = self.water
+        for corners, slope in ((self.corners[:3], lambda w: jnp.where(w > 0, 2 * quadratic * w + linear, 0.0)),
+                               (self.corners[3:], lambda w: 2 * fluke_quadratic * jnp.abs(w) + fluke_linear)):
+            n, area, w = self._faces(x, v, corners)
+            g = sum(corners) / 3  # (faces, nodes): each face's average over its corners
+            drag = (area * slope(w))[:, None, None] * (n[:, :, None] * n[:, None, :])
+            dfdv = dfdv - jnp.einsum("fn,fm,fab->namb", g, g, drag)
+        return dfdx, dfdv.reshape(3 * NODES, 3 * NODES)
+
+    def step(self, state, u):
+        """One linearised backward Euler step of a `(138,)` state."""
+        xf, vf = state[: 3 * NODES], state[3 * NODES :]
+        x, v = xf.reshape(NODES, 3), vf.reshape(NODES, 3)
+        f = self.forces(x, v, u).reshape(-1)
+        dfdx, dfdv = self.jacobians(x, v, u)
+        h = self.dt
+        a = jnp.diag(self.mass) - h * dfdv - h * h * dfdx  # symmetric positive definite
+        dv = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), h * (f + h * dfdx @ vf))
+        v1 = vf + dv
+        return jnp.concatenate([xf + h * v1, v1])
+
+
+_ASSET = "dolphin.json"
+
+
+def _rotation_z(angle: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+class DolphinModel:
+    """The dolphin as a stepper (`simulate`), like `MujocoModel`: state 138 (23 node
+    positions, then their velocities, world frame), control 6 muscle activations in [0, 1],
+    no external forces."""
+
+    def __init__(self, params: dict | None = None, *, name: str = "dolphin"):
+        if params is None:
+            text = resources.files("neuroanimator.physics").joinpath("assets", _ASSET).read_text()
+            params = json.loads(text)
+        else:
+            text = json.dumps(params, sort_keys=True)
+        self.name, self.params = name, params
+        self.content_hash = hashlib.sha256(text.encode()).hexdigest()
+        try:
+            self.structure = _build(params)
+        except (KeyError, TypeError, ValueError, AssertionError) as e:
+            raise NeuroAnimatorError(f"bad dolphin parameters: {e}") from e
+        self.physics = DolphinPhysics(self.structure, params, params["dt"])
+        names = [f"node{i}.{a}" for i in range(NODES) for a in "xyz"]
+        names += [f"node{i}.v{a}" for i in range(NODES) for a in "xyz"]
+        inf = float("inf")
+        self.layout = Layout(
+            state=Group("state", tuple(names), (-inf,) * len(names), (inf,) * len(names)),
+            control=Group("control", self.structure.muscle_names, (0.0,) * 6, (1.0,) * 6),
+            force=Group("force", (), (), ()),
+            angle_indices=(), position_size=3 * NODES,
+        )
+        self._simulate = jax.jit(jax.vmap(self._rollout))
+
+    @property
+    def dt(self) -> float:
+        return self.physics.dt
+
+    def _rollout(self, s0, u):
+        def body(s, control):
+            s = self.physics.step(s, control)
+            return s, s
+
+        return jax.lax.scan(body, s0, u)[1]
+
+    def simulate(self, initial_states, controls=None, forces=None, *, steps: int | None = None) -> np.ndarray:
+        s0, u, _ = check_inputs(self.layout, initial_states, controls, forces, steps)
+        out = self._simulate(jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32))
+        return np.asarray(out, np.float64)
+
+    initial_angle_range = (0.0, 0.0)  # no hinges; kept for the data pipeline's records
+    initial_velocity_range = (0.0, 0.5)
+
+    def typical_controls(self, rng: np.random.Generator, batch: int, steps: int) -> np.ndarray:
+        """Swimming strokes (paper sec. 3.4, "typical control inputs"): per run, a travelling
+        wave of muscle contraction, dorsal against ventral, the rear half lagging the
+        front, with its own frequency (0.2-1 Hz), amplitude (0.2-1), lag (0-2.5 rad),
+        turning asymmetry (left against right, +-0.4) and pauses; each changes every 2-6 s.
+        Returns `(batch, steps, 6)` in [0, 1]."""
+        t = np.arange(steps) * self.dt
+        out = np.zeros((batch, steps, 6))
+        for b in range(batch):
+            start = 0
+            phase = rng.uniform(0, 2 * np.pi)
+            while start < steps:
+                length = int(rng.uniform(2.0, 6.0) / self.dt)
+                span = slice(start, min(steps, start + length))
+                frequency, amplitude = rng.uniform(0.2, 1.0), rng.uniform(0.2, 1.0) * (rng.uniform() > 0.1)
+                lag, turn, bias = rng.uniform(0.0, 2.5), rng.uniform(-0.4, 0.4), rng.uniform(-0.2, 0.2)
+                local = t[span] - t[span][0]
+                for half, delay in ((0, 0.0), (1, lag)):
+                    wave = np.sin(phase + 2 * np.pi * frequency * local - delay)
+                    dorsal = 0.5 + bias + 0.5 * amplitude * wave
+                    ventral = 0.5 - bias - 0.5 * amplitude * wave
+                    out[b, span, 3 * half] = dorsal
+                    out[b, span, 3 * half + 1] = ventral * (1 + turn)
+                    out[b, span, 3 * half + 2] = ventral * (1 - turn)
+                phase += 2 * np.pi * frequency * (local[-1] + self.dt)
+                start += length
+        return np.clip(out, 0.0, 1.0)
+
+    def rest_state(self, position=(0.0, 0.0, 0.0), heading: float = 0.0) -> np.ndarray:
+        """The undeformed dolphin at rest, its nose-to-tail axis turned by `heading` about z."""
+        x = self.structure.rest_positions @ _rotation_z(np.asarray(heading)).T + np.asarray(position)
+        return np.concatenate([x.reshape(-1), np.zeros(3 * NODES)])
+
+    def sample_initial_states(self, rng: np.random.Generator, count: int, **_ignored) -> np.ndarray:
+        """Training runs start undeformed anywhere within 5 m, any heading, drifting forward
+        at 0-0.5 m/s."""
+        states = np.stack([self.rest_state((*rng.uniform(-5, 5, 2), rng.uniform(-1, 1)), rng.uniform(-np.pi, np.pi))
+                           for _ in range(count)])
+        heading = np.arctan2(states[:, 3 * 1 + 1] - states[:, 3 * 16 + 1], states[:, 3 * 1] - states[:, 3 * 16])
+        speed = rng.uniform(0.0, 0.5, count)
+        velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading), np.zeros(count)], -1)
+        states[:, 3 * NODES :] = np.tile(velocity, (1, NODES))
+        return states
+
+    def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """Where animations start: undeformed and at rest at the origin, any heading."""
+        return np.stack([self.rest_state(heading=rng.uniform(-np.pi, np.pi)) for _ in range(count)])
+
+    def close(self) -> None:
+        pass

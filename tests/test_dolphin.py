@@ -1,0 +1,149 @@
+"""The deformable dolphin's physics (issue 5): structure, integrator, conservation, swimming."""
+
+import json
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from neuroanimator.physics import load_model
+from neuroanimator.physics._dolphin import NODES, DolphinModel
+
+
+def _params(**changes):
+    params = json.loads(resources.files("neuroanimator.physics").joinpath("assets", "dolphin.json").read_text())
+    for key, value in changes.items():
+        section, _, field = key.partition("__")
+        if field:
+            params[section][field] = value
+        else:
+            params[section] = value
+    return params
+
+
+def _vacuum(**changes):
+    water = {k: 0.0 for k in ("quadratic", "linear", "fluke_quadratic", "fluke_linear")}
+    return _params(water=water, **changes)
+
+
+def _wave(model, seconds, frequency=0.5, lag=1.2):
+    t = np.arange(int(round(seconds / model.dt))) * model.dt
+    u = np.zeros((len(t), 6))
+    for half, delay in ((0, 0.0), (1, lag)):
+        wave = np.sin(2 * np.pi * frequency * t - delay)
+        u[:, 3 * half] = 0.5 * (1 + wave)
+        u[:, 3 * half + 1] = u[:, 3 * half + 2] = 0.5 * (1 - wave)
+    return u[None]
+
+
+def _masses(model):
+    return model.structure.masses
+
+
+def _centre(model, states):
+    x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
+    m = _masses(model)
+    return np.einsum("...nk,n->...k", x, m) / m.sum()
+
+
+def _momentum(model, states):
+    v = states[..., 3 * NODES :].reshape(*states.shape[:-1], NODES, 3)
+    return np.einsum("...nk,n->...k", v, _masses(model))
+
+
+@pytest.fixture(scope="module")
+def dolphin():
+    return load_model("dolphin")
+
+
+def test_structure_and_layout(dolphin):
+    s = dolphin.structure
+    assert dolphin.layout.state.size == 138 and dolphin.layout.control.size == 6 and dolphin.layout.force.size == 0
+    assert s.rest_positions.shape == (NODES, 3) and len(s.segments) == 6
+    assert sorted(i for seg in s.segments for i in seg) == list(range(NODES))  # each node in one segment
+    assert set(s.muscle[s.muscle >= 0]) == set(range(6))
+    # The body's faces close a surface, consistently oriented (every edge once each way),
+    # pointing outwards (the divergence theorem gives a positive volume).
+    edges = [(f[k], f[(k + 1) % 3]) for f in s.body_faces.tolist() for k in range(3)]
+    assert len(set(edges)) == len(edges) and all((b, a) in set(edges) for a, b in edges)
+    x = s.rest_positions
+    p0, p1, p2 = (x[s.body_faces[:, k]] for k in range(3))
+    volume = np.sum(np.einsum("fk,fk->f", p0, np.cross(p1, p2))) / 6
+    assert volume > 0.05
+
+
+def test_rest_stays_at_rest(dolphin):
+    s0 = dolphin.rest_state(position=(2.0, -1.0, 0.5), heading=0.7)
+    out = dolphin.simulate(s0[None], np.zeros((1, 300, 6)))[0]
+    assert np.max(np.abs(out[-1] - s0)) < 1e-5
+
+
+def test_integrator_converges_at_first_order():
+    """Linearised backward Euler is first order: halving dt halves the error against a
+    small-dt reference (in a vacuum, from a deformed body, over 0.2 s)."""
+    rng = np.random.default_rng(0)
+    base = DolphinModel(_vacuum())
+    s0 = base.rest_state()
+    s0[: 3 * NODES] += rng.normal(scale=0.02, size=3 * NODES)
+    seconds = 0.2
+
+    def final(dt):
+        model = DolphinModel(_vacuum(dt=dt))
+        steps = int(round(seconds / dt))
+        return model.simulate(s0[None], np.full((1, steps, 6), 0.3))[0, -1, : 3 * NODES]
+
+    reference = final(0.00005)
+    errors = [np.max(np.abs(final(dt) - reference)) for dt in (0.004, 0.002, 0.001)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert errors[0] > errors[1] > errors[2]
+    for r in ratios:
+        assert 1.6 < r < 2.6, (errors, ratios)  # order 1: ratio 2
+
+
+def test_free_body_conserves_momentum_and_does_not_gain_energy():
+    """No water, no damping: internal forces come in equal and opposite pairs, so linear
+    momentum is constant and the centre of mass drifts in a straight line; the implicit step
+    dissipates a little energy and never adds any."""
+    model = DolphinModel(_vacuum(springs=dict(_params()["springs"], structural_damping=0.0, cross_damping=0.0,
+                                              muscle_damping=0.0)))
+    rng = np.random.default_rng(1)
+    s0 = model.rest_state()
+    s0[: 3 * NODES] += rng.normal(scale=0.02, size=3 * NODES)
+    s0[3 * NODES :] = rng.normal(scale=0.3, size=3 * NODES) + np.tile([0.5, -0.2, 0.1], NODES)
+    out = model.simulate(s0[None], np.zeros((1, 500, 6)))[0]
+    p0 = _momentum(model, s0)
+    np.testing.assert_allclose(_momentum(model, out), np.broadcast_to(p0, (500, 3)), atol=2e-3 * np.abs(p0).max())
+    t = np.arange(1, 501) * model.dt
+    drift = _centre(model, s0) + t[:, None] * p0 / _masses(model).sum()
+    np.testing.assert_allclose(_centre(model, out), drift, atol=2e-3)
+
+    def energy(states):
+        v = states[..., 3 * NODES :].reshape(-1, NODES, 3)
+        kinetic = 0.5 * np.einsum("bnk,n->b", v**2, _masses(model))
+        x = states[..., : 3 * NODES].reshape(-1, NODES, 3)
+        s = model.structure
+        length = np.linalg.norm(x[:, s.springs[:, 1]] - x[:, s.springs[:, 0]], axis=-1)
+        return kinetic + 0.5 * np.sum(s.stiffness * (length - s.rest_lengths) ** 2, axis=-1)
+
+    e = energy(np.concatenate([s0[None], out]))
+    assert np.all(np.diff(e) <= 1e-3 * e[0])  # never gains
+    assert e[-1] > 0.5 * e[0]  # and loses only a little without damping (the drift's energy stays)
+
+
+def test_swims_forward_under_a_travelling_wave_and_not_without(dolphin):
+    for heading in (0.0, 2.0):
+        s0 = dolphin.rest_state(heading=heading)
+        forward = np.array([np.cos(heading), np.sin(heading), 0.0])
+        swim = dolphin.simulate(s0[None], _wave(dolphin, 10.0))[0]
+        moved = _centre(dolphin, swim[-1]) - _centre(dolphin, s0)
+        assert moved @ forward > 3.0, moved  # metres in 10 s
+        still = dolphin.simulate(s0[None], np.zeros((1, 1000, 6)))[0]
+        assert np.linalg.norm(_centre(dolphin, still[-1]) - _centre(dolphin, s0)) < 1e-4
+
+
+def test_coasts_to_rest(dolphin):
+    s0 = dolphin.rest_state()
+    s0[3 * NODES :] = np.tile([1.0, 0.0, 0.0], NODES)
+    out = dolphin.simulate(s0[None], np.zeros((1, 6000, 6)))[0]
+    speed = np.linalg.norm(_momentum(dolphin, out) / _masses(dolphin).sum(), axis=-1)
+    assert speed[-1] < 0.05 and np.all(np.diff(speed[::100]) <= 1e-6)
