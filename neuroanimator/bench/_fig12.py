@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..data import smooth_random_inputs
+from ..data import smooth_random_inputs, typical_controls
 from ..emulate import compare
 from ..emulator import Emulator, LocalFrame
 from ..physics import Layout, MujocoModel
@@ -29,7 +29,7 @@ def release_trials(model: MujocoModel, trials: int, seconds: float, seed: int):
     rng = np.random.default_rng([seed, _STREAM])
     steps = int(round(seconds / model.dt))
     s0 = model.sample_release_states(rng, trials)
-    u = smooth_random_inputs(rng, model.layout.control, trials, steps, model.dt)
+    u = typical_controls(model, rng, trials, steps, model.dt)
     f = smooth_random_inputs(rng, model.layout.force, trials, steps, model.dt)
     return s0, u, f
 

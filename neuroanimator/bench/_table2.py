@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..data import smooth_random_inputs
+from ..data import smooth_random_inputs, typical_controls
 from ..emulate import time_against_physics
 from ..emulator import Emulator
 from ..physics import MujocoModel
@@ -23,7 +23,7 @@ BATCH_PHYSICAL_STEPS = 2_000  # 20 s per trajectory: 1,024 x 20,000 steps would 
 def _inputs(model: MujocoModel, batch: int, super_steps: int, n: int, seed: int):
     rng = np.random.default_rng([seed, 2])
     s0 = model.sample_release_states(rng, batch)
-    u = smooth_random_inputs(rng, model.layout.control, batch, super_steps, emulator_dt := model.dt * n)
+    u = typical_controls(model, rng, batch, super_steps, emulator_dt := model.dt * n)
     f = smooth_random_inputs(rng, model.layout.force, batch, super_steps, emulator_dt)
     return s0, u, f
 

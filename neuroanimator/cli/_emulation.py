@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import _io
 from .._errors import NeuroAnimatorError
-from ..data import smooth_random_inputs
+from ..data import smooth_random_inputs, typical_controls
 from ..emulate import compare, resample, time_against_physics
 from ..emulator import Emulator
 from ..physics import MujocoModel
@@ -21,7 +21,7 @@ def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: 
     fresh smooth random controls and forces."""
     s0 = model.sample_release_states(rng, 1)
     layout = emulator.layout
-    u = smooth_random_inputs(rng, layout.control, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
+    u = typical_controls(model, rng, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     f = smooth_random_inputs(rng, layout.force, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     return s0, u, f
 
@@ -109,7 +109,14 @@ def run_emulation(
          "seed": seed},
     )
     paths = {"plot": str(plot), "trajectories": str(out / "trajectories.npz")}
-    if video:
+    if video and hasattr(model, "structure"):  # the dolphin: a shaded surface
+        from ..render._dolphin import render_dolphin
+
+        nodes = model.layout.position_size // 3
+        paths["video"] = str(render_dolphin(
+            model.structure, physical_frames[:, : 3 * nodes].reshape(-1, nodes, 3),
+            emulated_frames[:, : 3 * nodes].reshape(-1, nodes, 3), out / "emulation.mp4", fps=fps, progress=progress))
+    elif video:
         paths["video"] = str(render_side_by_side(
             model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames), out / "emulation.mp4",
             fps=fps, progress=progress, controls=frame_controls,

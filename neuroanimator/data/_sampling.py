@@ -53,6 +53,16 @@ def smooth_random_inputs(
     return v0 * (1 - frac) + v1 * frac
 
 
+def typical_controls(model, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
+    """Controls where animations and data come from: the model's own typical inputs where it
+    has them (the dolphin's swimming strokes, sampled every `dt`), else smooth random
+    signals within the actuator limits (`smooth_random_inputs`, `kwargs` passed on)."""
+    if hasattr(model, "typical_controls"):
+        every = max(1, int(round(dt / model.dt)))
+        return model.typical_controls(rng, batch, steps * every)[:, ::every]
+    return smooth_random_inputs(rng, model.layout.control, batch, steps, dt, **kwargs)
+
+
 def _sample_times(rng: np.random.Generator, runs: int, run_steps: int, n: int) -> np.ndarray:
     """Example start times per run, lags uniform in [n, 5n] steps; -1 marks unused slots."""
     per_run = run_steps // (LAG_RANGE[0] * n) + 1
@@ -116,11 +126,8 @@ def generate(
             if rest_fraction:
                 s0[rng.uniform(size=runs) < rest_fraction, layout.position_size:] = 0.0
             times = _sample_times(rng, runs, run_steps, n)
-            if hasattr(model, "typical_controls"):  # a model with its own typical inputs (the dolphin's strokes)
-                u = _hold_windows(model.typical_controls(rng, runs, run_steps), times, n)
-            else:
-                u = _hold_windows(smooth_random_inputs(rng, layout.control, runs, run_steps, model.dt,
-                                                       amplitude_range=control_amplitude), times, n)
+            u = _hold_windows(typical_controls(model, rng, runs, run_steps, model.dt,
+                                               amplitude_range=control_amplitude), times, n)
             f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
             states = model.simulate(s0, u, f)
             trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]

@@ -8,6 +8,7 @@ from ._emulator import Emulator as Emulator
 from ._emulator import batched_rollout as batched_rollout
 from ._transforms import AngleEmbedding as AngleEmbedding
 from ._transforms import LocalFrame as LocalFrame
+from ._transforms import NodeFrame as NodeFrame
 from ._transforms import TDelta as TDelta
 from ._transforms import TSigma as TSigma
 from ._transforms import TZero as TZero

@@ -19,7 +19,7 @@ from .. import _io
 from .._errors import NeuroAnimatorError
 from ..physics import Layout
 from ._emulator import Emulator
-from ._transforms import LocalFrame
+from ._transforms import LocalFrame, NodeFrame
 
 KIND = "checkpoint"
 
@@ -51,7 +51,7 @@ def emulator_metadata(emulator: Emulator, *, hidden: int, depth: int, activation
         "n": emulator.n,
         "dt": emulator.simulator_dt,
         "network": {"hidden": hidden, "depth": depth, "activation": activation,
-                    "local_frame": isinstance(emulator.frame, LocalFrame)},
+                    "local_frame": isinstance(emulator.frame, (LocalFrame, NodeFrame))},
     }
 
 

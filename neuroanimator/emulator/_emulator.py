@@ -18,7 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..physics import Layout, check_inputs
-from ._transforms import AngleEmbedding, LocalFrame, TDelta, TSigma, TZero
+from ._regularise import SpringRegulariser
+from ._transforms import AngleEmbedding, LocalFrame, NodeFrame, TDelta, TSigma, TZero
 
 ACTIVATIONS = {
     "sigmoid": jax.nn.sigmoid,  # the paper's logistic hidden units
@@ -36,7 +37,7 @@ class Emulator(eqx.Module):
     """
 
     network: eqx.nn.MLP
-    frame: TZero | LocalFrame
+    frame: TZero | LocalFrame | NodeFrame
     embed: AngleEmbedding
     sigma_state: TSigma
     sigma_force: TSigma
@@ -46,6 +47,9 @@ class Emulator(eqx.Module):
     layout: Layout = eqx.field(static=True)
     n: int = eqx.field(static=True)
     simulator_dt: float = eqx.field(static=True)
+    # Applied after every step where set (deformable models, paper sec. 5.3); not saved in
+    # checkpoints: an emulation option (`with_regulariser`).
+    regulariser: SpringRegulariser | None = None
 
     @classmethod
     def create(
@@ -76,7 +80,8 @@ class Emulator(eqx.Module):
         )
         return cls(
             network=network,
-            frame=LocalFrame.from_layout(layout) if (layout.root is not None and local_frame) else TZero(),
+            frame=(LocalFrame.from_layout(layout) if (layout.root is not None and local_frame)
+                   else NodeFrame.from_layout(layout) if (layout.body_frame is not None and local_frame) else TZero()),
             embed=embed,
             sigma_state=TSigma.identity(embed.size),
             sigma_force=TSigma.identity(layout.force.size),
@@ -107,7 +112,12 @@ class Emulator(eqx.Module):
         """`s[t+DT] = N(s[t], u[t], f[t])`: shapes `(state_size,)`, `(control_size,)`, `(force_size,)`."""
         y = self.network(self.network_input(state, control, force))
         change = self.frame.change_to_world(state, self.sigma_output.inverse(y))
-        return self.delta.inverse(state, change)
+        next_state = self.delta.inverse(state, change)
+        return next_state if self.regulariser is None else self.regulariser(next_state, control)
+
+    def with_regulariser(self, regulariser: SpringRegulariser | None) -> Emulator:
+        """This emulator with regularisation steps after each step (None: without)."""
+        return eqx.tree_at(lambda e: e.regulariser, self, regulariser, is_leaf=lambda x: x is None)
 
     def training_target(self, state, next_state):
         """The network's target for one transition: the normalised local state change."""

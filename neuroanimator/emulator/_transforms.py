@@ -183,6 +183,55 @@ class LocalFrame(eqx.Module):
         return states
 
 
+class NodeFrame(eqx.Module):
+    """`T_0` for a body of point masses free in space (the dolphin; paper sec. 3.2): nothing
+    outside it (no gravity, still water) tells one place or orientation from another, so the
+    network sees the nodes in the body's own frame, centred on their mean and turned by the
+    frame its nodes carry (`Layout.body_frame`); its outputs are turned back.
+
+    State and change alike are `nodes` positions, then `nodes` velocities.
+    """
+
+    nodes: int = eqx.field(static=True)
+    front: tuple[int, ...] = eqx.field(static=True)
+    back: tuple[int, ...] = eqx.field(static=True)
+    below: tuple[int, ...] = eqx.field(static=True)
+    above: tuple[int, ...] = eqx.field(static=True)
+
+    @classmethod
+    def from_layout(cls, layout) -> NodeFrame:
+        return cls(layout.state.size // 6, *layout.body_frame)
+
+    def axes(self, state):
+        """`(3, 3)`: columns the body's forward, left and up axes in world coordinates."""
+        x = state[: 3 * self.nodes].reshape(self.nodes, 3)
+        mean = lambda idx: jnp.mean(x[jnp.asarray(idx)], axis=0)  # noqa: E731
+        forward = mean(self.front) - mean(self.back)
+        forward = forward / jnp.linalg.norm(forward)
+        up = mean(self.above) - mean(self.below)
+        up = up - forward * jnp.dot(up, forward)
+        up = up / jnp.linalg.norm(up)
+        return jnp.stack([forward, jnp.cross(up, forward), up], axis=1)
+
+    def _split(self, a):
+        return a[: 3 * self.nodes].reshape(self.nodes, 3), a[3 * self.nodes :].reshape(self.nodes, 3)
+
+    def __call__(self, state):
+        r = self.axes(state)
+        x, v = self._split(state)
+        return jnp.concatenate([((x - jnp.mean(x, axis=0)) @ r).reshape(-1), (v @ r).reshape(-1)])
+
+    def change_to_local(self, state, change):
+        r = self.axes(state)
+        dx, dv = self._split(change)
+        return jnp.concatenate([(dx @ r).reshape(-1), (dv @ r).reshape(-1)])
+
+    def change_to_world(self, state, change):
+        r = self.axes(state)
+        dx, dv = self._split(change)
+        return jnp.concatenate([(dx @ r.T).reshape(-1), (dv @ r.T).reshape(-1)])
+
+
 class AngleEmbedding(eqx.Module):
     """Hinge angles enter the network as `(sin, cos)`, quaternions as their rotation matrix
     (9 entries); other entries pass unchanged.

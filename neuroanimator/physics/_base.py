@@ -65,6 +65,11 @@ class Layout:
     root: tuple[int, int, int, int] | None = None
     # How many leading state entries are positions (the rest are velocities); None: half.
     position_size: int | None = None
+    # A body of point masses free in space (the dolphin): the state is every node's position,
+    # then every node's velocity, and its frame is carried by its nodes: the forward axis
+    # from the mean of `back` nodes to the mean of `front` nodes, the up axis from the mean
+    # of `below` to the mean of `above` (made orthogonal). `(front, back, below, above)`.
+    body_frame: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...], tuple[int, ...]] | None = None
 
     def to_json(self) -> dict:
         return {
@@ -75,6 +80,7 @@ class Layout:
             "quaternion_indices": list(self.quaternion_indices),
             "root": None if self.root is None else list(self.root),
             "position_size": self.position_size,
+            "body_frame": None if self.body_frame is None else [list(g) for g in self.body_frame],
         }
 
     @classmethod
@@ -87,6 +93,7 @@ class Layout:
             tuple(d.get("quaternion_indices", ())),
             None if d.get("root") is None else tuple(d["root"]),
             d.get("position_size"),
+            None if d.get("body_frame") is None else tuple(tuple(g) for g in d["body_frame"]),
         )
 
     def change_index(self, state_index: int) -> int:

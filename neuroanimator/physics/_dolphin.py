@@ -280,12 +280,29 @@ class DolphinModel:
             control=Group("control", self.structure.muscle_names, (0.0,) * 6, (1.0,) * 6),
             force=Group("force", (), (), ()),
             angle_indices=(), position_size=3 * NODES,
+            # T_0: forward from ring 5 to ring 2, up from ring 3's bottom to its top node
+            body_frame=(ring(2), ring(5), ring(3)[1:], ring(3)[:1]),
         )
         self._simulate = jax.jit(jax.vmap(self._rollout))
 
     @property
     def dt(self) -> float:
         return self.physics.dt
+
+    def segments(self):
+        """The hierarchy (paper Fig. 7): each body segment's nodes and the ring (top,
+        bottom-left, bottom-right) that carries its axes."""
+        from ..emulator._hierarchical import Segments
+
+        return Segments(self.structure.segments, tuple(ring(r) for r in range(1, RINGS + 1)), SEGMENTS)
+
+    def regulariser(self, **settings):
+        """The paper's regularisation steps for emulators of this dolphin (sec. 5.3; see
+        `emulator.SpringRegulariser`: 5 explicit Euler steps of 0.01 s, springs 10x softer,
+        dampers 5x stronger, unless `settings` say otherwise)."""
+        from ..emulator._regularise import SpringRegulariser
+
+        return SpringRegulariser.for_structure(self.structure, self.physics.contraction, **settings)
 
     def _rollout(self, s0, u):
         def body(s, control):

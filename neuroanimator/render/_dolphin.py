@@ -1,0 +1,81 @@
+"""Video of the dolphin as a shaded surface (matplotlib), the physical model left and the
+emulator (or a second animation) right, written with imageio-ffmpeg like the MuJoCo videos."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import imageio.v2 as imageio
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from tqdm.auto import tqdm
+
+_LIGHT = np.array([0.3, -0.4, 0.87]) / np.linalg.norm([0.3, -0.4, 0.87])
+_COLOURS = {"physical": np.array([0.45, 0.5, 0.58]), "emulated": np.array([0.25, 0.55, 1.0])}
+
+
+def _shade(vertices: np.ndarray, faces: np.ndarray, colour: np.ndarray, two_sided: bool = False) -> np.ndarray:
+    p0, p1, p2 = (vertices[faces[:, k]] for k in range(3))
+    n = np.cross(p1 - p0, p2 - p0)
+    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
+    light = n @ _LIGHT
+    light = np.abs(light) if two_sided else np.clip(light, 0, 1)
+    rgb = colour[None] * (0.35 + 0.65 * light[:, None])
+    return np.concatenate([np.clip(rgb, 0, 1), np.ones((len(faces), 1))], axis=1)
+
+
+def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None, path: str | Path, *,
+                   fps: float = 30.0, size: tuple[int, int] = (400, 304), progress: bool = True,
+                   follow: bool = True) -> Path:
+    """Write an mp4 of node positions `(frames, 23, 3)` (and a second animation beside it).
+    The camera follows the physical dolphin's centre, looking from the side and above."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    views = [("physical", physical)] + ([("emulated", emulated)] if emulated is not None else [])
+    width, height = size
+    dpi = 100
+    figure = plt.figure(figsize=(width * len(views) / dpi, height / dpi), dpi=dpi)
+    axes = [figure.add_subplot(1, len(views), i + 1, projection="3d") for i in range(len(views))]
+    figure.subplots_adjust(0, 0, 1, 1, 0, 0)
+    body, fluke = structure.body_faces, structure.fluke_faces
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
+    os.close(fd)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
+                                        ffmpeg_log_level="error")
+        try:
+            for i in tqdm(range(len(physical)), desc="rendering", unit="frame", disable=not progress):
+                centre = physical[i].mean(0) if follow else physical[0].mean(0)
+                for ax, (kind, frames) in zip(axes, views):
+                    ax.cla()
+                    x = frames[i]
+                    polys = [x[f] for f in body] + [x[f] for f in fluke]
+                    colours = np.concatenate([_shade(x, body, _COLOURS[kind]), _shade(x, fluke, _COLOURS[kind], True)])
+                    ax.add_collection3d(Poly3DCollection(polys, facecolors=colours, edgecolors="none"))
+                    ax.set_xlim(centre[0] - 1.6, centre[0] + 1.6)
+                    ax.set_ylim(centre[1] - 1.6, centre[1] + 1.6)
+                    ax.set_zlim(centre[2] - 1.2, centre[2] + 1.2)
+                    ax.set_box_aspect((1, 1, 0.75))
+                    ax.view_init(elev=18, azim=-70)
+                    ax.set_axis_off()
+                    ax.set_title(kind, fontsize=8, y=0.92)
+                figure.canvas.draw()
+                image = np.asarray(figure.canvas.buffer_rgba())[..., :3]
+                writer.append_data(image)
+        finally:
+            writer.close()
+        os.replace(tmp, path)
+    finally:
+        plt.close(figure)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
