@@ -159,6 +159,9 @@ class DolphinPhysics:
         incidence[np.arange(len(s.springs)), s.springs[:, 1]] = 1.0
         incidence[np.arange(len(s.springs)), s.springs[:, 0]] = -1.0
         self.incidence = jnp.asarray(incidence, f32)  # d = B x: each spring's end minus start
+        i, j = s.springs[:, 0], s.springs[:, 1]
+        self.spring_blocks = (jnp.asarray(np.concatenate([i, j, i, j])), jnp.asarray(np.concatenate([i, j, j, i])),
+                              jnp.asarray(np.repeat([-1.0, -1.0, 1.0, 1.0], len(i)), f32))
         self.corners = [jnp.asarray(np.eye(NODES)[faces[:, k]], f32) for faces in (s.body_faces, s.fluke_faces)
                         for k in range(3)]  # (faces, nodes) selectors of each face's k-th corner
         w = params["water"]
@@ -220,17 +223,21 @@ class DolphinPhysics:
         eye = jnp.eye(3)
         stiffness = self.k[:, None, None] * (outer + jnp.maximum(0.0, 1 - rest / length)[:, None, None] * (eye - outer))
         damping = self.c[:, None, None] * outer
-        pairs = self.incidence[:, :, None] * self.incidence[:, None, :]  # (S, N, N)
-        dfdx = -jnp.einsum("snm,sab->namb", pairs, stiffness).reshape(3 * NODES, 3 * NODES)
-        dfdv = -jnp.einsum("snm,sab->namb", pairs, damping)
+        # each spring's block enters at (i, i) and (j, j) with -, at (i, j) and (j, i) with +
+        rows, cols, signs = self.spring_blocks
+        dfdx = _blocks(rows, cols, signs[:, None, None] * jnp.tile(stiffness, (4, 1, 1)))
+        dfdv = _blocks(rows, cols, signs[:, None, None] * jnp.tile(damping, (4, 1, 1)))
         quadratic, linear, fluke_quadratic, fluke_linear = self.water
-        for corners, slope in ((self.corners[:3], lambda w: jnp.where(w > 0, 2 * quadratic * w + linear, 0.0)),
-                               (self.corners[3:], lambda w: 2 * fluke_quadratic * jnp.abs(w) + fluke_linear)):
+        for corners, faces, slope in (
+                (self.corners[:3], self.body_faces, lambda w: jnp.where(w > 0, 2 * quadratic * w + linear, 0.0)),
+                (self.corners[3:], self.fluke_faces, lambda w: 2 * fluke_quadratic * jnp.abs(w) + fluke_linear)):
             n, area, w = self._faces(x, v, corners)
-            g = sum(corners) / 3  # (faces, nodes): each face's average over its corners
-            drag = (area * slope(w))[:, None, None] * (n[:, :, None] * n[:, None, :])
-            dfdv = dfdv - jnp.einsum("fn,fm,fab->namb", g, g, drag)
-        return dfdx, dfdv.reshape(3 * NODES, 3 * NODES)
+            drag = (area * slope(w) / 9)[:, None, None] * (n[:, :, None] * n[:, None, :])
+            # every corner's force depends on every corner's velocity (through the mean)
+            r = jnp.repeat(faces, 3, axis=1).reshape(-1)
+            c = jnp.tile(faces, (1, 3)).reshape(-1)
+            dfdv = dfdv - _blocks(r, c, jnp.repeat(drag, 9, axis=0))
+        return dfdx, dfdv
 
     def step(self, state, u):
         """One linearised backward Euler step of a `(138,)` state."""
@@ -243,6 +250,12 @@ class DolphinPhysics:
         dv = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), h * (f + h * dfdx @ vf))
         v1 = vf + dv
         return jnp.concatenate([xf + h * v1, v1])
+
+
+def _blocks(rows, cols, blocks):
+    """A dense `(3N, 3N)` matrix summed from 3x3 `blocks` at node `(rows, cols)`."""
+    dense = jnp.zeros((NODES, NODES, 3, 3), blocks.dtype).at[rows, cols].add(blocks)
+    return dense.transpose(0, 2, 1, 3).reshape(3 * NODES, 3 * NODES)
 
 
 _ASSET = "dolphin.json"
