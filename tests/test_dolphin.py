@@ -153,3 +153,59 @@ def test_coasts_to_rest(dolphin):
     out = dolphin.simulate(s0[None], np.zeros((1, 6000, 6)))[0]
     speed = np.linalg.norm(_momentum(dolphin, out) / _masses(dolphin).sum(), axis=-1)
     assert speed[-1] < 0.1 and np.all(np.diff(speed[::100]) <= 1e-6)
+
+
+def test_hierarchy_round_trips_the_state(dolphin):
+    """Segment frames and local coordinates describe the state exactly: composing them back
+    gives the state, and applying the true frame change gives the next frames."""
+    import jax
+    import jax.numpy as jnp
+
+    from neuroanimator.emulator._hierarchical import HierarchicalEmulator
+
+    e = HierarchicalEmulator.create(dolphin.layout, dolphin.segments(), 50, dolphin.dt, key=jax.random.PRNGKey(0))
+    rng = np.random.default_rng(3)
+    s0 = dolphin.sample_initial_states(rng, 1)
+    out = dolphin.simulate(s0, _wave(dolphin, 1.0))[0]
+    a, b = jnp.asarray(out[40], jnp.float32), jnp.asarray(out[99], jnp.float32)
+    frames = e.frames(a)
+    np.testing.assert_allclose(np.asarray(e.compose(e.local_inputs(a, frames), frames)), out[40], atol=2e-4)
+    moved = e.apply_frame_change(a, frames, e.frame_targets(a, frames, e.frames(b)))
+    for (c, r, vc, w), (c1, r1, vc1, w1) in zip(moved, e.frames(b)):
+        for x, y in ((c, c1), (r, r1), (vc, vc1), (w, w1)):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=2e-4)
+    g_in, g_out, l_in, l_out = e.training_pairs(a, jnp.zeros(6), b)
+    assert g_in.shape == (90,) and g_out.shape == (72,) and len(l_in) == len(l_out) == 6
+    assert [x.shape[0] for x in l_out] == [6 * len(seg) for seg in dolphin.structure.segments]
+
+
+def test_regulariser_keeps_momentum_and_pulls_towards_rest_shape(dolphin):
+    import jax.numpy as jnp
+
+    reg = dolphin.regulariser()
+    rng = np.random.default_rng(4)
+    s = dolphin.rest_state()
+    s[: 3 * NODES] += rng.normal(scale=0.03, size=3 * NODES)
+    s[3 * NODES :] = rng.normal(scale=0.2, size=3 * NODES)
+    out = np.asarray(reg(jnp.asarray(s, jnp.float32), jnp.zeros(6)), np.float64)
+    np.testing.assert_allclose(_momentum(dolphin, out), _momentum(dolphin, s), atol=1e-4)
+    rest = dolphin.structure.rest_lengths
+    from neuroanimator.bench._dolphin import spring_lengths
+
+    assert np.abs(spring_lengths(dolphin, out) - rest).mean() < np.abs(spring_lengths(dolphin, s) - rest).mean()
+
+
+def test_bench_dolphin_tiny(tmp_path):
+    from neuroanimator.bench import BenchOptions, run_dolphin
+
+    options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False)
+    result = run_dolphin(options, examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1,
+                         monolithic_hidden=16, video=False, physical_steps=200)
+    assert set(result["fidelity"]) == {"monolithic", "monolithic+regularisation", "hierarchical",
+                                       "hierarchical+regularisation"}
+    for name, f in result["fidelity"].items():
+        assert len(f["curve"]) == 11 and f["curve"][0] == 0.0 and f["shape_curve"][0] == pytest.approx(0, abs=1e-5)
+        t = result["timing"][name]
+        assert t["speedup"] == pytest.approx(t["physical_seconds"] / t["emulator_seconds"], rel=1e-12)
+    assert result["training"]["hierarchical"]["train_seconds"] >= 2.0
+    assert "## The dolphin" in (tmp_path / "B.md").read_text()

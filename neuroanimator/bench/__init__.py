@@ -8,3 +8,4 @@ from ._suite import EmulatorSpec as EmulatorSpec
 from ._suite import default_spec as default_spec
 from ._suite import trained_emulator as trained_emulator
 from ._control import run_control as run_control
+from ._dolphin import run_dolphin as run_dolphin

@@ -11,10 +11,12 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 from .._io import atomic_write_bytes
 from . import _paper
 
-RESULT_NAMES = ("table2", "fig12", "train", "control")
+RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control")
 
 _PHYSICS_NOTE = """\
 The physical model is timed as a user who wants speed would run it: MuJoCo's Euler
@@ -281,8 +283,55 @@ def _control_section(result: dict, relative) -> str:
     return "\n".join(text)
 
 
+def _dolphin_section(result: dict, relative) -> str:
+    p = _paper
+    paper = p.TABLE2_SECONDS["dolphin"]
+    paper_ratio = {"monolithic": paper["physical"] / paper[50],
+                   "monolithic+regularisation": paper["physical"] / paper["50+regularisation"]}
+    paper_ratio["hierarchical"] = paper_ratio["monolithic"]
+    paper_ratio["hierarchical+regularisation"] = paper_ratio["monolithic+regularisation"]
+    time_rows, fid_rows = [], []
+    for name, t in result["timing"].items():
+        target = p.TARGET_FACTOR * paper_ratio[name]
+        time_rows.append([name, t["physical_seconds"] * 1e3, t["emulator_seconds"] * 1e3, t["compile_seconds"],
+                          t["speedup"], paper_ratio[name], target, t["speedup"] >= target])
+    for name, f in result["fidelity"].items():
+        fid_rows.append([name, f["mean_abs_error"], f["shape_error"], f["shape_error"] <= result["shape_bound"],
+                         float(np.mean(f["forward_physical"])), float(np.mean(f["forward_emulated"])),
+                         f["forward_ratio"], abs(f["forward_ratio"] - 1) <= 0.1])
+    tr = result["training"]
+    video = result.get("files", {}).get("video")
+    return "\n".join([
+        "## The dolphin (paper sec. 3.3, 5.3)",
+        "",
+        _source(result),
+        "",
+        f"Physical model: our JAX mass-spring dolphin, {result['physical_us_per_step']:.0f} us per step "
+        f"(one trajectory, `lax.scan` of linearised backward Euler steps). Both emulators are `N^{result['n']}`, "
+        f"trained on the same {result['examples']:,} examples for {result['train_seconds']:g} s of wall time each "
+        f"(monolithic: validation loss {_fmt(tr['monolithic']['validation_loss'])}; hierarchical: "
+        f"{_fmt(tr['hierarchical']['validation_loss'])}, the mean over its 7 networks).",
+        "",
+        "Table 2 (20,000 physical steps, one trajectory; ours in ms, medians in alternating blocks; paper: "
+        "63.00 s physical, 0.95 s `N^50`, 2.48 s with regularisation). Target: 2.5x the paper's ratio.",
+        "",
+        _table(["emulator", "physical ms", "emulator ms", "compile s", "speed-up", "paper speed-up", "target",
+                "met"], time_rows),
+        "",
+        f"Fidelity over {result['seconds']:g} s of swimming with typical strokes from rest ({result['trials']} trials): "
+        "mean |state error| (m, m/s, world frame), shape error (mean |spring length| deviation from the physical "
+        f"model's, m; bound {result['shape_bound']:g} m: a fifth of a full muscle contraction), and the centre of "
+        "mass's forward distance (target: within 10% of the physical model's).",
+        "",
+        _table(["emulator", "state error", "shape error m", f"<= {result['shape_bound']:g}", "forward physical m",
+                "forward emulated m", "ratio", "within 10%"], fid_rows),
+        "",
+        *([f"Video: [physical left, hierarchical with regularisation right]({relative(video)})", ""] if video else []),
+    ])
+
+
 _SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section,
-             "control": _control_section}
+             "control": _control_section, "dolphin": _dolphin_section}
 
 
 def load_results(folder: str | Path) -> dict[str, dict]:

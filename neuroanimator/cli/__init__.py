@@ -252,6 +252,16 @@ def cmd_bench(args):
                   f"{str(t['open_loop']['met']):>9}{str((t['closed_loop'] or {}).get('met')):>11}"
                   f"{g['open_loop_met']:>8}/{g['count']:<2}{g['closed_loop_met']:>10}/{g['count']:<2}"
                   "  " + ", ".join(f"{'>' if v['lower_bound'] else ''}{v['speedup']:.0f}x" for v in t["speedups"].values()))
+    elif args.benchmark == "dolphin":
+        if args.examples_dolphin < 100 or args.train_seconds <= 0 or args.trials < 1:
+            raise NeuroAnimatorError("--dolphin-examples >= 100, --train-seconds > 0 and --trials >= 1 are needed")
+        result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
+                                   trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
+                                   video=not args.no_video)
+        print(f"\n{'dolphin emulator':<32}{'state err':>10}{'shape err m':>12}{'forward':>9}{'speed-up':>10}")
+        for name, r in result["fidelity"].items():
+            print(f"{name:<32}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
+                  f"{result['timing'][name]['speedup']:>9.0f}x")
     else:
         result = bench.run_train(options)
         print(f"\n{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}")
@@ -360,6 +370,8 @@ def _add_bench_parser(sub):
         "fig12": "emulation error over 60 s from releases up to horizontal, 30 trials, per super timestep",
         "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
                  "--retrain measures again)",
+        "dolphin": "the deformable dolphin: monolithic and hierarchical N^50 emulators trained for the same "
+                   "time, with and without regularisation: speed against our simulator, 60 s fidelity and shape",
         "control": "controller synthesis per task: BPTT iterations and time, replay on physics (open and "
                    "closed loop), random goals, gradient-free baselines on physics, Fig. 14",
     }
@@ -402,6 +414,15 @@ def _add_bench_parser(sub):
             b.add_argument("--baseline-seconds", type=float, default=120.0,
                            help="time budget of each gradient-free baseline (default 120)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4 of each task")
+        if name == "dolphin":
+            b.add_argument("--dolphin-examples", dest="examples_dolphin", type=int, default=40000,
+                           help="training examples (default 40000; paper Table 1: 64,000 global, 32,000 local)")
+            b.add_argument("--train-seconds", type=float, default=150.0,
+                           help="training wall time of each emulator (equal for both; default 150)")
+            b.add_argument("--trials", type=int, default=10, help="swimming trials for fidelity (default 10)")
+            b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60)")
+            b.add_argument("--repeats", type=int, default=5, help="timing repeats, median reported (default 5)")
+            b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
             b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60, paper)")

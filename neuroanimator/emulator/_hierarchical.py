@@ -112,7 +112,7 @@ class HierarchicalEmulator(eqx.Module):
                local_hidden: int = 40, key) -> HierarchicalEmulator:
         keys = jax.random.split(key, segments.count + 1)
         u = layout.control.size
-        g_in, g_out = 18 * segments.count, 12 * segments.count
+        g_in, g_out = 15 * segments.count, 12 * segments.count
         sizes = [6 * len(nodes) for nodes in segments.nodes]
         return cls(
             body=NodeFrame.from_layout(layout), segments=segments,
@@ -142,7 +142,7 @@ class HierarchicalEmulator(eqx.Module):
 
     def global_input(self, state, frames):
         """Every segment's frame in the body frame: origin, orientation (the up and forward
-        axes: 6 numbers), velocity, spin (in the segment's frame): 18 per segment."""
+        axes: 6 numbers), velocity, spin (in the segment's frame): 15 per segment."""
         x, _ = self._split(state)
         rb, cb = self.body.axes(state), jnp.mean(x, 0)
         parts = []

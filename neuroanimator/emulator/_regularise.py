@@ -1,6 +1,6 @@
 """Regularisation of deformable emulators (paper sec. 5.3): after each emulation step, a few
-cheap explicit Euler steps of the true spring forces, with softer springs and more damping
-than the simulator's (explicit Euler is unstable at its stiffness), remove the deformation
+cheap explicit Euler steps of the true spring forces, with softer springs and a larger
+damping ratio than the simulator's (explicit Euler is unstable at its stiffness), remove the deformation
 error an emulator accumulates over hundreds of steps.
 
 `v <- v + h d(s) / m; x <- x + h (v - v_0)`: the positions move by the velocity the
@@ -34,7 +34,7 @@ class SpringRegulariser(eqx.Module):
 
     @classmethod
     def for_structure(cls, structure, contraction: float, *, steps: int = 5, h: float = 0.01,
-                      stiffness_scale: float = 0.1, damping_scale: float = 5.0) -> SpringRegulariser:
+                      stiffness_scale: float = 0.05, damping_scale: float = 0.5) -> SpringRegulariser:
         s = structure
         nodes = len(s.masses)
         incidence = np.zeros((len(s.springs), nodes), np.float32)

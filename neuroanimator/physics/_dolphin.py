@@ -311,8 +311,9 @@ class DolphinModel:
 
     def regulariser(self, **settings):
         """The paper's regularisation steps for emulators of this dolphin (sec. 5.3; see
-        `emulator.SpringRegulariser`: 5 explicit Euler steps of 0.01 s, springs 10x softer,
-        dampers 5x stronger, unless `settings` say otherwise)."""
+        `emulator.SpringRegulariser`: 5 explicit Euler steps of 0.01 s with springs 20x softer
+        and dampers 2x softer, a damping ratio 2.2x the simulator's; explicit Euler needs
+        `h c / m` well under 2 at the light fluke nodes, unless `settings` say otherwise)."""
         from ..emulator._regularise import SpringRegulariser
 
         return SpringRegulariser.for_structure(self.structure, self.physics.contraction, **settings)

@@ -1,0 +1,164 @@
+"""`bench dolphin`: the deformable dolphin (issue 5; paper sec. 3.3, 5.3, Table 1-2).
+
+Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
+and the hierarchical one (a global network over the 6 segments' frames, a local network per
+segment) for the same wall time on the same data, then for each, with and without the
+regularisation steps:
+
+- Table 2: 20,000 physical steps of one trajectory on our JAX simulator against the emulator
+  (medians of a few repeats in alternating blocks, compilation apart);
+- Fig. 12: 60 s of swimming with typical strokes from rest (trials drawn from a stream the
+  data never use): the mean |state error|, the shape error (mean |spring length| deviation
+  from the physical model's, metres) and the forward distance of the centre of mass against
+  the physical model's.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..data import Dataset, generate
+from ..emulate import compare, time_against_physics
+from ..emulator import Emulator, load_checkpoint
+from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
+from ..physics import hold, load_model
+from ..physics._dolphin import NODES
+from ..train import TrainConfig, train
+from ._machine import machine_info
+
+N = 50
+_STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_rng(seed))
+# Shape bound (stated in the issue's terms): the mean spring-length deviation from the
+# physical model's over 60 s. The springs are 0.05-0.4 m long and a muscle shortens its
+# springs by up to 30%, about 0.1 m; 0.02 m is a fifth of a full contraction, a deformation
+# an animator would call a small wobble rather than a wrong shape.
+SHAPE_BOUND = 0.02
+
+
+def _centre(model, states):
+    x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
+    m = model.structure.masses
+    return np.einsum("...nk,n->...k", x, m) / m.sum()
+
+
+def spring_lengths(model, states):
+    x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
+    s = model.structure.springs
+    return np.linalg.norm(x[..., s[:, 1], :] - x[..., s[:, 0], :], axis=-1)
+
+
+def trials(model, count: int, seconds: float, seed: int):
+    rng = np.random.default_rng([seed, _STREAM])
+    steps = int(round(seconds / (model.dt * N)))
+    s0 = model.sample_release_states(rng, count)
+    u = model.typical_controls(rng, count, steps * N)[:, ::N]
+    return s0, u
+
+
+def fidelity(model, emulator, s0, u) -> dict:
+    """Fig. 12 for the dolphin: state error, shape error and forward distance over the trials."""
+    f = np.zeros((*u.shape[:2], 0))
+    result = compare(model, emulator, s0, u, f)
+    physical, emulated = result.physical, result.emulated
+    shape = np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))
+    start = _centre(model, s0)
+    forward = s0[:, 0:3] - start  # towards the nose (node 0)
+    forward /= np.linalg.norm(forward, axis=1, keepdims=True)
+    distance = lambda states: np.einsum("bk,bk->b", _centre(model, states[:, -1]) - start, forward)  # noqa: E731
+    d_phys, d_emu = distance(physical), distance(emulated)
+    return {
+        "mean_abs_error": float(result.error[:, 1:].mean()),
+        "curve": result.error.mean(axis=(0, 2)).tolist(),
+        "shape_error": float(shape[:, 1:].mean()),
+        "shape_curve": shape.mean(axis=(0, 2)).tolist(),
+        "forward_physical": d_phys.tolist(), "forward_emulated": d_emu.tolist(),
+        "forward_ratio": float(np.mean(d_emu) / np.mean(d_phys)),
+        "finite": bool(np.all(np.isfinite(emulated))),
+    }
+
+
+def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
+    model = load_model("dolphin")
+    path = options.cache / f"dolphin-N{N}-data-{examples}-s{options.seed}-{model.content_hash[:10]}.npz"
+    if path.exists() and not options.retrain:
+        return Dataset.load(path), {"path": str(path), "cached": True}
+    options.cache.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    ds = generate(model, N, examples, seed=options.seed, run_seconds=10.0, progress=progress)
+    ds.save(path)
+    return ds, {"path": str(path), "cached": False, "seconds": time.perf_counter() - t}
+
+
+def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0, trial_count: int = 10,
+                seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
+                physical_steps: int = 20_000) -> dict:
+    from ._run import _write
+
+    model = load_model("dolphin")
+    ds, data_record = dataset(options, examples, options.progress)
+    train_split, validation = ds.split("train"), ds.split("validation")
+    emulators, records = {}, {}
+
+    path = options.cache / f"dolphin-N{N}-monolithic-{examples}-H{monolithic_hidden}-T{train_seconds:g}-s{options.seed}.npz"
+    if path.exists() and not options.retrain:
+        emulator, meta, _ = load_checkpoint(path)
+        records["monolithic"] = {"validation_loss": meta["validation_loss"], "cached": True,
+                                 "train_seconds": meta.get("train_seconds")}
+    else:
+        t = time.perf_counter()
+        config = TrainConfig(hidden=monolithic_hidden, max_epochs=2000, patience=2000, max_seconds=train_seconds,
+                             seed=options.seed)
+        emulator, meta = train(ds, path, config, progress=options.progress)
+        records["monolithic"] = {"validation_loss": meta["validation_loss"], "cached": False,
+                                 "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
+    emulators["monolithic"] = emulator
+
+    hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(options.seed))
+    bar = tqdm(desc="training hierarchical", unit="epoch", disable=not options.progress)
+    t = time.perf_counter()
+    hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=train_seconds, max_epochs=2000,
+                                    seed=options.seed, progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
+    bar.close()
+    records["hierarchical"] = {"validation_loss": meta["validation_loss"], "cached": False,
+                               "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
+    emulators["hierarchical"] = hier
+
+    regulariser = model.regulariser()
+    variants = {}
+    for name, e in emulators.items():
+        variants[name] = e
+        variants[name + "+regularisation"] = e.with_regulariser(regulariser)
+
+    s0, u = trials(model, trial_count, seconds, options.seed)
+    rows = {}
+    for name, e in tqdm(variants.items(), desc="dolphin fidelity", disable=not options.progress):
+        rows[name] = fidelity(model, e, s0, u)
+    timing_s0, timing_u = trials(model, 1, physical_steps * model.dt, options.seed + 1)
+    timings = {}
+    for name, e in tqdm(variants.items(), desc="dolphin timing", disable=not options.progress):
+        timings[name] = time_against_physics(model, e, timing_s0, timing_u, np.zeros((1, timing_u.shape[1], 0)),
+                                             repeats=repeats)
+    files = {}
+    if video:
+        from ..render._dolphin import render_dolphin
+        from ..emulate import resample
+
+        best = variants["hierarchical+regularisation"]
+        vs0, vu = s0[:1], u[:1, :40]
+        phys = np.concatenate([vs0, model.simulate(vs0, hold(vu, N))[0]])
+        emu = np.concatenate([vs0, best.simulate(vs0, vu)[0]])
+        pf = resample(phys, model.dt, 30.0)
+        ef = resample(emu, model.dt * N, 30.0)
+        files["video"] = str(render_dolphin(model.structure, pf[:, : 3 * NODES].reshape(-1, NODES, 3),
+                                            ef[:, : 3 * NODES].reshape(-1, NODES, 3),
+                                            options.out / "dolphin" / "swim.mp4", progress=options.progress))
+    result = {"command": options.command, "machine": machine_info(), "n": N, "examples": examples,
+              "train_seconds": train_seconds, "trials": trial_count, "seconds": seconds, "shape_bound": SHAPE_BOUND,
+              "data": data_record, "training": records, "fidelity": rows, "timing": timings, "files": files,
+              "physical_us_per_step": timings["monolithic"]["physical_seconds"] / timings["monolithic"]["physical_steps"] * 1e6}
+    _write(options, "dolphin", result)
+    return result
