@@ -57,6 +57,14 @@ def _log(m):
     return scale * axis
 
 
+def _solve3(a, b):
+    """`a^-1 b` for a 3x3 `a` by Cramer's rule (no LAPACK call: batched 3x3 solves through
+    XLA's CPU LAPACK path hung on 32k-example batches)."""
+    c0, c1, c2 = a[:, 0], a[:, 1], a[:, 2]
+    det = jnp.dot(c0, jnp.cross(c1, c2))
+    return jnp.stack([jnp.dot(b, jnp.cross(c1, c2)), jnp.dot(c0, jnp.cross(b, c2)), jnp.dot(c0, jnp.cross(c1, b))]) / det
+
+
 class Segments(eqx.Module):
     """Which nodes make each segment and which three carry its axes."""
 
@@ -76,7 +84,7 @@ class Segments(eqx.Module):
         r = jnp.stack([jnp.cross(side, up), side, up], axis=1)
         arm = x[idx] - c
         a = jnp.sum(jnp.sum(arm * arm, -1))[None, None] * jnp.eye(3) - arm.T @ arm
-        w = jnp.linalg.solve(a + 1e-9 * jnp.eye(3), jnp.sum(jnp.cross(arm, v[idx] - vc), 0))
+        w = _solve3(a + 1e-9 * jnp.eye(3), jnp.sum(jnp.cross(arm, v[idx] - vc), 0))
         return c, r, vc, w
 
     def local(self, x, v, k, frame):
@@ -265,8 +273,10 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
     optimizer = optax.adam(optax.cosine_decay_schedule(learning_rate, max_epochs * steps_per_epoch))
     opt_state = optimizer.init(params)
 
+    # The data are arguments, not closed over: closed-over arrays become constants in the
+    # compiled program, and XLA takes minutes over 32k-example constants.
     @jax.jit
-    def epoch(p, s, key):
+    def epoch(p, s, key, x, y):
         order = jax.random.permutation(key, count)[: steps_per_epoch * batch_size].reshape(steps_per_epoch, batch_size)
 
         def body(carry, idx):
@@ -278,13 +288,14 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
         (p, s), values = jax.lax.scan(body, (p, s), order)
         return p, s, values.mean()
 
-    validate = jax.jit(lambda p: loss(p, xv, yv))
+    validate = jax.jit(loss)
     key = jax.random.PRNGKey(seed)
-    started, best, history = time.perf_counter(), (np.inf, params, 0), []
+    best, history = (np.inf, params, 0), []
+    started = time.perf_counter()
     for i in range(max_epochs):
         key, sub = jax.random.split(key)
-        params, opt_state, train_loss = epoch(params, opt_state, sub)
-        value = float(validate(params))
+        params, opt_state, train_loss = epoch(params, opt_state, sub, x, y)
+        value = float(validate(params, xv, yv))
         history.append(value)
         if value < best[0]:
             best = (value, params, i + 1)
