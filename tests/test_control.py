@@ -40,6 +40,15 @@ def _task(emulator, goal, steps=10, knots=5):
     return controller, objective
 
 
+def _at_goal(goal):
+    """Success on the emulator: final angles within 0.1 rad, speeds within 0.3 rad/s."""
+    def met(states):
+        d = states[-1] - np.r_[goal, 0, 0, 0]
+        return bool(np.all(np.abs(d[:3]) < 0.1) and np.all(np.abs(d[3:]) < 0.3))
+
+    return met
+
+
 def test_controller_maps_variables_within_limits(active_model):
     for interpolation in ("constant", "linear"):
         c = Controller.create(active_model.layout.control, 40, 20, interpolation)
@@ -72,9 +81,7 @@ def test_synthesis_reaches_an_easy_goal_on_the_emulator(trained):
     goal = np.array([0.3, 0.0, 0.0])
     controller, objective = _task(emulator, goal)
 
-    def met(states):
-        d = states[-1] - np.r_[goal, 0, 0, 0]
-        return bool(np.all(np.abs(d[:3]) < 0.1) and np.all(np.abs(d[3:]) < 0.3))
+    met = _at_goal(goal)
 
     result = synthesise(emulator, controller, objective, np.zeros(6), method="momentum", learning_rate=0.3,
                         iterations=300, success=met, progress=False)
@@ -127,9 +134,7 @@ def test_levenberg_marquardt_reaches_an_easy_goal_in_few_iterations(trained):
     goal = np.array([0.3, 0.0, 0.0])
     controller, objective = _task(emulator, goal)
 
-    def met(states):
-        d = states[-1] - np.r_[goal, 0, 0, 0]
-        return bool(np.all(np.abs(d[:3]) < 0.1) and np.all(np.abs(d[3:]) < 0.3))
+    met = _at_goal(goal)
 
     result = synthesise(emulator, controller, objective, np.zeros(6), method="levenberg-marquardt",
                         iterations=30, success=met, progress=False)

@@ -1,9 +1,9 @@
 """`bench dolphin`: the deformable dolphin (issue 5; paper sec. 3.3, 5.3, Table 1-2).
 
-Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
-and the hierarchical one (a global network over the 6 segments' frames, a local network per
-segment) for the same wall time on the same data, then for each, with and without the
-regularisation steps:
+Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame),
+the same with noise injection (beyond the paper) and the hierarchical one (a global network
+over the 6 segments' frames, a local network per segment) for the same wall time on the
+same data, then for each, with and without the regularisation steps:
 
 - Table 2: 20,000 physical steps of one trajectory on our JAX simulator against the emulator
   (medians of a few repeats in alternating blocks, compilation apart);
@@ -95,7 +95,7 @@ def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
 
 def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0, trial_count: int = 10,
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
-                physical_steps: int = 20_000) -> dict:
+                physical_steps: int = 20_000, input_noise: float = 0.03) -> dict:
     from ._run import _write
 
     model = load_model("dolphin")
@@ -103,19 +103,21 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
     train_split, validation = ds.split("train"), ds.split("validation")
     emulators, records = {}, {}
 
-    path = options.cache / f"dolphin-N{N}-monolithic-{examples}-H{monolithic_hidden}-T{train_seconds:g}-s{options.seed}.npz"
-    if path.exists() and not options.retrain:
-        emulator, meta, _ = load_checkpoint(path)
-        records["monolithic"] = {"validation_loss": meta["validation_loss"], "cached": True,
-                                 "train_seconds": meta.get("train_seconds")}
-    else:
-        t = time.perf_counter()
-        config = TrainConfig(hidden=monolithic_hidden, max_epochs=2000, patience=2000, max_seconds=train_seconds,
-                             seed=options.seed)
-        emulator, meta = train(ds, path, config, progress=options.progress)
-        records["monolithic"] = {"validation_loss": meta["validation_loss"], "cached": False,
-                                 "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
-    emulators["monolithic"] = emulator
+    for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):
+        key = f"{examples}-H{monolithic_hidden}-T{train_seconds:g}-s{options.seed}" + (f"-noise{noise:g}" if noise else "")
+        path = options.cache / f"dolphin-N{N}-monolithic-{key}.npz"
+        if path.exists() and not options.retrain:
+            emulator, meta, _ = load_checkpoint(path)
+            records[label] = {"validation_loss": meta["validation_loss"], "cached": True,
+                              "train_seconds": meta["progress"].get("elapsed"), "epochs": meta["progress"]["epoch"]}
+        else:
+            t = time.perf_counter()
+            config = TrainConfig(hidden=monolithic_hidden, max_epochs=2000, patience=2000, max_seconds=train_seconds,
+                                 input_noise=noise, seed=options.seed)
+            emulator, meta = train(ds, path, config, progress=options.progress)
+            records[label] = {"validation_loss": meta["validation_loss"], "cached": False,
+                              "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
+        emulators[label] = emulator
 
     hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(options.seed))
     bar = tqdm(desc="training hierarchical", unit="epoch", disable=not options.progress)

@@ -286,10 +286,8 @@ def _control_section(result: dict, relative) -> str:
 def _dolphin_section(result: dict, relative) -> str:
     p = _paper
     paper = p.TABLE2_SECONDS["dolphin"]
-    paper_ratio = {"monolithic": paper["physical"] / paper[50],
-                   "monolithic+regularisation": paper["physical"] / paper["50+regularisation"]}
-    paper_ratio["hierarchical"] = paper_ratio["monolithic"]
-    paper_ratio["hierarchical+regularisation"] = paper_ratio["monolithic+regularisation"]
+    plain, regularised = paper["physical"] / paper[50], paper["physical"] / paper["50+regularisation"]
+    paper_ratio = {name: regularised if name.endswith("+regularisation") else plain for name in result["timing"]}
     time_rows, fid_rows = [], []
     for name, t in result["timing"].items():
         target = p.TARGET_FACTOR * paper_ratio[name]
@@ -309,8 +307,8 @@ def _dolphin_section(result: dict, relative) -> str:
         f"Physical model: our JAX mass-spring dolphin, {result['physical_us_per_step']:.0f} us per step "
         f"(one trajectory, `lax.scan` of linearised backward Euler steps). Both emulators are `N^{result['n']}`, "
         f"trained on the same {result['examples']:,} examples for {result['train_seconds']:g} s of wall time each "
-        f"(monolithic: validation loss {_fmt(tr['monolithic']['validation_loss'])}; hierarchical: "
-        f"{_fmt(tr['hierarchical']['validation_loss'])}, the mean over its 7 networks).",
+        "(validation loss: " + "; ".join(f"{k} {_fmt(v['validation_loss'])}" for k, v in tr.items())
+        + "; the hierarchical one's is the mean over its 7 networks).",
         "",
         "Table 2 (20,000 physical steps, one trajectory; ours in ms, medians in alternating blocks; paper: "
         "63.00 s physical, 0.95 s `N^50`, 2.48 s with regularisation). Target: 2.5x the paper's ratio.",

@@ -138,9 +138,9 @@ def cmd_emulate(args):
 
 def _print_summary(summary, out):
     print(f"\n{summary['model']} N^{summary['n']}, {summary['seconds']:.1f} s of motion")
-    print(f"  mean |state error| vs MuJoCo : {summary['mean_abs_error']:.4f}")
+    print(f"  mean |state error| vs physics: {summary['mean_abs_error']:.4f}")
     t = summary["timing"]
-    print(f"  MuJoCo {t['physical_seconds'] * 1e3:.3f} ms, emulator {t['emulator_seconds'] * 1e3:.3f} ms "
+    print(f"  physics {t['physical_seconds'] * 1e3:.3f} ms, emulator {t['emulator_seconds'] * 1e3:.3f} ms "
           f"-> speed-up {summary['speedup']:.0f}x (medians of {t['repeats']})")
     if "train_seconds" in summary:
         print(f"  training time                : {summary['train_seconds']:.1f} s")

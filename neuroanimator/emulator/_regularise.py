@@ -7,6 +7,13 @@ error an emulator accumulates over hundreds of steps.
 regulariser adds, not by the velocity the emulator already integrated over its super
 timestep (which would move the body on by `steps * h` seconds of its own motion). Spring
 forces act in equal and opposite pairs, so the body's momentum is untouched.
+
+By default only the positions are regularised and the emulator's velocities are kept
+(`keep_velocities`), a measured departure from the paper's update of both: on the
+dolphin's monolithic `N^50` over 60 s of swimming, regularising both cut the shape error
+from 0.149 m to 0.057 m but held the forward distance at 0.51 of the physical model's;
+positions only cut it to 0.023 m with the distance at 0.86 (a noise-trained emulator:
+0.216 m against 0.0057 m).
 """
 
 from __future__ import annotations
@@ -15,6 +22,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from ..physics._dolphin import spring_network_forces
 
 
 class SpringRegulariser(eqx.Module):
@@ -31,10 +40,12 @@ class SpringRegulariser(eqx.Module):
     contraction: float = eqx.field(static=True)
     h: float = eqx.field(static=True)
     steps: int = eqx.field(static=True)
+    keep_velocities: bool = eqx.field(static=True, default=True)
 
     @classmethod
     def for_structure(cls, structure, contraction: float, *, steps: int = 5, h: float = 0.01,
-                      stiffness_scale: float = 0.05, damping_scale: float = 0.5) -> SpringRegulariser:
+                      stiffness_scale: float = 0.05, damping_scale: float = 0.5,
+                      keep_velocities: bool = True) -> SpringRegulariser:
         s = structure
         nodes = len(s.masses)
         incidence = np.zeros((len(s.springs), nodes), np.float32)
@@ -43,15 +54,11 @@ class SpringRegulariser(eqx.Module):
         f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
         return cls(f32(incidence), f32(s.rest_lengths), f32(stiffness_scale * s.stiffness),
                    f32(damping_scale * s.damping), jnp.asarray(np.maximum(s.muscle, 0)), jnp.asarray(s.muscle >= 0),
-                   f32(1.0 / s.masses[:, None]), float(contraction), float(h), int(steps))
+                   f32(1.0 / s.masses[:, None]), float(contraction), float(h), int(steps), bool(keep_velocities))
 
     def _forces(self, x, v, u):
-        d = self.incidence @ x
-        length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
-        e = d / length[:, None]
-        rest = self.rest * jnp.where(self.is_muscle, 1 - self.contraction * u[self.muscle], 1.0)
-        tension = self.stiffness * (length - rest) + self.damping * jnp.sum((self.incidence @ v) * e, -1)
-        return -self.incidence.T @ (tension[:, None] * e)
+        return spring_network_forces(self.incidence, self.rest, self.stiffness, self.damping, self.muscle,
+                                     self.is_muscle, self.contraction, x, v, u)
 
     def __call__(self, state, control):
         nodes = self.inverse_mass.shape[0]
@@ -63,4 +70,4 @@ class SpringRegulariser(eqx.Module):
             return (x + self.h * (v - v0), v), None
 
         (x, v), _ = jax.lax.scan(body, (x0, v0), None, length=self.steps)
-        return jnp.concatenate([x.reshape(-1), v.reshape(-1)])
+        return jnp.concatenate([x.reshape(-1), (v0 if self.keep_velocities else v).reshape(-1)])

@@ -137,6 +137,18 @@ def _build(p: dict) -> DolphinStructure:
     )
 
 
+def spring_network_forces(incidence, rest, stiffness, damping, muscle, is_muscle, contraction, x, v, u):
+    """Forces `(nodes, 3)` of springs with dampers between nodes; `incidence` `(springs,
+    nodes)` is +1 at each spring's end and -1 at its start; a muscle spring's rest length
+    shortens by `contraction * u[muscle]`. Each spring pulls its two ends alike, oppositely."""
+    d = incidence @ x
+    length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
+    e = d / length[:, None]
+    rest = rest * jnp.where(is_muscle, 1 - contraction * u[muscle], 1.0)
+    tension = stiffness * (length - rest) + damping * jnp.sum((incidence @ v) * e, -1)
+    return -incidence.T @ (tension[:, None] * e)
+
+
 class DolphinPhysics:
     """The force model and the integrator, as pure functions of `(23, 3)` positions and
     velocities and the 6 muscle controls."""
@@ -167,26 +179,9 @@ class DolphinPhysics:
         w = params["water"]
         self.water = tuple(float(w[k]) for k in ("quadratic", "linear", "fluke_quadratic", "fluke_linear"))
 
-    def with_water(self, scale: float) -> DolphinPhysics:
-        """A copy with the water's coefficients scaled (0: in a vacuum)."""
-        other = object.__new__(DolphinPhysics)
-        other.__dict__.update(self.__dict__)
-        other.water = tuple(scale * w for w in self.water)
-        return other
-
-    def without_damping(self) -> DolphinPhysics:
-        other = object.__new__(DolphinPhysics)
-        other.__dict__.update(self.__dict__)
-        other.c = jnp.zeros_like(self.c)
-        return other
-
     def spring_forces(self, x, v, u):
-        d = self.incidence @ x
-        length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
-        e = d / length[:, None]
-        rest = self.rest * jnp.where(self.is_muscle, 1 - self.contraction * u[self.muscle], 1.0)
-        tension = self.k * (length - rest) + self.c * jnp.sum((self.incidence @ v) * e, -1)
-        return -self.incidence.T @ (tension[:, None] * e)  # pulls each end towards the other
+        return spring_network_forces(self.incidence, self.rest, self.k, self.c, self.muscle, self.is_muscle,
+                                     self.contraction, x, v, u)
 
     def _faces(self, x, v, corners):
         p0, p1, p2 = (c @ x for c in corners)

@@ -35,7 +35,7 @@ def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None,
                    fps: float = 30.0, size: tuple[int, int] = (400, 304), progress: bool = True,
                    follow: bool = True) -> Path:
     """Write an mp4 of node positions `(frames, 23, 3)` (and a second animation beside it).
-    The camera follows the physical dolphin's centre, looking from the side and above."""
+    Each view's camera follows its own dolphin's centre, looking from the side and above."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     views = [("physical", physical)] + ([("emulated", emulated)] if emulated is not None else [])
@@ -45,6 +45,11 @@ def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None,
     axes = [figure.add_subplot(1, len(views), i + 1, projection="3d") for i in range(len(views))]
     figure.subplots_adjust(0, 0, 1, 1, 0, 0)
     body, fluke = structure.body_faces, structure.fluke_faces
+    # drawn only: the tail stock between the last ring and the fluke's root (no water force)
+    top, left, right = structure.segments[-1][:3]
+    root_left, root_right = structure.segments[-1][3:5]
+    fluke = np.concatenate([fluke, [[left, root_left, top], [right, top, root_right], [left, right, root_right],
+                                    [left, root_right, root_left]]])
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
     os.close(fd)
     try:
@@ -54,18 +59,18 @@ def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None,
                                         ffmpeg_log_level="error")
         try:
             for i in tqdm(range(len(physical)), desc="rendering", unit="frame", disable=not progress):
-                centre = physical[i].mean(0) if follow else physical[0].mean(0)
                 for ax, (kind, frames) in zip(axes, views):
+                    centre = frames[i].mean(0) if follow else frames[0].mean(0)  # each view follows its dolphin
                     ax.cla()
                     x = frames[i]
                     polys = [x[f] for f in body] + [x[f] for f in fluke]
                     colours = np.concatenate([_shade(x, body, _COLOURS[kind]), _shade(x, fluke, _COLOURS[kind], True)])
                     ax.add_collection3d(Poly3DCollection(polys, facecolors=colours, edgecolors="none"))
-                    ax.set_xlim(centre[0] - 1.6, centre[0] + 1.6)
-                    ax.set_ylim(centre[1] - 1.6, centre[1] + 1.6)
-                    ax.set_zlim(centre[2] - 1.2, centre[2] + 1.2)
+                    ax.set_xlim(centre[0] - 1.1, centre[0] + 1.1)
+                    ax.set_ylim(centre[1] - 1.1, centre[1] + 1.1)
+                    ax.set_zlim(centre[2] - 0.8, centre[2] + 0.8)
                     ax.set_box_aspect((1, 1, 0.75))
-                    ax.view_init(elev=18, azim=-70)
+                    ax.view_init(elev=25, azim=-60)
                     ax.set_axis_off()
                     ax.set_title(kind, fontsize=8, y=0.92)
                 figure.canvas.draw()

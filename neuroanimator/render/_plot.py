@@ -31,8 +31,9 @@ def plot_state_error(times: np.ndarray, error: np.ndarray, names, path: str | Pa
     if error.ndim == 3:
         error = error.mean(axis=0)
     figure, ax = plt.subplots(figsize=(8, 4.2))
+    many = len(names) > 24  # a deformable body: too many to name, drawn faintly
     for i, name in enumerate(names):
-        ax.plot(times, error[:, i], lw=0.9, alpha=0.6, label=name)
+        ax.plot(times, error[:, i], lw=0.6 if many else 0.9, alpha=0.25 if many else 0.6, label=None if many else name)
     ax.plot(times, error.mean(axis=1), color="black", lw=2.2, label="mean over state")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|emulated - physical|  (rad, rad/s)")
