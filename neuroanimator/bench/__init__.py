@@ -1,5 +1,7 @@
 """Benchmarks that reproduce the paper's Table 2 (speed) and Fig. 12 (fidelity) beside MuJoCo."""
 
+from ._control import run_control as run_control
+from ._dolphin import run_dolphin as run_dolphin
 from ._run import BenchOptions as BenchOptions
 from ._run import run_fig12 as run_fig12
 from ._run import run_table2 as run_table2
@@ -7,5 +9,3 @@ from ._run import run_train as run_train
 from ._suite import EmulatorSpec as EmulatorSpec
 from ._suite import default_spec as default_spec
 from ._suite import trained_emulator as trained_emulator
-from ._control import run_control as run_control
-from ._dolphin import run_dolphin as run_dolphin

@@ -63,7 +63,7 @@ def fig14(options, emulator, model, *, iterations: int = 60, rates=(3e-5, 1e-4, 
     ours: each rule runs at each of `rates`, and the plot shows the best plain run, momentum
     at 1.5x that rate (the paper's ratio), the best momentum run, and Levenberg-Marquardt."""
     task = get_task(FIG14_TASK)
-    never = lambda states: False  # noqa: E731  (spend the whole budget)
+    never = lambda states: False
     problems = {m: TaskProblem(task, model, emulator, task.default_goal, m) for m in ("gradient-descent", "momentum")}
 
     def run(method, eta):
@@ -71,7 +71,7 @@ def fig14(options, emulator, model, *, iterations: int = 60, rates=(3e-5, 1e-4, 
                                            success=never).history
 
     trials = {(m, eta): run(m, eta) for m in problems for eta in rates}
-    lowest = lambda key: min(trials[key], default=np.inf)  # noqa: E731
+    lowest = lambda key: min(trials[key], default=np.inf)
     best_plain = min(rates, key=lambda e: lowest(("gradient-descent", e)))
     trials["momentum", 1.5 * best_plain] = run("momentum", 1.5 * best_plain)
     best_momentum = min((e for m, e in trials if m == "momentum"), key=lambda e: lowest(("momentum", e)))

@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 
 from ..data import Dataset, generate
 from ..emulate import compare, time_against_physics
-from ..emulator import Emulator, load_checkpoint
+from ..emulator import load_checkpoint
 from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
 from ..physics import hold, load_model
 from ..physics._dolphin import NODES
@@ -68,7 +68,7 @@ def fidelity(model, emulator, s0, u) -> dict:
     start = _centre(model, s0)
     forward = s0[:, 0:3] - start  # towards the nose (node 0)
     forward /= np.linalg.norm(forward, axis=1, keepdims=True)
-    distance = lambda states: np.einsum("bk,bk->b", _centre(model, states[:, -1]) - start, forward)  # noqa: E731
+    distance = lambda states: np.einsum("bk,bk->b", _centre(model, states[:, -1]) - start, forward)
     d_phys, d_emu = distance(physical), distance(emulated)
     return {
         "mean_abs_error": float(result.error[:, 1:].mean()),
@@ -146,8 +146,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
                                              repeats=repeats)
     files = {}
     if video:
-        from ..render._dolphin import render_dolphin
         from ..emulate import resample
+        from ..render._dolphin import render_dolphin
 
         best = variants["hierarchical+regularisation"]
         vs0, vu = s0[:1], u[:1, :40]

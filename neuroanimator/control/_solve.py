@@ -99,7 +99,7 @@ class TaskProblem:
     def closed_loop(self, variables, every: int, iterations: int) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
         re-synthesise the rest from the physical state (warm-started, `iterations` at most)."""
-        steps, n = self.task.steps, self.task.n
+        steps = self.task.steps
         t = time.perf_counter()
         state, controls, total = self.initial_state, self.controls(variables), 0
         for start in range(every, steps, every):
@@ -111,8 +111,7 @@ class TaskProblem:
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controls(variables)[start:]
-        replay = self.replay(controls, time.perf_counter() - t, total)
-        return replay
+        return self.replay(controls, time.perf_counter() - t, total)
 
 
 def solve(task: Task, model: MujocoModel, emulator: Emulator, goal, *, method: str | None = None,

@@ -240,7 +240,7 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
     the sum of their normalised mean squared errors) with Adam until `max_seconds`."""
     pairs = jax.jit(jax.vmap(emulator.training_pairs))
     g_in, g_out, l_in, l_out = pairs(*(jnp.asarray(split[k], jnp.float32) for k in ("states", "controls", "next_states")))
-    fit = lambda a: TSigma.fit(np.asarray(a))  # noqa: E731
+    fit = lambda a: TSigma.fit(np.asarray(a))
     emulator = eqx.tree_at(
         lambda e: (e.sigma_global_in, e.sigma_global_out, e.sigma_local_in, e.sigma_local_out, e.sigma_control),
         emulator, (fit(g_in), fit(g_out), tuple(fit(a) for a in l_in), tuple(fit(a) for a in l_out),

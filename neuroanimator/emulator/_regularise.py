@@ -51,7 +51,7 @@ class SpringRegulariser(eqx.Module):
         incidence = np.zeros((len(s.springs), nodes), np.float32)
         incidence[np.arange(len(s.springs)), s.springs[:, 1]] = 1.0
         incidence[np.arange(len(s.springs)), s.springs[:, 0]] = -1.0
-        f32 = lambda a: jnp.asarray(a, jnp.float32)  # noqa: E731
+        f32 = lambda a: jnp.asarray(a, jnp.float32)
         return cls(f32(incidence), f32(s.rest_lengths), f32(stiffness_scale * s.stiffness),
                    f32(damping_scale * s.damping), jnp.asarray(np.maximum(s.muscle, 0)), jnp.asarray(s.muscle >= 0),
                    f32(1.0 / s.masses[:, None]), float(contraction), float(h), int(steps), bool(keep_velocities))

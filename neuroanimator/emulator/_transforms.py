@@ -205,7 +205,7 @@ class NodeFrame(eqx.Module):
     def axes(self, state):
         """`(3, 3)`: columns the body's forward, left and up axes in world coordinates."""
         x = state[: 3 * self.nodes].reshape(self.nodes, 3)
-        mean = lambda idx: jnp.mean(x[jnp.asarray(idx)], axis=0)  # noqa: E731
+        mean = lambda idx: jnp.mean(x[jnp.asarray(idx)], axis=0)
         forward = mean(self.front) - mean(self.back)
         forward = forward / jnp.linalg.norm(forward)
         up = mean(self.above) - mean(self.below)
