@@ -208,4 +208,7 @@ def test_bench_dolphin_tiny(tmp_path):
         t = result["timing"][name]
         assert t["speedup"] == pytest.approx(t["physical_seconds"] / t["emulator_seconds"], rel=1e-12)
     assert result["training"]["hierarchical"]["train_seconds"] >= 2.0
+    # Regularisation reduces the shape error of every trained emulator (measured 3-4x here).
+    for name in names:
+        assert result["fidelity"][name + "+regularisation"]["shape_error"] < result["fidelity"][name]["shape_error"]
     assert "## The dolphin" in (tmp_path / "B.md").read_text()
