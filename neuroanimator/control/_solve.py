@@ -10,6 +10,7 @@ import time
 import jax
 import numpy as np
 
+from .._errors import NeuroAnimatorError
 from ..emulator import Emulator
 from ..physics import MujocoModel, hold
 from ._controller import Controller
@@ -50,6 +51,9 @@ class TaskProblem:
 
     def __init__(self, task: Task, model: MujocoModel, emulator: Emulator, goal, method: str):
         self.task, self.model, self.emulator = task, model, emulator
+        if abs(model.dt - task.dt) > 1e-12 or emulator.n != task.n:
+            raise NeuroAnimatorError(f"{task.name} is written for dt {task.dt:g} and N^{task.n}; got a model with dt "
+                                     f"{model.dt:g} and an emulator N^{emulator.n}")
         self.goal = task.check_goal(goal)
         self.method = method
         self.controller = Controller.create(task.control_group(model), task.steps, task.knots)

@@ -52,6 +52,7 @@ class Task:
     knots: int = 20
     seconds: float = 20.0
     n: int = 50
+    dt: float = 0.01  # the model's simulator step (checked against it)
     paper_iterations: int = 15
     method: str = "levenberg-marquardt"
     learning_rate: float = 1.0
@@ -75,7 +76,7 @@ class Task:
 
     @property
     def steps(self) -> int:
-        return int(round(self.seconds / 0.01 / self.n))
+        return int(round(self.seconds / self.dt / self.n))
 
     def check_goal(self, goal) -> np.ndarray:
         """The goal as an array, or a one-line error: wrong size, not finite, out of range."""
