@@ -179,8 +179,7 @@ def test_task_errors_measure_the_goal(active_model):
 def test_closed_loop_replays_its_own_controls(trained, active_model):
     task = get_task("pendulum-reach")
     problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
-    result = solve(task, active_model, trained[0], problem.goal, iterations=5, replan_every=10, replan_iterations=2,
-                   progress=False, problem=problem)
+    result = solve(problem, iterations=5, replan_every=10, replan_iterations=2, progress=False)
     closed = result.closed_loop
     assert closed.controls.shape == (40, 3) and np.all(np.abs(closed.controls) <= 1.0)
     # the first 10 super steps are the open-loop plan's, the rest re-planned

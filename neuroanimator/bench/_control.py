@@ -6,7 +6,6 @@ same objective value, success over random goals, and the Fig. 14 convergence plo
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -15,6 +14,7 @@ from ..cli._control import replay_summary, result_summary, write_outputs
 from ..control import TASKS, get_task
 from ..control._baselines import BASELINES, run_baseline
 from ..control._solve import TaskProblem, solve
+from ..physics import load_model
 from ..render._plot import plot_convergence
 from ._machine import machine_info
 from ._suite import default_spec, trained_emulator
@@ -35,8 +35,7 @@ def _random_goals(options, task, problem_factory, count, replan_every, replan_it
     for _ in tqdm(range(count), desc=f"{task.name} goals", unit="goal", disable=not progress):
         goal = task.goal_sampler(rng)
         problem = problem_factory(goal)
-        r = solve(task, problem.model, problem.emulator, goal, replan_every=replan_every,
-                  replan_iterations=replan_iterations, progress=False, problem=problem)
+        r = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations, progress=False)
         rows.append({"goal": goal.tolist(), "iterations": r.synthesis.iterations,
                      "succeeded_on_emulator": r.synthesis.succeeded, "seconds": r.synthesis.seconds,
                      "compile_seconds": problem.compile_seconds,
@@ -97,16 +96,14 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
     for name in tasks:
         task = get_task(name)
         emulator, record = _emulator(options, task)
-        from ..physics import load_model
-
         model = load_model(task.model)
 
         def factory(goal, task=task, model=model, emulator=emulator):
             return TaskProblem(task, model, emulator, goal, task.method)
 
         problem = factory(task.default_goal)
-        main = solve(task, model, emulator, task.default_goal, replan_every=replan_every,
-                     replan_iterations=replan_iterations, progress=options.progress, problem=problem)
+        main = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations,
+                     progress=options.progress)
         entry = result_summary(main)
         entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec")}
         entry["paper_iterations"] = task.paper_iterations
@@ -155,7 +152,3 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
               "fig14": fig if fig is not None else earlier.get("fig14")}
     _write(options, "control", result)
     return result
-
-
-def control_out(options) -> Path:
-    return options.out / "control.json"

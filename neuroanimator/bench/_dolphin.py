@@ -21,7 +21,7 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..data import Dataset, generate
+from ..data import Dataset, generate, typical_controls
 from ..emulate import compare, time_against_physics
 from ..emulator import load_checkpoint
 from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
@@ -55,7 +55,7 @@ def trials(model, count: int, seconds: float, seed: int):
     rng = np.random.default_rng([seed, _STREAM])
     steps = int(round(seconds / (model.dt * N)))
     s0 = model.sample_release_states(rng, count)
-    u = model.typical_controls(rng, count, steps * N)[:, ::N]
+    u = typical_controls(model, rng, count, steps, model.dt * N)
     return s0, u
 
 

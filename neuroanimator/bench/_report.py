@@ -305,7 +305,7 @@ def _dolphin_section(result: dict, relative) -> str:
         _source(result),
         "",
         f"Physical model: our JAX mass-spring dolphin, {result['physical_us_per_step']:.0f} us per step "
-        f"(one trajectory, `lax.scan` of linearised backward Euler steps). Both emulators are `N^{result['n']}`, "
+        f"(one trajectory, `lax.scan` of linearised backward Euler steps). The emulators are all `N^{result['n']}`, "
         f"trained on the same {result['examples']:,} examples for {result['train_seconds']:g} s of wall time each "
         "(validation loss: " + "; ".join(f"{k} {_fmt(v['validation_loss'])}" for k, v in tr.items())
         + "; the hierarchical one's is the mean over its 7 networks).",

@@ -302,9 +302,9 @@ def cmd_control(args):
         _refuse_existing(out / "summary.json")
     model, emulator, source = _control_emulator(task, args)
     problem = TaskProblem(task, model, emulator, goal, args.method)
-    result = solve(task, model, emulator, goal, learning_rate=args.lr, momentum=args.momentum,
+    result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
-                   replan_iterations=args.replan_iterations, progress=True, problem=problem)
+                   replan_iterations=args.replan_iterations, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, progress=True,
                             metadata={**source, "model_hash": model.content_hash, "method": args.method,
                                       "seed": args.seed})

@@ -14,13 +14,7 @@ from ..control._solve import TaskResult
 from ..emulate import resample
 from ..render import render_side_by_side
 from ..render._plot import plot_convergence
-
-
-def _unit(frames: np.ndarray, quaternion_indices) -> np.ndarray:
-    frames = np.array(frames, copy=True)
-    for q in quaternion_indices:
-        frames[:, q : q + 4] /= np.linalg.norm(frames[:, q : q + 4], axis=1, keepdims=True)
-    return frames
+from ._emulation import unit_quaternions
 
 
 def replay_summary(replay) -> dict:
@@ -60,8 +54,8 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
         title=f"{task.name}: objective on the emulator per iteration"))
     if video:
         physical = np.concatenate([result.initial_state[None], final.fine])
-        physical_frames = _unit(resample(physical, model.dt, fps), model.layout.quaternion_indices)
-        emulated_frames = _unit(resample(result.synthesis.states, task.n * model.dt, fps), model.layout.quaternion_indices)
+        physical_frames = unit_quaternions(model.layout, resample(physical, model.dt, fps))
+        emulated_frames = unit_quaternions(model.layout, resample(result.synthesis.states, task.n * model.dt, fps))
         frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / (task.n * model.dt) + 1e-9).astype(int),
                                  task.steps - 1)
         files["video"] = str(render_side_by_side(model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames),

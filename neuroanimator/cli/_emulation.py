@@ -26,10 +26,10 @@ def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: 
     return s0, u, f
 
 
-def _unit_quaternions(emulator: Emulator, frames: np.ndarray) -> np.ndarray:
+def unit_quaternions(layout, frames: np.ndarray) -> np.ndarray:
     """Linearly interpolated frames with their quaternions renormalised."""
     frames = np.array(frames, copy=True)
-    for q in emulator.layout.quaternion_indices:
+    for q in layout.quaternion_indices:
         frames[:, q : q + 4] /= np.linalg.norm(frames[:, q : q + 4], axis=1, keepdims=True)
     return frames
 
@@ -96,8 +96,8 @@ def run_emulation(
         times, result.error, emulator.layout.change_names, out / "error.png",
         title=f"{model.name}: N^{emulator.n} emulator vs MuJoCo, |error| per state variable",
     )
-    physical_frames = _unit_quaternions(emulator, resample(result.physical[0], emulator.dt, fps))
-    emulated_frames = _unit_quaternions(emulator, resample(result.emulated[0], emulator.dt, fps))
+    physical_frames = unit_quaternions(emulator.layout, resample(result.physical[0], emulator.dt, fps))
+    emulated_frames = unit_quaternions(emulator.layout, resample(result.emulated[0], emulator.dt, fps))
     # The control in force at each frame (held over its super step), for firing indicators.
     frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / emulator.dt + 1e-9).astype(int), super_steps - 1)
     frame_controls = u[0][frame_steps]

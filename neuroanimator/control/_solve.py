@@ -118,17 +118,16 @@ class TaskProblem:
         return self.replay(controls, time.perf_counter() - t, total)
 
 
-def solve(task: Task, model: MujocoModel, emulator: Emulator, goal, *, method: str | None = None,
-          learning_rate: float | None = None, momentum: float = 0.5, iterations: int | None = None,
-          replan_every: int = 0, replan_iterations: int = 3, progress: bool = True,
-          problem: TaskProblem | None = None) -> TaskResult:
+def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float = 0.5,
+          iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3,
+          progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop and (with `replan_every`)
     closed loop."""
-    problem = problem or TaskProblem(task, model, emulator, goal, method or task.method)
+    task = problem.task
     result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
                                 progress=progress)
     result.compile_seconds = problem.compile_seconds
-    emulator_errors = task.errors(model, problem.goal, result.states, result.states)
+    emulator_errors = task.errors(problem.model, problem.goal, result.states, result.states)
     open_loop = problem.replay(result.controls, result.seconds, result.iterations)
     closed = None
     if replan_every:

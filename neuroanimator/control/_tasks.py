@@ -25,9 +25,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
+from ..emulator._rotations import yaw_numpy
 from ..physics import Group, MujocoModel
 from ..physics._registry import TRUCK_REST_HEIGHT
-from ._objective import Objective, Squares, effort, final_state, goal_distance
+from ._objective import Objective, Squares, _active, effort, final_state, goal_distance
 
 
 @dataclasses.dataclass(frozen=True)
@@ -136,12 +137,6 @@ def _up_tilt(q):
     return jnp.stack([2 * (x * z + w * y), 2 * (y * z - w * x)], -1)
 
 
-def _yaw(q):
-    """Heading of a quaternion (w, x, y, z), in numpy (errors are measured outside JAX)."""
-    w, x, y, z = np.moveaxis(np.asarray(q), -1, 0)
-    return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-
-
 def _tilt(q) -> float:
     """Angle between the body's z axis and the vertical."""
     w, x, y, z = np.asarray(q)
@@ -189,7 +184,7 @@ def _truck_errors(model, goal, states, fine):
     p, q, v, w = model.layout.root
     end = states[-1]
     return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
-            "heading": _angle_error(_yaw(end[q:q + 4]), goal[2]),
+            "heading": _angle_error(yaw_numpy(end[q:q + 4]), goal[2]),
             "speed": float(np.linalg.norm(end[v:v + 3]))}
 
 
@@ -228,8 +223,7 @@ def _soft_descent(height_index, velocity_index, rest_height, speed):
     """Near the ground (within 1.5 m of resting height) descent faster than `speed` costs."""
     def residuals(states, controls, end):
         near = jnp.clip((rest_height + 1.5 - states[1:, height_index]) / 1.5, 0.0, 1.0)
-        active = (jnp.arange(controls.shape[0]) < end)
-        return active * near * jnp.maximum(-states[1:, velocity_index] - speed, 0.0) / 0.05
+        return _active(controls, end)[:, 0] * near * jnp.maximum(-states[1:, velocity_index] - speed, 0.0) / 0.05
 
     return Squares(residuals)
 
@@ -238,7 +232,7 @@ def _steady_attitude(quaternion_index, angular_index, tilt, turning):
     """The whole way down: tilt and turning rates small (RMS over the steps, in units of
     `tilt` and `turning`), so that the lander flies upright instead of tumbling."""
     def residuals(states, controls, end):
-        active = (jnp.arange(controls.shape[0]) < end)[:, None] / jnp.sqrt(jnp.maximum(end, 1))
+        active = _active(controls, end) / jnp.sqrt(jnp.maximum(end, 1))
         s = states[1:]
         return jnp.concatenate([active * _up_tilt(s[:, quaternion_index:quaternion_index + 4]) / tilt,
                                 active * s[:, angular_index:angular_index + 3] / turning], axis=1)
@@ -271,7 +265,7 @@ def _lander_errors(model, goal, states, fine):
     return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
             "touchdown_speed": max(touchdown, 0.0), "tilt": tilt,
             "height": float(abs(end[p + 2] - rest)),
-            "heading": _angle_error(_yaw(end[q:q + 4]), goal[2])}
+            "heading": _angle_error(yaw_numpy(end[q:q + 4]), goal[2])}
 
 
 TASKS: dict[str, Task] = {

@@ -140,18 +140,14 @@ class HierarchicalEmulator(eqx.Module):
         return eqx.tree_at(lambda e: e.regulariser, self, regulariser, is_leaf=lambda x: x is None)
 
     # -- the pieces, one state at a time ---------------------------------------------------
-    def _split(self, state):
-        nodes = self.layout.state.size // 6
-        return state[: 3 * nodes].reshape(nodes, 3), state[3 * nodes :].reshape(nodes, 3)
-
     def frames(self, state):
-        x, v = self._split(state)
+        x, v = self.body._split(state)
         return [self.segments.frame(x, v, k) for k in range(self.segments.count)]
 
     def global_input(self, state, frames):
         """Every segment's frame in the body frame: origin, orientation (the up and forward
         axes: 6 numbers), velocity, spin (in the segment's frame): 15 per segment."""
-        x, _ = self._split(state)
+        x, _ = self.body._split(state)
         rb, cb = self.body.axes(state), jnp.mean(x, 0)
         parts = []
         for c, r, vc, w in frames:
@@ -177,7 +173,7 @@ class HierarchicalEmulator(eqx.Module):
         return out
 
     def local_inputs(self, state, frames):
-        x, v = self._split(state)
+        x, v = self.body._split(state)
         return [self.segments.local(x, v, k, f) for k, f in enumerate(frames)]
 
     def compose(self, locals_, frames):

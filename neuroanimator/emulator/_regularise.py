@@ -47,12 +47,8 @@ class SpringRegulariser(eqx.Module):
                       stiffness_scale: float = 0.05, damping_scale: float = 0.5,
                       keep_velocities: bool = True) -> SpringRegulariser:
         s = structure
-        nodes = len(s.masses)
-        incidence = np.zeros((len(s.springs), nodes), np.float32)
-        incidence[np.arange(len(s.springs)), s.springs[:, 1]] = 1.0
-        incidence[np.arange(len(s.springs)), s.springs[:, 0]] = -1.0
         f32 = lambda a: jnp.asarray(a, jnp.float32)
-        return cls(f32(incidence), f32(s.rest_lengths), f32(stiffness_scale * s.stiffness),
+        return cls(f32(s.incidence), f32(s.rest_lengths), f32(stiffness_scale * s.stiffness),
                    f32(damping_scale * s.damping), jnp.asarray(np.maximum(s.muscle, 0)), jnp.asarray(s.muscle >= 0),
                    f32(1.0 / s.masses[:, None]), float(contraction), float(h), int(steps), bool(keep_velocities))
 

@@ -8,6 +8,7 @@ frame, as MuJoCo's free-joint angular velocity does.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 # Below this rotation angle (rad) the series forms are used: sin(a)/a and its inverse lose
 # all precision in float32 near 0.
@@ -88,6 +89,12 @@ def yaw(q):
     """Heading about the world z axis: the angle of the body x axis projected on the ground."""
     m = to_matrix(q)
     return jnp.arctan2(m[1, 0], m[0, 0])
+
+
+def yaw_numpy(q):
+    """`yaw` in float64 numpy, for quaternions `(..., 4)` outside JAX (start frames, errors)."""
+    w, x, y, z = np.moveaxis(np.asarray(q, np.float64), -1, 0)
+    return np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
 
 
 def about_z(angle):

@@ -142,9 +142,7 @@ class LocalFrame(eqx.Module):
         """
         states = np.asarray(states, dtype=np.float64)
         p, q = self.position, self.quaternion
-        w, z = states[:, q], states[:, q + 3]
-        qx, qy = states[:, q + 1], states[:, q + 2]
-        heading = np.arctan2(2 * (qx * qy + w * z), 1 - 2 * (qy * qy + z * z))  # as `rotations.yaw`
+        heading = rotations.yaw_numpy(states[:, q : q + 4])
         frames = np.stack([states[:, p], states[:, p + 1], heading], axis=1)
         return self.into_frames(states[:, None], frames)[:, 0], frames
 

@@ -64,6 +64,14 @@ class DolphinStructure:
     segments: tuple[tuple[int, ...], ...]  # the nodes of each body segment
     muscle_names: tuple[str, ...]
 
+    @property
+    def incidence(self) -> np.ndarray:
+        """`(springs, nodes)`: +1 at each spring's end, -1 at its start (`d = B x`)."""
+        b = np.zeros((len(self.springs), len(self.masses)))
+        b[np.arange(len(self.springs)), self.springs[:, 1]] = 1.0
+        b[np.arange(len(self.springs)), self.springs[:, 0]] = -1.0
+        return b
+
 
 def _build(p: dict) -> DolphinStructure:
     nodes = [[p["nose"]["x"], 0.0, 0.0]]
@@ -167,10 +175,7 @@ class DolphinPhysics:
         self.body_faces, self.fluke_faces = jnp.asarray(s.body_faces), jnp.asarray(s.fluke_faces)
         # Gathers and scatters as small dense matrices: the Jacobians below batch them into
         # matrix products, far faster on a CPU than batched scatter-adds.
-        incidence = np.zeros((len(s.springs), NODES))
-        incidence[np.arange(len(s.springs)), s.springs[:, 1]] = 1.0
-        incidence[np.arange(len(s.springs)), s.springs[:, 0]] = -1.0
-        self.incidence = jnp.asarray(incidence, f32)  # d = B x: each spring's end minus start
+        self.incidence = jnp.asarray(s.incidence, f32)  # d = B x: each spring's end minus start
         i, j = s.springs[:, 0], s.springs[:, 1]
         self.spring_blocks = (jnp.asarray(np.concatenate([i, j, i, j])), jnp.asarray(np.concatenate([i, j, j, i])),
                               jnp.asarray(np.repeat([-1.0, -1.0, 1.0, 1.0], len(i)), f32))
@@ -364,9 +369,9 @@ class DolphinModel:
     def sample_initial_states(self, rng: np.random.Generator, count: int, **_ignored) -> np.ndarray:
         """Training runs start undeformed anywhere within 5 m, any heading, drifting forward
         at 0-0.5 m/s."""
-        states = np.stack([self.rest_state((*rng.uniform(-5, 5, 2), rng.uniform(-1, 1)), rng.uniform(-np.pi, np.pi))
-                           for _ in range(count)])
-        heading = np.arctan2(states[:, 3 * 1 + 1] - states[:, 3 * 16 + 1], states[:, 3 * 1] - states[:, 3 * 16])
+        places = [((*rng.uniform(-5, 5, 2), rng.uniform(-1, 1)), rng.uniform(-np.pi, np.pi)) for _ in range(count)]
+        states = np.stack([self.rest_state(position, heading) for position, heading in places])
+        heading = np.array([h for _, h in places])
         speed = rng.uniform(0.0, 0.5, count)
         velocity = np.stack([speed * np.cos(heading), speed * np.sin(heading), np.zeros(count)], -1)
         states[:, 3 * NODES :] = np.tile(velocity, (1, NODES))

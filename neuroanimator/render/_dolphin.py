@@ -3,12 +3,8 @@ emulator (or a second animation) right, written with imageio-ffmpeg like the MuJ
 
 from __future__ import annotations
 
-import os
-import tempfile
-import warnings
 from pathlib import Path
 
-import imageio.v2 as imageio
 import matplotlib
 
 matplotlib.use("Agg")
@@ -16,6 +12,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from tqdm.auto import tqdm
+
+from ._video import write_mp4
 
 _LIGHT = np.array([0.3, -0.4, 0.87]) / np.linalg.norm([0.3, -0.4, 0.87])
 _COLOURS = {"physical": np.array([0.45, 0.5, 0.58]), "emulated": np.array([0.25, 0.55, 1.0])}
@@ -36,8 +34,6 @@ def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None,
                    follow: bool = True) -> Path:
     """Write an mp4 of node positions `(frames, 23, 3)` (and a second animation beside it).
     Each view's camera follows its own dolphin's centre, looking from the side and above."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     views = [("physical", physical)] + ([("emulated", emulated)] if emulated is not None else [])
     width, height = size
     dpi = 100
@@ -50,37 +46,27 @@ def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None,
     root_left, root_right = structure.segments[-1][3:5]
     fluke = np.concatenate([fluke, [[left, root_left, top], [right, top, root_right], [left, right, root_right],
                                     [left, root_right, root_left]]])
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
-    os.close(fd)
+
+    def frame(i: int) -> np.ndarray:
+        for ax, (kind, frames) in zip(axes, views):
+            centre = frames[i].mean(0) if follow else frames[0].mean(0)  # each view follows its dolphin
+            ax.cla()
+            x = frames[i]
+            polys = [x[f] for f in body] + [x[f] for f in fluke]
+            colours = np.concatenate([_shade(x, body, _COLOURS[kind]), _shade(x, fluke, _COLOURS[kind], True)])
+            ax.add_collection3d(Poly3DCollection(polys, facecolors=colours, edgecolors="none"))
+            ax.set_xlim(centre[0] - 1.1, centre[0] + 1.1)
+            ax.set_ylim(centre[1] - 1.1, centre[1] + 1.1)
+            ax.set_zlim(centre[2] - 0.8, centre[2] + 0.8)
+            ax.set_box_aspect((1, 1, 0.75))
+            ax.view_init(elev=25, azim=-60)
+            ax.set_axis_off()
+            ax.set_title(kind, fontsize=8, y=0.92)
+        figure.canvas.draw()
+        return np.array(figure.canvas.buffer_rgba())[..., :3]
+
     try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
-            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
-                                        ffmpeg_log_level="error")
-        try:
-            for i in tqdm(range(len(physical)), desc="rendering", unit="frame", disable=not progress):
-                for ax, (kind, frames) in zip(axes, views):
-                    centre = frames[i].mean(0) if follow else frames[0].mean(0)  # each view follows its dolphin
-                    ax.cla()
-                    x = frames[i]
-                    polys = [x[f] for f in body] + [x[f] for f in fluke]
-                    colours = np.concatenate([_shade(x, body, _COLOURS[kind]), _shade(x, fluke, _COLOURS[kind], True)])
-                    ax.add_collection3d(Poly3DCollection(polys, facecolors=colours, edgecolors="none"))
-                    ax.set_xlim(centre[0] - 1.1, centre[0] + 1.1)
-                    ax.set_ylim(centre[1] - 1.1, centre[1] + 1.1)
-                    ax.set_zlim(centre[2] - 0.8, centre[2] + 0.8)
-                    ax.set_box_aspect((1, 1, 0.75))
-                    ax.view_init(elev=25, azim=-60)
-                    ax.set_axis_off()
-                    ax.set_title(kind, fontsize=8, y=0.92)
-                figure.canvas.draw()
-                image = np.asarray(figure.canvas.buffer_rgba())[..., :3]
-                writer.append_data(image)
-        finally:
-            writer.close()
-        os.replace(tmp, path)
+        return write_mp4(path, (frame(i) for i in tqdm(range(len(physical)), desc="rendering", unit="frame",
+                                                       disable=not progress)), fps=fps)
     finally:
         plt.close(figure)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path

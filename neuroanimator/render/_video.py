@@ -43,6 +43,31 @@ def _tinted(mjmodel: mujoco.MjModel) -> mujoco.MjModel:
     return tinted
 
 
+def write_mp4(path: str | Path, frames, *, fps: float) -> Path:
+    """Write the images of the iterable `frames` (each `(height, width, 3)`) to an mp4 at
+    `path`, through a temporary file renamed at the end, so a killed run leaves no half video."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
+    os.close(fd)
+    try:
+        with warnings.catch_warnings():
+            # ffmpeg starts (fork + exec) on the first frame; that is safe beside JAX's threads.
+            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
+                                        ffmpeg_log_level="error")
+            try:
+                for image in frames:
+                    writer.append_data(image)
+            finally:
+                writer.close()
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
 def render_side_by_side(
     mjmodel: mujoco.MjModel,
     physical_qpos: np.ndarray,
@@ -63,8 +88,6 @@ def render_side_by_side(
     force at each frame, drive the firing indicators (`flame:ACTUATOR` geoms).
     Written to a temporary file and renamed, so a killed run leaves no half video.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     if camera is None:
         camera = -1
         for name in ("follow", "front"):
@@ -76,8 +99,6 @@ def render_side_by_side(
     views = [(mjmodel, physical_qpos)]
     if emulated_qpos is not None:
         views.append((_tinted(mjmodel), emulated_qpos))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
-    os.close(fd)
     renderers = [mujoco.Renderer(m, height, width) for m, _ in views]
     datas = [mujoco.MjData(m) for m, _ in views]
 
@@ -98,25 +119,9 @@ def render_side_by_side(
         return np.concatenate(images, axis=1)
 
     try:
-        bar = tqdm(total=len(physical_qpos), desc="rendering", unit="frame", disable=not progress)
-        with warnings.catch_warnings():
-            # ffmpeg starts (fork + exec) on the first frame; that is safe beside JAX's threads.
-            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
-            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
-                                        ffmpeg_log_level="error")
-            writer.append_data(frame(0))
-        bar.update(1)
-        try:
-            for i in range(1, len(physical_qpos)):
-                writer.append_data(frame(i))
-                bar.update(1)
-        finally:
-            writer.close()
-            bar.close()
-        os.replace(tmp, path)
+        frames = (frame(i) for i in tqdm(range(len(physical_qpos)), desc="rendering", unit="frame",
+                                         disable=not progress))
+        return write_mp4(path, frames, fps=fps)
     finally:
         for renderer in renderers:
             renderer.close()
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
