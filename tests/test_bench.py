@@ -57,6 +57,29 @@ def test_fig12_fields_curve_and_plot(options):
     assert "## Fig. 12" in report and "## Table 2" in report  # the earlier section is kept
 
 
+def test_dolphin_rows_join_table2_and_fig12(options):
+    """`--models dolphin` adds the dolphin's rows (N^50, and with regularisation) and keeps
+    the earlier run's rows of the other models."""
+    run_table2(options, physical_steps=500, repeats=3, batch=4, batch_physical_steps=100, batch_repeats=1)
+    run_fig12(options, trials=3, seconds=3.0)
+    dolphin = dataclasses.replace(options, models=("dolphin",), super_steps=None, command="test dolphin")
+    result = run_table2(dolphin, physical_steps=200, repeats=1)
+    rows = {(r["model"], r["n"], r.get("variant")): r for r in result["rows"]}
+    assert set(rows) == {("pendulum-passive", 25, None), ("pendulum-passive", 50, None), ("dolphin", 50, None),
+                         ("dolphin", 50, "regularisation")}
+    assert rows["pendulum-passive", 50, None]["command"] == "test" and rows["dolphin", 50, None]["command"] == "test dolphin"
+    assert [b["model"] for b in result["batched"]] == ["pendulum-passive"]  # no batched line for the dolphin
+    for r in rows.values():
+        assert r["speedup"] == pytest.approx(r["physical_seconds"] / r["emulator_seconds"], rel=1e-12)
+    fig = run_fig12(dolphin, trials=2, seconds=2.0)
+    assert set(fig["models"]) == {"pendulum-passive", "dolphin"}
+    v = fig["models"]["dolphin"]["50"]
+    assert len(v["curve"]) == 5 and v["shape_error"] > 0 and v["regularised"]["shape_error"] > 0
+    assert v["regularised"]["curve"] != v["curve"]
+    report = (options.out / "BENCHMARKS.md").read_text()
+    assert "| dolphin | N^50 + regularisation |" in report and "Rows for pendulum-passive: from `test`" in report
+
+
 def test_fig12_trials_follow_the_protocol():
     model = load_model("pendulum-active")
     s0, u, _ = release_trials(model, 30, 60.0, seed=0)

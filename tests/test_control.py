@@ -162,7 +162,12 @@ def test_tasks_are_well_formed(active_model):
         rng = np.random.default_rng(0)
         for _ in range(20):
             task.check_goal(task.goal_sampler(rng))  # the benchmark's goals are valid goals
-        assert task.steps == 40 and task.knots == 20  # 20 s of N^50, 20 variables per actuator (paper)
+        # the paper's variables: pendulum 60, truck 40, lander 80 (20 s of N^50, 20 per actuator);
+        # dolphin 60 (one per 2 emulator steps for each of 6 muscles: 10 s)
+        controls = {"pendulum-reach": 3, "truck-park": 2, "lander-land": 4, "dolphin-swim": 6}[task.name]
+        assert task.knots * controls == {"pendulum-reach": 60, "truck-park": 40, "lander-land": 80,
+                                         "dolphin-swim": 60}[task.name]
+        assert (task.steps, task.knots) == ((20, 10) if task.name == "dolphin-swim" else (40, 20))
 
 
 def test_task_errors_measure_the_goal(active_model):

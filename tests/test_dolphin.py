@@ -6,6 +6,7 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from neuroanimator import NeuroAnimatorError
 from neuroanimator.physics import load_model
 from neuroanimator.physics._dolphin import NODES, DolphinModel
 
@@ -212,3 +213,52 @@ def test_bench_dolphin_tiny(tmp_path):
     for name in names:
         assert result["fidelity"][name + "+regularisation"]["shape_error"] < result["fidelity"][name]["shape_error"]
     assert "## The dolphin" in (tmp_path / "B.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def tiny_emulator(dolphin, tmp_path_factory):
+    from neuroanimator.data import generate
+    from neuroanimator.train import TrainConfig, train
+
+    ds = generate(dolphin, 50, 300, seed=0, run_seconds=10.0, progress=False)
+    path = tmp_path_factory.mktemp("dolphin") / "tiny.npz"
+    emulator, _ = train(ds, path, TrainConfig(hidden=16, max_epochs=20, patience=20, seed=0), progress=False)
+    return emulator
+
+
+def test_muscle_work_is_paid_only_for_moving_muscles(dolphin):
+    from neuroanimator.control._tasks import _muscle_work
+
+    work = _muscle_work(dolphin)
+    still = np.tile(dolphin.rest_state(), (21, 1)).astype(np.float32)
+    u = np.full((20, 6), 0.8, np.float32)
+    s = dolphin.simulate(dolphin.rest_state()[None], np.repeat(_wave(dolphin, 10.0)[0, ::50], 50, axis=0)[None])
+    moving = np.concatenate([dolphin.rest_state()[None], s[0, 49::50]]).astype(np.float32)
+    assert float(work(moving, u, 20)) > 0.5
+    # a body that does not deform costs (almost: the smoothing of |dl| at 0) nothing
+    assert float(work(still, u, 20)) < 0.01 * float(work(moving, u, 20))
+    assert float(work(moving, 0.5 * u, 20)) == pytest.approx(0.5 * float(work(moving, u, 20)), rel=1e-5)
+    assert float(work(moving, u, 10)) < float(work(moving, u, 20))  # steps after `end` count for nothing
+
+
+def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, tiny_emulator):
+    from neuroanimator.control import get_task
+    from neuroanimator.control._solve import TaskProblem, solve
+
+    task = get_task("dolphin-swim")
+    problem = TaskProblem(task, dolphin, tiny_emulator, [0.2], task.method)
+    assert problem.emulator.regulariser is not None  # the task runs with regularisation steps
+    result = solve(problem, iterations=6, progress=False)
+    s = result.synthesis
+    assert 1 <= s.iterations <= 6 and min(s.history) < s.history[0]  # swims further than standing still
+    assert s.controls.shape == (20, 6) and np.all((s.controls >= 0) & (s.controls <= 1))
+    emulated = result.emulator_errors["distance"]
+    open_loop = result.open_loop.errors
+    assert open_loop["planned_distance"] == pytest.approx(emulated, rel=1e-6)
+    if emulated > 0.1:
+        assert open_loop["shortfall"] == pytest.approx(max(0.0, 1 - open_loop["distance"] / emulated), rel=1e-9)
+    else:
+        assert open_loop["shortfall"] == np.inf and not result.open_loop.met
+    assert result.open_loop.met == (open_loop["shortfall"] <= 0.1)
+    with pytest.raises(NeuroAnimatorError, match="outside"):
+        task.check_goal([2.0])

@@ -21,22 +21,20 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..data import Dataset, generate, typical_controls
+from ..data import Dataset, typical_controls
 from ..emulate import compare, time_against_physics
 from ..emulator import load_checkpoint
 from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
 from ..physics import hold, load_model
 from ..physics._dolphin import NODES
 from ..train import TrainConfig, train
+from . import _paper
 from ._machine import machine_info
+from ._suite import cached_dataset, default_spec
 
 N = 50
 _STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_rng(seed))
-# Shape bound (stated in the issue's terms): the mean spring-length deviation from the
-# physical model's over 60 s. The springs are 0.05-0.4 m long and a muscle shortens its
-# springs by up to 30%, about 0.1 m; 0.02 m is a fifth of a full contraction, a deformation
-# an animator would call a small wobble rather than a wrong shape.
-SHAPE_BOUND = 0.02
+SHAPE_BOUND = _paper.DOLPHIN_SHAPE_BOUND  # the issue's bound, stated and argued there
 
 
 def _centre(model, states):
@@ -49,6 +47,12 @@ def spring_lengths(model, states):
     x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
     s = model.structure.springs
     return np.linalg.norm(x[..., s[:, 1], :] - x[..., s[:, 0], :], axis=-1)
+
+
+def shape_error(model, emulated, physical) -> float:
+    """Mean |spring length| deviation of the emulated body from the physical one (m), over
+    trials, springs and the super steps after the start."""
+    return float(np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))[:, 1:].mean())
 
 
 def trials(model, count: int, seconds: float, seed: int):
@@ -82,15 +86,11 @@ def fidelity(model, emulator, s0, u) -> dict:
 
 
 def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
+    """The benchmark dolphin's training data (shared with the control task's emulator)."""
     model = load_model("dolphin")
-    path = options.cache / f"dolphin-N{N}-data-{examples}-s{options.seed}-{model.content_hash[:10]}.npz"
-    if path.exists() and not options.retrain:
-        return Dataset.load(path), {"path": str(path), "cached": True}
-    options.cache.mkdir(parents=True, exist_ok=True)
-    t = time.perf_counter()
-    ds = generate(model, N, examples, seed=options.seed, run_seconds=10.0, progress=progress)
-    ds.save(path)
-    return ds, {"path": str(path), "cached": False, "seconds": time.perf_counter() - t}
+    spec = default_spec("dolphin", N, seed=options.seed, examples=examples)
+    ds, seconds = cached_dataset(spec, options.cache, model, retrain=options.retrain, progress=progress)
+    return ds, {"cached": seconds == 0.0, "seconds": seconds}
 
 
 def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0, trial_count: int = 10,

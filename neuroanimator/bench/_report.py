@@ -27,7 +27,10 @@ against the ground, chassis-wheel pairs excluded), no sensors, no rendering, cal
 `mujoco.rollout` (one call for the whole motion; multi-threaded over a batch, one thread per
 core). The emulator is one `jax.jit`-compiled `lax.scan` over the super timesteps (`vmap`
 over a batch), weights compiled in as constants, inputs already in JAX arrays; compile time
-is reported separately. Both are timed in the same run: medians of back-to-back repeats in alternating blocks (each side warm)."""
+is reported separately. Both are timed in the same run: medians of back-to-back repeats in alternating blocks (each side warm).
+The dolphin's physical model is our own JAX simulator (linearised backward Euler, one jitted
+`lax.scan`, see the dolphin section), timed the same way; there is no batched line for it
+(1,024 trajectories of 2,000 of its steps would take minutes)."""
 
 
 def _fmt(x, digits=3):
@@ -60,15 +63,28 @@ def _source(result: dict) -> str:
     return f"Command: `{result['command']}`  \nMachine: {_machine_line(result['machine'])}"
 
 
+def _other_commands(result: dict, rows) -> list[str]:
+    """Lines naming the earlier commands that produced some of the rows (a run over some
+    models keeps the other models' rows)."""
+    others: dict[str, list[str]] = {}
+    for r in rows:
+        command = r.get("command") or result["command"]
+        if command != result["command"] and r["model"] not in others.setdefault(command, []):
+            others[command].append(r["model"])
+    return [f"Rows for {', '.join(models)}: from `{command}` (an earlier run; see its git history for its machine)."
+            for command, models in others.items()] + ([""] if others else [])
+
+
 def _table2_section(result: dict, relative) -> str:
     rows = []
     for r in result["rows"]:
-        paper = _paper.paper_speedup(r["model"], r["n"])
+        column = r["n"] if "variant" not in r else f"{r['n']}+{r['variant']}"  # the paper's column
+        paper = _paper.paper_speedup(r["model"], column)
         target = None if paper is None else _paper.TARGET_FACTOR * paper
         rows.append([
-            r["model"], f"N^{r['n']}", r["physical_seconds"] * 1e3, r["emulator_seconds"] * 1e3,
-            r["compile_seconds"], r["speedup"],
-            _paper.TABLE2_SECONDS.get(r["model"], {}).get("physical"), _paper.TABLE2_SECONDS.get(r["model"], {}).get(r["n"]),
+            r["model"], f"N^{r['n']}" + (f" + {r['variant']}" if "variant" in r else ""), r["physical_seconds"] * 1e3,
+            r["emulator_seconds"] * 1e3, r["compile_seconds"], r["speedup"],
+            _paper.TABLE2_SECONDS.get(r["model"], {}).get("physical"), _paper.TABLE2_SECONDS.get(r["model"], {}).get(column),
             paper, target, None if target is None else r["speedup"] >= target,
         ])
     text = [
@@ -79,9 +95,10 @@ def _table2_section(result: dict, relative) -> str:
         f"One trajectory, {result['physical_steps']:,} physical timesteps ({result['physical_steps'] * result['dt']:g} s of motion); "
         f"ours in milliseconds, the paper's (1998 hardware) in seconds. Medians of {result['repeats']} repeats, in alternating blocks.",
         "",
-        _table(["model", "emulator", "MuJoCo ms", "emulator ms", "compile s", "speed-up",
+        _table(["model", "emulator", "physical ms", "emulator ms", "compile s", "speed-up",
                 "paper physical s", "paper emulator s", "paper speed-up", "target (2.5x paper)", "met"], rows),
         "",
+        *_other_commands(result, result["rows"]),
     ]
     if result.get("batched"):
         b_rows = [[b["model"], f"N^{b['n']}", b["trajectories"], b["physical_steps"], b["physical_seconds"] * 1e3,
@@ -105,7 +122,14 @@ def _table2_section(result: dict, relative) -> str:
 
 
 def _fig12_section(result: dict, relative) -> str:
-    rows = []
+    rows, shape_rows = [], []
+    for model, by_n in result["models"].items():
+        for n, v in by_n.items():
+            if "shape_error" in v:
+                for label, r in ((f"N^{n}", v), (f"N^{n} + regularisation", v.get("regularised"))):
+                    if r is not None:
+                        shape_rows.append([model, label, r["mean_abs_error"], r["curve"][-1], r["shape_error"],
+                                           r["shape_error"] <= _paper.DOLPHIN_SHAPE_BOUND])
     for model, by_n in result["models"].items():
         errors = {int(n): v["mean_abs_error"] for n, v in by_n.items()}
         spread = max(errors.values()) / min(errors.values()) if len(errors) > 1 else None
@@ -143,7 +167,20 @@ def _fig12_section(result: dict, relative) -> str:
         _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "<= 0.05",
                 "largest / smallest", "<= 1.5"], rows),
         "",
+        *_other_commands(result, [{"model": m, **v} for m, by_n in result["models"].items() for v in by_n.values()]),
     ]
+    if shape_rows:
+        text += [
+            "The dolphin starts undeformed at rest at the origin, any heading, and swims with typical strokes "
+            "(fresh ones; `typical_controls` from the trials' own seed stream). Its error is in world "
+            "coordinates (m and m/s over all 138 node positions and velocities, so it grows as the bodies drift "
+            "apart); the shape error is the mean |spring length| deviation from the physical model's (m; bound "
+            f"{_paper.DOLPHIN_SHAPE_BOUND:g} m, see the dolphin section).",
+            "",
+            _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "shape error m",
+                    f"<= {_paper.DOLPHIN_SHAPE_BOUND:g}"], shape_rows),
+            "",
+        ]
     if frame_rows:
         text += [
             "### Free bodies: what the local frame `T_0` buys",

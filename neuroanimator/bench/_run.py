@@ -19,6 +19,7 @@ from ..physics import load_model, model_names
 from ..render._plot import save_figure
 from . import _fig12, _table2
 from ._machine import machine_info, matmul_gflops
+from ._dolphin import shape_error
 from ._report import write_report
 from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, trained_emulator
 
@@ -73,11 +74,30 @@ def _bar(options: BenchOptions, total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="emulator", disable=not options.progress, position=0)
 
 
+def _variants(model, emulator) -> dict[str, object]:
+    """The emulator, and for a deformable model the same with its regularisation steps
+    (paper sec. 5.3; Table 2 has both for the dolphin)."""
+    if not hasattr(model, "regulariser"):
+        return {"": emulator}
+    return {"": emulator, "regularisation": emulator.with_regulariser(model.regulariser())}
+
+
+def _merged_rows(options: BenchOptions, name: str, rows: list[dict], key: str = "rows") -> list[dict]:
+    """This run's rows after the earlier result's rows of the models not run now (each row
+    keeps the command that produced it)."""
+    path = options.out / f"{name}.json"
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    kept = [{"command": earlier.get("command"), **r} if "command" not in r else r
+            for r in earlier.get(key, []) if r["model"] not in options.models]
+    return kept + [{"command": options.command, **r} for r in rows]
+
+
 def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_STEPS, repeats: int = 21,
                batch: int = _table2.BATCH, batch_physical_steps: int = _table2.BATCH_PHYSICAL_STEPS,
                batch_repeats: int = 3) -> dict:
-    """Table 2 for every model and super timestep, plus a batched line per model at the
-    super timestep nearest 50."""
+    """Table 2 for every model and super timestep (the dolphin also with regularisation),
+    plus a batched line per rigid-body model at the super timestep nearest 50. Rows of the
+    models not run now are kept from the earlier result."""
     rows, batched = [], []
     tasks = options.tasks()
     with _bar(options, len(tasks) + len(options.models), "bench table2") as bar:
@@ -85,11 +105,15 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
             bar.set_postfix_str(f"{model_name} N^{n}")
             model = load_model(model_name)
             emulator, _ = options.emulator(model_name, n)
-            timing = _table2.time_model_and_emulator(model, emulator, physical_steps=physical_steps,
-                                                     repeats=repeats, seed=options.seed)
-            rows.append({"model": model_name, "n": n, **timing})
+            for variant, e in _variants(model, emulator).items():
+                timing = _table2.time_model_and_emulator(model, e, physical_steps=physical_steps,
+                                                         repeats=repeats, seed=options.seed)
+                rows.append({"model": model_name, "n": n, **({"variant": variant} if variant else {}), **timing})
             bar.update(1)
         for model_name in options.models:
+            if model_name not in MODELS:  # the dolphin: 1,024 x 2,000 of its steps would take minutes
+                bar.update(1)
+                continue
             n = min(options.steps_for(model_name), key=lambda k: abs(k - 50))
             bar.set_postfix_str(f"{model_name} N^{n} x{batch}")
             model = load_model(model_name)
@@ -101,8 +125,8 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
             bar.update(1)
     result = {
         "command": options.command, "machine": machine_info(), "physical_steps": physical_steps,
-        "dt": load_model(options.models[0]).dt, "repeats": repeats, "rows": rows, "batched": batched,
-        "matmul_gflops": matmul_gflops(),
+        "dt": load_model(options.models[0]).dt, "repeats": repeats, "rows": _merged_rows(options, "table2", rows),
+        "batched": _merged_rows(options, "table2", batched, "batched"), "matmul_gflops": matmul_gflops(),
     }
     _write(options, "table2", result)
     return result
@@ -115,6 +139,9 @@ def plot_fig12(models: dict, path: Path) -> Path:
     for ax, (model, by_n) in zip(axes.flat, models.items()):
         for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
             ax.plot(v["times"], v["curve"], lw=1.4, label=f"N^{n}: mean {v['mean_abs_error']:.3f}")
+            if "regularised" in v:
+                r = v["regularised"]
+                ax.plot(r["times"], r["curve"], lw=1.4, label=f"N^{n} + regularisation: mean {r['mean_abs_error']:.3f}")
         ax.set_title(model)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("mean |emulated - physical|")
@@ -167,16 +194,29 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
                 bar.set_postfix_str(f"{model_name} N^{n}")
                 emulator, _ = options.emulator(model_name, n)
                 if model.layout.root is None:
-                    result = _fig12.drift(model, emulator, s0, u, f)
+                    variants = {k: _fig12.drift(model, e, s0, u, f) for k, e in _variants(model, emulator).items()}
+                    for r in variants.values():
+                        emulated, physical = r.pop("emulated"), r.pop("physical")
+                        if hasattr(model, "structure"):  # the dolphin: how well it keeps its shape
+                            r["shape_error"] = shape_error(model, emulated, physical)
+                    result = variants.pop("")
+                    if variants:
+                        result["regularised"] = variants["regularisation"]
                 else:
                     result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed)
                     bar.set_postfix_str(f"{model_name} N^{n} without T_0")
                     world, _ = options.emulator(model_name, n, local_frame=False)
                     world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed)
                     result["world_frame"] = {"near": _summary(world_near), "far": world_far}
-                result.pop("emulated"), result.pop("physical")
+                    result.pop("emulated"), result.pop("physical")
                 models[model_name][str(n)] = result
                 bar.update(1)
+    path = options.out / "fig12.json"
+    earlier = json.loads(path.read_text()) if path.exists() else {}
+    # The models not run now keep their earlier curves (each with the command that made it).
+    kept = {m: {n: {"command": earlier.get("command"), **v} if "command" not in v else v for n, v in by_n.items()}
+            for m, by_n in earlier.get("models", {}).items() if m not in models}
+    models = {**kept, **{m: {n: {"command": options.command, **v} for n, v in by_n.items()} for m, by_n in models.items()}}
     plot = plot_fig12(models, options.out / "fig12.png")
     result = {"command": options.command, "machine": machine_info(), "trials": trials, "seconds": seconds,
               "far_distance": FAR_DISTANCE, "models": models, "plot": str(plot)}

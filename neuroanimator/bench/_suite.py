@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from .._errors import NeuroAnimatorError
-from ..data import generate
+from ..data import Dataset, generate
 from ..emulator import Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
 from ..train import TrainConfig, train
@@ -39,6 +39,11 @@ _DEFAULTS = {
     # Noise injection keeps the truck's emulation stable: without it the N^50 truck (40 units,
     # T_0) ran away to 170 m/s within 60 s (Fig. 12 error 27.7); with 0.1 it stayed at 0.70.
     "truck": {"examples": 60_000, "hidden": 40, "input_noise": 0.1},
+    # The dolphin (issue 5, `bench dolphin`): the monolithic N^50 over the full state with
+    # noise injection, the one that kept its shape (0.007 m with regularisation; the
+    # hierarchical one lost at equal training time). 10 s runs of typical strokes.
+    "dolphin": {"examples": 40_000, "hidden": 128, "input_noise": 0.03, "run_seconds": 10.0, "max_epochs": 400,
+                "patience": 400},
 }
 # N^25 takes twice the steps of N^50 for the same motion, so its one-step error compounds
 # twice as often: with 64 units its Fig. 12 error was 2.3x that of N^50 (passive, 0.043 vs
@@ -85,6 +90,13 @@ class EmulatorSpec:
         text = json.dumps({**self.to_json(), "model_hash": model_hash}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
+    def data_key(self, model_hash: str) -> str:
+        """The key of the training data alone: emulators that differ only in training
+        share their dataset."""
+        data = {k: v for k, v in self.to_json().items() if k != "training"}
+        text = json.dumps({**data, "model_hash": model_hash}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
+
 
 def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorSpec:
     """The benchmark emulator for `model` and `n`; `overrides` (examples, hidden, max_epochs,
@@ -103,6 +115,33 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
                         **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
+def _model_key(model) -> str:
+    """What identifies the model for the caches: its file's hash, and the version of its own
+    typical controls where it has them (the dolphin's strokes)."""
+    version = getattr(model, "strokes_version", None)
+    return model.content_hash + ("" if version is None else f"-strokes{version}")
+
+
+def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool = False,
+                   progress: bool = True) -> tuple[Dataset, float]:
+    """The training data of `spec`, from the cache (`<model>-N<n>-data-<key>.npz`) or sampled
+    now and cached; returns it and the seconds its sampling took (0 when cached)."""
+    path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(_model_key(model))}.npz"
+    if path.exists() and not retrain:
+        try:
+            return Dataset.load(path), 0.0
+        except (NeuroAnimatorError, KeyError, OSError, ValueError):
+            pass  # unreadable: sample it again
+    t = time.perf_counter()
+    dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
+                       angle_range=spec.angle_range, velocity_range=spec.velocity_range,
+                       rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude,
+                       progress=progress)
+    seconds = time.perf_counter() - t
+    dataset.save(path)
+    return dataset, seconds
+
+
 def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool = False,
                      progress: bool = True) -> tuple[Emulator, dict]:
     """The emulator for `spec`, from the cache or trained now (and then cached).
@@ -112,7 +151,7 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     """
     model = load_model(spec.model)
     cache_dir = Path(cache_dir)
-    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(model.content_hash)}.npz"
+    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(_model_key(model))}.npz"
     if path.exists() and not retrain:
         try:
             emulator, meta, _ = load_checkpoint(path)
@@ -120,12 +159,7 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
         except (NeuroAnimatorError, KeyError):
             pass  # unreadable or from an older layout: train it again
     cache_dir.mkdir(parents=True, exist_ok=True)
-    t = time.perf_counter()
-    dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
-                       angle_range=spec.angle_range, velocity_range=spec.velocity_range,
-                       rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude,
-                       progress=progress)
-    data_seconds = time.perf_counter() - t
+    dataset, data_seconds = cached_dataset(spec, cache_dir, model, retrain=retrain, progress=progress)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()

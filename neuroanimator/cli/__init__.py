@@ -343,7 +343,8 @@ def _add_control_parser(sub):
                         "levenberg-marquardt (default; Gauss-Newton steps on the sum-of-squares objective)")
     p.add_argument("--lr", type=float, default=None,
                    help="learning rate eta for gradient-descent, momentum and adam (default: the task's)")
-    p.add_argument("--momentum", type=float, default=0.5, help="momentum alpha (paper: 0.5; default 0.5)")
+    p.add_argument("--momentum", type=float, default=None,
+                   help="momentum alpha (paper: 0.5; default: the task's, 0.5 except dolphin-swim's 0.3)")
     p.add_argument("--iterations", type=int, default=None, help="iteration budget (default: the task's, 30)")
     p.add_argument("--replan-every", type=int, default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "

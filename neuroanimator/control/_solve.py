@@ -54,6 +54,8 @@ class TaskProblem:
         if abs(model.dt - task.dt) > 1e-12 or emulator.n != task.n:
             raise NeuroAnimatorError(f"{task.name} is written for dt {task.dt:g} and N^{task.n}; got a model with dt "
                                      f"{model.dt:g} and an emulator N^{emulator.n}")
+        if task.regularise and emulator.regulariser is None:
+            emulator = self.emulator = emulator.with_regulariser(model.regulariser())
         self.goal = task.check_goal(goal)
         self.method = method
         self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
@@ -83,26 +85,34 @@ class TaskProblem:
     def controls(self, variables) -> np.ndarray:
         return np.asarray(self.controller.controls(np.asarray(variables, np.float32)), np.float64)
 
-    def replay(self, controls, seconds: float, iterations: int) -> Replay:
+    def replay(self, controls, seconds: float, iterations: int, planned=None) -> Replay:
+        """The controls on the physical model; `planned` is the emulated animation they were
+        synthesised on (for the tasks that measure physics against the plan)."""
         states, fine = self.physics(controls)
-        errors = self.task.errors(self.model, self.goal, states, fine)
+        errors = self.task.errors(self.model, self.goal, states, fine, planned)
         return Replay(np.asarray(controls), states, fine, self.score(states, controls), errors,
                       self.task.met(errors), seconds, iterations)
 
-    def synthesise(self, *, learning_rate=None, momentum=0.5, iterations=None, progress=False, **kwargs) -> Synthesis:
+    def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, progress=False, **kwargs) -> Synthesis:
         task = self.task
 
         def success(states):
             return task.met(task.errors(self.model, self.goal, states, states), task.emulator_margin)
 
+        if task.converged_below is not None:  # no goal state: stop when the objective settles
+            success = None
+
         return synthesise(self.emulator, self.controller, self.objective, self.initial_state, method=self.method,
                           learning_rate=task.learning_rate if learning_rate is None else learning_rate,
-                          momentum=momentum, iterations=task.iterations if iterations is None else iterations,
-                          success=kwargs.pop("success", success), compiled=self.compiled, progress=progress, **kwargs)
+                          momentum=task.momentum if momentum is None else momentum,
+                          iterations=task.iterations if iterations is None else iterations,
+                          success=kwargs.pop("success", success), converged_below=task.converged_below,
+                          compiled=self.compiled, progress=progress, **kwargs)
 
-    def closed_loop(self, variables, every: int, iterations: int) -> Replay:
+    def closed_loop(self, variables, every: int, iterations: int, planned=None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
-        re-synthesise the rest from the physical state (warm-started, `iterations` at most)."""
+        re-synthesise the rest from the physical state (warm-started, `iterations` at most).
+        `planned` is the first plan's emulated animation, for the errors measured against it."""
         steps = self.task.steps
         t = time.perf_counter()
         state, controls, total = self.initial_state, self.controls(variables), 0
@@ -110,15 +120,16 @@ class TaskProblem:
             _, fine = self.physics(controls[start - every : start], state)
             state = fine[-1]
             plan = synthesise(self.emulator, self.controller, self.objective, state, method=self.method,
-                              learning_rate=self.task.learning_rate, iterations=iterations, initial_variables=variables,
+                              learning_rate=self.task.learning_rate, momentum=self.task.momentum, iterations=iterations,
+                              initial_variables=variables,
                               start=start, compiled=self.compiled, progress=False)
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controls(variables)[start:]
-        return self.replay(controls, time.perf_counter() - t, total)
+        return self.replay(controls, time.perf_counter() - t, total, planned)
 
 
-def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float = 0.5,
+def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
           iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3,
           progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop and (with `replan_every`)
@@ -128,10 +139,10 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
                                 progress=progress)
     result.compile_seconds = problem.compile_seconds
     emulator_errors = task.errors(problem.model, problem.goal, result.states, result.states)
-    open_loop = problem.replay(result.controls, result.seconds, result.iterations)
+    open_loop = problem.replay(result.controls, result.seconds, result.iterations, result.states)
     closed = None
     if replan_every:
-        closed = problem.closed_loop(result.variables, replan_every, replan_iterations)
+        closed = problem.closed_loop(result.variables, replan_every, replan_iterations, result.states)
         closed.seconds += result.seconds
         closed.iterations += result.iterations
     return TaskResult(task, problem.goal, problem.initial_state, result, emulator_errors, open_loop, closed,

@@ -139,11 +139,13 @@ class _LevenbergMarquardt:
 
 def synthesise(emulator: Emulator, controller: Controller, objective: Objective, initial_state, *,
                method: str = "momentum", learning_rate: float = 1.0, momentum: float = 0.5,
-               iterations: int = 100, initial_variables=None, success=None, start: int = 0,
-               compiled=None, progress: bool = True) -> Synthesis:
+               iterations: int = 100, initial_variables=None, success=None, converged_below: float | None = None,
+               start: int = 0, compiled=None, progress: bool = True) -> Synthesis:
     """Find control variables minimising `objective` over the emulated animation.
 
-    `success(states) -> bool` stops the run as soon as the emulated animation meets the goal.
+    `success(states) -> bool` stops the run as soon as the emulated animation meets the goal;
+    `converged_below` (for objectives without a goal state) stops it once the best objective
+    improved by less than that fraction of its magnitude over the last 3 iterations.
     A NaN or infinite objective stops the run with a message and keeps the best so far.
     `start` re-plans the remainder from super step `start` (`initial_state` is the state
     there); `compiled` reuses a `compile_synthesis` result.
@@ -181,6 +183,10 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
         if success is not None and success(states):
             succeeded, message = True, f"goal met at iteration {i + 1}"
             best = (value, v, states)
+            break
+        if converged_below is not None and len(history) > 3 and \
+                history[-4] - best[0] <= converged_below * abs(history[-4]):
+            succeeded, message = True, f"converged at iteration {i + 1} (under {converged_below:.0%} in 3 iterations)"
             break
         if method == "levenberg-marquardt":
             v = marquardt.next(value, v, *grad)

@@ -11,9 +11,14 @@ physical model's replay.
   heading, at rest.
 - `lander-land`: the lander, hovering 8 m up at the origin, must touch down softly at a goal
   position and heading, upright.
+- `dolphin-swim`: the dolphin, at rest facing +x, must swim as far as it can in 10 s along a
+  goal heading, paying for its actuator work; there is no goal state to meet, so synthesis
+  runs until the objective stops improving, and the goal check is the issue's: the distance
+  on the physical model at least 90% of the emulated one.
 
-Every objective is a sum of squares (`Squares`), so any of the update rules applies,
-Levenberg-Marquardt included.
+The first three objectives are sums of squares (`Squares`), so any of the update rules
+applies, Levenberg-Marquardt included; the dolphin's forward distance is linear, so it uses
+the paper's gradient descent with momentum.
 """
 
 from __future__ import annotations
@@ -48,7 +53,9 @@ class Task:
     goal_sampler: Callable[[np.random.Generator], np.ndarray]
     initial_state: Callable[[MujocoModel], np.ndarray]
     objective: Callable[[MujocoModel, np.ndarray], Objective]
-    errors: Callable[[MujocoModel, np.ndarray, np.ndarray, np.ndarray], dict[str, float]]
+    # (model, goal, states, fine, planned) -> errors; `planned` is the emulated animation the
+    # controller was synthesised on (None on the emulator itself).
+    errors: Callable[..., dict[str, float]]
     tolerances: dict[str, float]
     knots: int = 20
     seconds: float = 20.0
@@ -57,6 +64,7 @@ class Task:
     paper_iterations: int = 15
     method: str = "levenberg-marquardt"
     learning_rate: float = 1.0
+    momentum: float = 0.5  # alpha of the momentum rule (paper eq. 14)
     iterations: int = 30
     # Synthesis stops when the emulated animation is within this fraction of the tolerances,
     # leaving room for the emulator's own error on the physical model.
@@ -66,6 +74,12 @@ class Task:
     # Per actuator, the fraction of its range (about the middle) the controller may use:
     # the task's actuator limits, inside the model's (and the emulator's training range).
     control_fraction: tuple[float, ...] | None = None
+    # Run the emulator with the model's regularisation steps (deformable models, sec. 5.3).
+    regularise: bool = False
+    # Synthesis stops when the emulated animation meets the goal (within `emulator_margin`);
+    # a task without a goal state (`None`) stops when the objective improved by less than
+    # this fraction over the last 3 iterations.
+    converged_below: float | None = None
 
     def control_group(self, model: MujocoModel) -> Group:
         group = model.layout.control
@@ -116,7 +130,7 @@ def _pendulum_objective(model, goal):
     )
 
 
-def _pendulum_errors(model, goal, states, fine):
+def _pendulum_errors(model, goal, states, fine, planned=None):
     d = states[-1, :3] - goal
     return {"angle": float(np.max(np.abs(np.arctan2(np.sin(d), np.cos(d))))),
             "speed": float(np.max(np.abs(states[-1, 3:6])))}
@@ -180,7 +194,7 @@ def _truck_objective(model, goal):
     )
 
 
-def _truck_errors(model, goal, states, fine):
+def _truck_errors(model, goal, states, fine, planned=None):
     p, q, v, w = model.layout.root
     end = states[-1]
     return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
@@ -255,7 +269,7 @@ def _lander_objective(model, goal):
     )
 
 
-def _lander_errors(model, goal, states, fine):
+def _lander_errors(model, goal, states, fine, planned=None):
     p, q, v, w = model.layout.root
     rest = _lander_rest_height(model)
     near = fine[:, p + 2] <= rest + _TOUCHDOWN_BAND
@@ -266,6 +280,59 @@ def _lander_errors(model, goal, states, fine):
             "touchdown_speed": max(touchdown, 0.0), "tilt": tilt,
             "height": float(abs(end[p + 2] - rest)),
             "heading": _angle_error(yaw_numpy(end[q:q + 4]), goal[2])}
+
+
+# --- dolphin-swim -------------------------------------------------------------------------------
+
+def _dolphin_centre(model):
+    """`states (..., S) -> (..., 3)`: the mass-weighted centre of the node positions."""
+    weights = np.asarray(model.structure.masses) / np.sum(model.structure.masses)
+    nodes = len(weights)
+    return lambda states, xp=jnp: xp.einsum("...nk,n->...k", states[..., : 3 * nodes].reshape(
+        *states.shape[:-1], nodes, 3), xp.asarray(weights, states.dtype))
+
+
+def _direction(heading):
+    return np.array([np.cos(heading), np.sin(heading), 0.0])
+
+
+def _forward_term(model, heading):
+    """Minus the centre's displacement along the goal heading (minimising it swims forward)."""
+    centre, direction = _dolphin_centre(model), jnp.asarray(_direction(heading), jnp.float32)
+    return lambda states, controls, end: -jnp.dot(centre(states[end]) - centre(states[0]), direction)
+
+
+def _muscle_work(model):
+    """Actuator work, in activation-metres: each muscle's activation times how far its
+    springs changed length over each super step, summed over the animation (a muscle that
+    holds still costs nothing; one that works against the body's motion costs its travel)."""
+    structure = model.structure
+    active = structure.muscle >= 0
+    pairs = structure.springs[active]
+    belongs = jnp.asarray(np.eye(len(structure.muscle_names))[structure.muscle[active]], jnp.float32)
+    nodes = len(structure.masses)
+
+    def term(states, controls, end):
+        x = states[:, : 3 * nodes].reshape(states.shape[0], nodes, 3)
+        length = jnp.sqrt(jnp.sum((x[:, pairs[:, 1]] - x[:, pairs[:, 0]]) ** 2, -1) + 1e-12)
+        travel = jnp.sqrt(jnp.diff(length, axis=0) ** 2 + 1e-10)  # |dl| per step, smooth at 0
+        return jnp.sum(_active(controls, end) * controls * (travel @ belongs))
+
+    return term
+
+
+def _dolphin_objective(model, goal):
+    return Objective.of(forward=(1.0, _forward_term(model, goal[0])), work=(0.02, _muscle_work(model)))
+
+
+def _dolphin_errors(model, goal, states, fine, planned=None):
+    centre, direction = _dolphin_centre(model), _direction(goal[0])
+    distance = lambda s: float(np.dot(centre(s[-1], np) - centre(s[0], np), direction))
+    travelled = distance(states)
+    promised = travelled if planned is None else distance(planned)
+    # Only a plan that goes somewhere (over 0.1 m) can be kept on physics.
+    shortfall = max(0.0, 1.0 - travelled / promised) if promised > 0.1 else float("inf")
+    return {"distance": travelled, "planned_distance": promised, "shortfall": shortfall}
 
 
 TASKS: dict[str, Task] = {
@@ -296,6 +363,19 @@ TASKS: dict[str, Task] = {
         objective=_lander_objective, errors=_lander_errors,
         tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
         emulator={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3, "control_amplitude": (0.05, 1.0)},
+    ),
+    "dolphin-swim": Task(
+        name="dolphin-swim", model="dolphin",
+        description="swim the dolphin as far as it can in 10 s along a goal heading, paying for actuator work",
+        goal_names=("heading",), default_goal=(0.0,), goal_low=(-0.5 * np.pi,), goal_high=(0.5 * np.pi,),
+        goal_sampler=lambda rng: np.array([rng.uniform(-0.4, 0.4)]),
+        initial_state=lambda model: model.rest_state(),
+        objective=_dolphin_objective, errors=_dolphin_errors, tolerances={"shortfall": 0.1},
+        # 60 variables: one per 2 emulator steps (1 s) for each of the 6 muscles (paper sec. 6)
+        # Momentum's eta and alpha: the best 20-iteration swim over eta 1.5-40, alpha 0-0.9 on the
+        # default goal (see benchmarks/NOTES.md); the paper's 20 iterations are the budget.
+        knots=10, seconds=10.0, paper_iterations=20, method="momentum", learning_rate=10.0, momentum=0.3,
+        iterations=20, regularise=True, converged_below=0.01,
     ),
 }
 

@@ -330,6 +330,9 @@ class DolphinModel:
         out = self._simulate(jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32))
         return np.asarray(out, np.float64)
 
+    # Bumped whenever `typical_controls` changes, so that cached training data and emulators
+    # made with other strokes are not reused (2: waveforms from sine to square).
+    strokes_version = 2
     initial_angle_range = (0.0, 0.0)  # no hinges; kept for the data pipeline's records
     initial_velocity_range = (0.0, 0.5)
 
@@ -337,8 +340,9 @@ class DolphinModel:
         """Swimming strokes (paper sec. 3.4, "typical control inputs"): per run, a travelling
         wave of muscle contraction, dorsal against ventral, the rear half lagging the
         front, with its own frequency (0.2-1 Hz), amplitude (0.2-1), lag (0-2.5 rad),
-        turning asymmetry (left against right, +-0.4) and pauses; each changes every 2-6 s.
-        Returns `(batch, steps, 6)` in [0, 1]."""
+        turning asymmetry (left against right, +-0.4), waveform (from a sine to a square
+        wave: `tanh(k sin) / tanh(k)`, `k` log-uniform in 0.3-30) and pauses; each changes
+        every 2-6 s. Returns `(batch, steps, 6)` in [0, 1]."""
         t = np.arange(steps) * self.dt
         out = np.zeros((batch, steps, 6))
         for b in range(batch):
@@ -349,9 +353,10 @@ class DolphinModel:
                 span = slice(start, min(steps, start + length))
                 frequency, amplitude = rng.uniform(0.2, 1.0), rng.uniform(0.2, 1.0) * (rng.uniform() > 0.1)
                 lag, turn, bias = rng.uniform(0.0, 2.5), rng.uniform(-0.4, 0.4), rng.uniform(-0.2, 0.2)
+                sharpness = np.exp(rng.uniform(np.log(0.3), np.log(30.0)))
                 local = t[span] - t[span][0]
                 for half, delay in ((0, 0.0), (1, lag)):
-                    wave = np.sin(phase + 2 * np.pi * frequency * local - delay)
+                    wave = np.tanh(sharpness * np.sin(phase + 2 * np.pi * frequency * local - delay)) / np.tanh(sharpness)
                     dorsal = 0.5 + bias + 0.5 * amplitude * wave
                     ventral = 0.5 - bias - 0.5 * amplitude * wave
                     out[b, span, 3 * half] = dorsal
