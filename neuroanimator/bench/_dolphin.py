@@ -30,7 +30,7 @@ from ..physics._dolphin import NODES
 from ..train import TrainConfig, train
 from . import _paper
 from ._machine import machine_info
-from ._suite import cached_dataset, default_spec
+from ._suite import cached_dataset, default_spec, model_key
 
 N = 50
 _STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_rng(seed))
@@ -90,7 +90,7 @@ def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
     model = load_model("dolphin")
     spec = default_spec("dolphin", N, seed=options.seed, examples=examples)
     ds, seconds = cached_dataset(spec, options.cache, model, retrain=options.retrain, progress=progress)
-    return ds, {"cached": seconds == 0.0, "seconds": seconds}
+    return ds, {"cached": seconds == 0.0, "seconds": seconds, "key": spec.data_key(model_key(model))}
 
 
 def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0, trial_count: int = 10,
@@ -104,7 +104,9 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
     emulators, records = {}, {}
 
     for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):
-        key = f"{examples}-H{monolithic_hidden}-T{train_seconds:g}-s{options.seed}" + (f"-noise{noise:g}" if noise else "")
+        # keyed by the data (model, strokes, sampling) too, so that new data trains anew
+        key = (f"{data_record['key']}-H{monolithic_hidden}-T{train_seconds:g}-s{options.seed}"
+               + (f"-noise{noise:g}" if noise else ""))
         path = options.cache / f"dolphin-N{N}-monolithic-{key}.npz"
         if path.exists() and not options.retrain:
             emulator, meta, _ = load_checkpoint(path)

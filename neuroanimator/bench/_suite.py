@@ -115,7 +115,7 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
                         **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
-def _model_key(model) -> str:
+def model_key(model) -> str:
     """What identifies the model for the caches: its file's hash, and the version of its own
     typical controls where it has them (the dolphin's strokes)."""
     version = getattr(model, "strokes_version", None)
@@ -126,7 +126,7 @@ def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool 
                    progress: bool = True) -> tuple[Dataset, float]:
     """The training data of `spec`, from the cache (`<model>-N<n>-data-<key>.npz`) or sampled
     now and cached; returns it and the seconds its sampling took (0 when cached)."""
-    path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(_model_key(model))}.npz"
+    path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(model_key(model))}.npz"
     if path.exists() and not retrain:
         try:
             return Dataset.load(path), 0.0
@@ -151,7 +151,7 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     """
     model = load_model(spec.model)
     cache_dir = Path(cache_dir)
-    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(_model_key(model))}.npz"
+    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(model_key(model))}.npz"
     if path.exists() and not retrain:
         try:
             emulator, meta, _ = load_checkpoint(path)
