@@ -256,3 +256,20 @@ def test_bench_control_tiny(trained, tmp_path):
         assert b["evaluations"] >= 1 and (b["reached"] or b["evaluations"] >= 20 or b["seconds"] >= 20)
     report = (tmp_path / "B.md").read_text()
     assert "## Controller synthesis" in report and "| pendulum-reach |" in report
+
+
+def test_synthesis_compiles_once_per_task_and_takes_the_goal(trained, active_model):
+    task = get_task("pendulum-reach")
+    first = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
+    shared = TaskProblem(task, active_model, trained[0], [-0.3, 0.1, 0.0], "levenberg-marquardt", like=first)
+    own = TaskProblem(task, active_model, trained[0], [-0.3, 0.1, 0.0], "levenberg-marquardt")
+    assert first.compile_seconds > 0 and shared.compile_seconds == 0.0 and shared.compiled is first.compiled
+    never = lambda states: False
+    a, b = (p.synthesise(iterations=3, success=never) for p in (shared, own))
+    np.testing.assert_allclose(a.history, b.history, rtol=1e-5)  # the goal is an argument, not a constant
+    assert a.history[0] != first.synthesise(iterations=1, success=never).history[0]
+    zero = shared.controls(np.zeros(shared.controller.shape))
+    states = shared.physics(zero)[0]
+    assert shared.score(states, zero) == pytest.approx(own.score(states, zero), rel=1e-6)
+    with pytest.raises(ValueError, match="same task"):
+        TaskProblem(task, active_model, trained[0], [0.3, 0, 0], "momentum", like=first)

@@ -98,10 +98,11 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
         emulator, record = _emulator(options, task)
         model = load_model(task.model)
 
-        def factory(goal, task=task, model=model, emulator=emulator):
-            return TaskProblem(task, model, emulator, goal, task.method)
+        problem = TaskProblem(task, model, emulator, task.default_goal, task.method)
 
-        problem = factory(task.default_goal)
+        def factory(goal, task=task, model=model, emulator=emulator, problem=problem):
+            return TaskProblem(task, model, emulator, goal, task.method, like=problem)  # compiled once per task
+
         main = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations,
                      progress=options.progress)
         entry = result_summary(main)

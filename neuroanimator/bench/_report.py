@@ -271,11 +271,14 @@ def _control_section(result: dict, relative) -> str:
         *(["Tasks from other runs: " + "; ".join(f"`{c}`" for c in commands if c != result["command"]), ""]
           if len(commands) > 1 else []),
         "Each task's example goal (`neuroanimator control TASK`): synthesis by backpropagation through the "
-        "emulator (Levenberg-Marquardt steps on the sum-of-squares objective unless stated), the controller "
+        "emulator (Levenberg-Marquardt steps on the sum-of-squares objectives; `dolphin-swim`, whose forward "
+        "distance is not a sum of squares, the paper's gradient descent with momentum), the controller "
         "replayed on the physical model open loop (the paper's protocol) and closed loop (re-planned from the "
         f"physical state every {result['replan_every']} super step(s), {result['replan_iterations']} iterations "
         "each, warm-started). Seconds exclude compilation, which is reported beside them (with the first "
-        f"call's set-up). Targets: iterations within the paper's, wall time with compilation <= "
+        f"call's set-up). The compiled function takes the goal (and the start state and step) as arguments, "
+        f"so it is compiled once per task and emulator: later goals compile nothing (0 s in the random-goal "
+        f"table). Targets: iterations within the paper's, wall time with compilation <= "
         f"{p.CONTROL_MAX_SECONDS:g} s.",
         "",
         _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s", "<= 2 s",
@@ -286,11 +289,11 @@ def _control_section(result: dict, relative) -> str:
         f"physical model, target >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted).",
         "",
         _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations", "max iterations",
-                "median s", "median compile s", "median closed-loop s", "tolerances"], goal_rows),
+                "median s", "median compile s (once per task)", "median closed-loop s", "tolerances"], goal_rows),
         "",
         f"Gradient-free baselines on the physical model from the same start (zero variables), same objective "
         f"and parametrisation, each evaluation one whole physical animation (CMA-ES evaluates its population "
-        f"in one multi-threaded `mujoco.rollout`). They run until they reach the objective value BPTT's "
+        f"in one multi-threaded `mujoco.rollout`, the dolphin's in one `vmap`ped JAX simulation). They run until they reach the objective value BPTT's "
         f"closed-loop controller reached on physics, or the budget ({result['baseline_budget']['evaluations']:,} "
         f"evaluations or {result['baseline_budget']['seconds']:g} s), and are timed on the way to the open-loop "
         f"controller's value. BPTT's rows give its objective on physics and its seconds (synthesis; closed loop: "

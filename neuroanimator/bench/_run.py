@@ -18,8 +18,8 @@ from ..emulator import LocalFrame
 from ..physics import load_model, model_names
 from ..render._plot import save_figure
 from . import _fig12, _table2
-from ._machine import machine_info, matmul_gflops
 from ._dolphin import shape_error
+from ._machine import machine_info, matmul_gflops
 from ._report import write_report
 from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, trained_emulator
 

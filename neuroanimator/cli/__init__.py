@@ -219,10 +219,11 @@ def cmd_bench(args):
     if args.benchmark == "table2":
         result = bench.run_table2(options, physical_steps=args.steps, repeats=args.repeats, batch=args.batch,
                                   batch_physical_steps=args.batch_steps)
-        print(f"\n{'model':<18}{'N':>5}{'MuJoCo ms':>11}{'emulator ms':>13}{'speed-up':>10}")
+        print(f"\n{'model':<18}{'N':>5}{'':<17}{'physical ms':>12}{'emulator ms':>13}{'speed-up':>10}")
         for r in result["rows"]:
-            print(f"{r['model']:<18}{r['n']:>5}{r['physical_seconds'] * 1e3:>11.3f}{r['emulator_seconds'] * 1e3:>13.4f}"
-                  f"{r['speedup']:>9.0f}x")
+            variant = f"+ {r['variant']}" if "variant" in r else ""
+            print(f"{r['model']:<18}{r['n']:>5} {variant:<16}{r['physical_seconds'] * 1e3:>12.3f}"
+                  f"{r['emulator_seconds'] * 1e3:>13.4f}{r['speedup']:>9.0f}x")
         for b in result["batched"]:
             print(f"{b['model']:<18}{b['n']:>5}  batch of {b['trajectories']}: speed-up {b['speedup']:.0f}x, "
                   f"emulator {b['gflops']:.1f} GFLOP/s (matmul {result['matmul_gflops']:.0f} GFLOP/s)")

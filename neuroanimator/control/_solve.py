@@ -8,6 +8,7 @@ import dataclasses
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
@@ -47,22 +48,36 @@ class TaskResult:
 
 class TaskProblem:
     """A task with its goal, on one physical model and emulator: the controller, the
-    objective, the compiled synthesis function, and the objective on physical states."""
+    objective, the compiled synthesis function, and the objective on physical states.
 
-    def __init__(self, task: Task, model: MujocoModel, emulator: Emulator, goal, method: str):
+    The synthesis function takes the goal as an argument, so it is compiled once per task,
+    emulator and method: `like`, a problem of the same task, emulator and method, lends its
+    compiled functions (this problem's `compile_seconds` is then 0)."""
+
+    def __init__(self, task: Task, model: MujocoModel, emulator: Emulator, goal, method: str,
+                 like: TaskProblem | None = None):
         self.task, self.model, self.emulator = task, model, emulator
         if abs(model.dt - task.dt) > 1e-12 or emulator.n != task.n:
             raise NeuroAnimatorError(f"{task.name} is written for dt {task.dt:g} and N^{task.n}; got a model with dt "
                                      f"{model.dt:g} and an emulator N^{emulator.n}")
-        if task.regularise and emulator.regulariser is None:
-            emulator = self.emulator = emulator.with_regulariser(model.regulariser())
         self.goal = task.check_goal(goal)
         self.method = method
-        self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
-        self.objective = task.objective(model, self.goal)
-        self.compiled, self.compile_seconds = compile_synthesis(emulator, self.controller, self.objective, method)
-        self._score = jax.jit(lambda states, controls: self.objective(states, controls))
         self.initial_state = np.asarray(task.initial_state(model), np.float64)
+        self.objective_of = lambda goal: task.objective(model, goal)
+        self.objective = self.objective_of(jnp.asarray(self.goal, jnp.float32))
+        if like is not None:
+            if (like.task, like.model, like.method) != (task, model, method) or like.base_emulator is not emulator:
+                raise ValueError("`like` must be a problem of the same task, model, emulator and method")
+            self.base_emulator, self.emulator, self.controller = like.base_emulator, like.emulator, like.controller
+            self.compiled, self._score, self.compile_seconds = like.compiled, like._score, 0.0
+            return
+        self.base_emulator = emulator
+        if task.regularise and emulator.regulariser is None:
+            self.emulator = emulator.with_regulariser(model.regulariser())
+        self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
+        self.compiled, self.compile_seconds = compile_synthesis(self.emulator, self.controller, self.objective_of,
+                                                                method, len(task.goal_names))
+        self._score = jax.jit(lambda states, controls, goal: self.objective_of(goal)(states, controls))
 
     def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
         """The physical animation of per-super-step controls: super-step states (with the
@@ -80,7 +95,8 @@ class TaskProblem:
         return np.concatenate([s0[:, None], fine[:, n - 1 :: n]], axis=1)
 
     def score(self, states, controls) -> float:
-        return float(self._score(np.asarray(states, np.float32), np.asarray(controls, np.float32)))
+        return float(self._score(np.asarray(states, np.float32), np.asarray(controls, np.float32),
+                                 np.asarray(self.goal, np.float32)))
 
     def controls(self, variables) -> np.ndarray:
         return np.asarray(self.controller.controls(np.asarray(variables, np.float32)), np.float64)
@@ -102,12 +118,12 @@ class TaskProblem:
         if task.converged_below is not None:  # no goal state: stop when the objective settles
             success = None
 
-        return synthesise(self.emulator, self.controller, self.objective, self.initial_state, method=self.method,
+        return synthesise(self.emulator, self.controller, self.objective_of, self.initial_state, method=self.method,
                           learning_rate=task.learning_rate if learning_rate is None else learning_rate,
                           momentum=task.momentum if momentum is None else momentum,
                           iterations=task.iterations if iterations is None else iterations,
                           success=kwargs.pop("success", success), converged_below=task.converged_below,
-                          compiled=self.compiled, progress=progress, **kwargs)
+                          goal=self.goal, compiled=self.compiled, progress=progress, **kwargs)
 
     def closed_loop(self, variables, every: int, iterations: int, planned=None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
@@ -119,10 +135,10 @@ class TaskProblem:
         for start in range(every, steps, every):
             _, fine = self.physics(controls[start - every : start], state)
             state = fine[-1]
-            plan = synthesise(self.emulator, self.controller, self.objective, state, method=self.method,
+            plan = synthesise(self.emulator, self.controller, self.objective_of, state, method=self.method,
                               learning_rate=self.task.learning_rate, momentum=self.task.momentum, iterations=iterations,
                               initial_variables=variables,
-                              start=start, compiled=self.compiled, progress=False)
+                              start=start, goal=self.goal, compiled=self.compiled, progress=False)
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controls(variables)[start:]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -49,64 +50,80 @@ class Synthesis:
     message: str
 
 
-def animation_function(emulator: Emulator, controller: Controller, objective: Objective, initial_state=None):
-    """`(variables, initial_state, start) -> (J, states)`: emulate the animation of the
-    controls from super step `start` on (from `initial_state` there) and score it.
+def _objective_of(objective) -> Callable[[jnp.ndarray], Objective]:
+    """`goal -> Objective`: a task's builder as it is, a fixed objective ignoring the goal."""
+    return (lambda goal: objective) if isinstance(objective, Objective) else objective
 
-    The remainder is shifted to the front and run through the full-length rollout, its end
-    at `steps - start`, so re-planning from any step uses one compiled function. With
-    `initial_state` given, returns `variables -> (J, states)` for the whole animation.
-    """
+
+def _emulate(emulator: Emulator, controller: Controller, variables, s0, start):
+    """The controls from super step `start` on, shifted to the front, and the emulated
+    animation from `s0` through the full-length rollout."""
     steps = controller.matrix.shape[0]
     forces = jnp.zeros((steps, emulator.layout.force.size), jnp.float32)
+    controls = jnp.roll(controller.controls(variables), -start, axis=0)
+    s0 = jnp.asarray(s0, jnp.float32)
+    return controls, jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces)])
 
-    def animate(variables, s0, start):
-        controls = jnp.roll(controller.controls(variables), -start, axis=0)
-        s0 = jnp.asarray(s0, jnp.float32)
-        states = jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces)])
-        return objective(states, controls, steps - start), states
+
+def animation_function(emulator: Emulator, controller: Controller, objective, initial_state=None):
+    """`(variables, initial_state, start, goal) -> (J, states)`: emulate the animation of the
+    controls from super step `start` on (from `initial_state` there) and score it.
+
+    `objective` is an `Objective`, or `goal -> Objective` (a task's, written in jnp), so that
+    one compiled function serves every goal. The remainder is shifted to the front and run
+    through the full-length rollout, its end at `steps - start`, so re-planning from any step
+    uses one compiled function too. With `initial_state` given (and a fixed objective),
+    returns `variables -> (J, states)` for the whole animation.
+    """
+    steps = controller.matrix.shape[0]
+    objective_of = _objective_of(objective)
+
+    def animate(variables, s0, start, goal):
+        controls, states = _emulate(emulator, controller, variables, s0, start)
+        return objective_of(goal)(states, controls, steps - start), states
 
     if initial_state is None:
         return animate
-    return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0)
+    no_goal = jnp.zeros(0, jnp.float32)
+    return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0, no_goal)
 
 
-def _residual_function(emulator: Emulator, controller: Controller, objective: Objective):
-    """`(variables, initial_state, start) -> ((J, states), (r, dr/dvariables))`, the
+def _residual_function(emulator: Emulator, controller: Controller, objective):
+    """`(variables, initial_state, start, goal) -> ((J, states), (r, dr/dvariables))`, the
     Jacobian flattened to `(residuals, variables)`."""
     steps = controller.matrix.shape[0]
-    forces = jnp.zeros((steps, emulator.layout.force.size), jnp.float32)
+    objective_of = _objective_of(objective)
 
-    def residuals(flat, s0, start):
-        controls = jnp.roll(controller.controls(flat.reshape(controller.shape)), -start, axis=0)
-        s0 = jnp.asarray(s0, jnp.float32)
-        states = jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces)])
-        r = objective.residuals(states, controls, steps - start)
+    def residuals(flat, s0, start, goal):
+        controls, states = _emulate(emulator, controller, flat.reshape(controller.shape), s0, start)
+        r = objective_of(goal).residuals(states, controls, steps - start)
         return r, (r, states)
 
-    def evaluate(variables, s0, start):
-        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(variables.reshape(-1), s0, start)
+    def evaluate(variables, s0, start, goal):
+        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(variables.reshape(-1), s0, start, goal)
         return (0.5 * jnp.sum(r**2), states), (r, jac)
 
     return evaluate
 
 
-def compile_synthesis(emulator: Emulator, controller: Controller, objective: Objective, method: str = "momentum"):
-    """The compiled `(variables, initial_state, start) -> ((J, states), dJ/dvariables)` (for
-    `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time (with
-    the first call's one-time set-up); one function serves every start state and re-planning
-    step."""
+def compile_synthesis(emulator: Emulator, controller: Controller, objective, method: str = "momentum",
+                      goal_size: int = 0):
+    """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
+    (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
+    (with the first call's one-time set-up); one function serves every start state,
+    re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`)."""
+    probe = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
     if method == "levenberg-marquardt":
-        if not objective.least_squares:
+        if not probe.least_squares:
             raise NeuroAnimatorError("levenberg-marquardt needs an objective made of sums of squares")
         function = _residual_function(emulator, controller, objective)
     else:
         function = jax.value_and_grad(animation_function(emulator, controller, objective), has_aux=True)
-    v = jnp.zeros(controller.shape, jnp.float32)
-    s0 = jnp.zeros(emulator.layout.state.size, jnp.float32)
+    args = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
+            jnp.int32(0), jnp.zeros(goal_size, jnp.float32))
     t = time.perf_counter()
-    compiled = jax.jit(function).lower(v, s0, jnp.int32(0)).compile()
-    jax.block_until_ready(compiled(v, s0, jnp.int32(0)))  # the first call's one-time set-up counts here too
+    compiled = jax.jit(function).lower(*args).compile()
+    jax.block_until_ready(compiled(*args))  # the first call's one-time set-up counts here too
     return compiled, time.perf_counter() - t
 
 
@@ -140,7 +157,7 @@ class _LevenbergMarquardt:
 def synthesise(emulator: Emulator, controller: Controller, objective: Objective, initial_state, *,
                method: str = "momentum", learning_rate: float = 1.0, momentum: float = 0.5,
                iterations: int = 100, initial_variables=None, success=None, converged_below: float | None = None,
-               start: int = 0, compiled=None, progress: bool = True) -> Synthesis:
+               start: int = 0, goal=None, compiled=None, progress: bool = True) -> Synthesis:
     """Find control variables minimising `objective` over the emulated animation.
 
     `success(states) -> bool` stops the run as soon as the emulated animation meets the goal;
@@ -148,12 +165,14 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
     improved by less than that fraction of its magnitude over the last 3 iterations.
     A NaN or infinite objective stops the run with a message and keeps the best so far.
     `start` re-plans the remainder from super step `start` (`initial_state` is the state
-    there); `compiled` reuses a `compile_synthesis` result.
+    there); `compiled` reuses a `compile_synthesis` result. `objective` may be a task's
+    `goal -> Objective`, with `goal` given.
     """
     if method not in METHODS:
         raise NeuroAnimatorError(f"unknown synthesis method {method!r}: use one of {', '.join(METHODS)}")
+    goal = np.zeros(0, np.float32) if goal is None else np.asarray(goal, np.float32)
     if compiled is None:
-        value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method)
+        value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method, goal.size)
     else:
         value_and_grad, compile_seconds = compiled, 0.0
     # The loop works in numpy: eager JAX operations would each compile on first use.
@@ -169,7 +188,7 @@ def synthesise(emulator: Emulator, controller: Controller, objective: Objective,
     started = time.perf_counter()
     bar = tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress)
     for i in range(iterations):
-        (value, states), grad = value_and_grad(v, s0, start_index)
+        (value, states), grad = value_and_grad(v, s0, start_index, goal)
         value, states = float(value), np.asarray(states)[: end + 1]
         grad = jax.tree.map(np.asarray, grad)
         if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):

@@ -52,7 +52,9 @@ class Task:
     goal_high: tuple[float, ...]
     goal_sampler: Callable[[np.random.Generator], np.ndarray]
     initial_state: Callable[[MujocoModel], np.ndarray]
-    objective: Callable[[MujocoModel, np.ndarray], Objective]
+    # (model, goal) -> Objective; written with jnp so that the goal may be traced: synthesis
+    # compiles once per task and emulator, the goal an argument.
+    objective: Callable[[MujocoModel, jnp.ndarray], Objective]
     # (model, goal, states, fine, planned) -> errors; `planned` is the emulated animation the
     # controller was synthesised on (None on the emulator itself).
     errors: Callable[..., dict[str, float]]
@@ -126,7 +128,7 @@ def _pendulum_objective(model, goal):
     layout = model.layout
     return Objective.of(
         effort=(1e-3, effort(layout.control.low, layout.control.high)),
-        final=(1.0, final_state(layout, range(6), np.r_[goal, 0, 0, 0], [0.05] * 3 + [0.1] * 3)),
+        final=(1.0, final_state(layout, range(6), jnp.concatenate([goal, jnp.zeros(3)]), [0.05] * 3 + [0.1] * 3)),
     )
 
 
@@ -162,7 +164,7 @@ def _angle_error(a, b):
 
 
 def _heading_term(root, heading, scale):
-    target = jnp.asarray([np.cos(heading), np.sin(heading)], jnp.float32)
+    target = jnp.stack([jnp.cos(heading), jnp.sin(heading)]).astype(jnp.float32)
     return Squares(lambda states, controls, end: (_heading_vector(states[end, root[1]:root[1] + 4]) - target) / scale)
 
 
@@ -260,7 +262,7 @@ def _lander_objective(model, goal):
     rest = _lander_rest_height(model)
     return Objective.of(
         effort=(1e-3, effort(layout.control.low, layout.control.high)),
-        position=(1.0, goal_distance([p, p + 1, p + 2], [goal[0], goal[1], rest], 0.1)),
+        position=(1.0, goal_distance([p, p + 1, p + 2], jnp.stack([goal[0], goal[1], jnp.asarray(rest, goal.dtype)]), 0.1)),
         heading=(1.0, _heading_term(layout.root, goal[2], 0.05)),
         upright=(1.0, Squares(lambda states, controls, end: _up_tilt(states[end, q:q + 4]) / 0.05)),
         rest=(1.0, _at_rest_term(range(v, v + 6), 0.1)),
@@ -292,13 +294,13 @@ def _dolphin_centre(model):
         *states.shape[:-1], nodes, 3), xp.asarray(weights, states.dtype))
 
 
-def _direction(heading):
-    return np.array([np.cos(heading), np.sin(heading), 0.0])
+def _direction(heading, xp=np):
+    return xp.stack([xp.cos(heading), xp.sin(heading), xp.zeros_like(heading)])
 
 
 def _forward_term(model, heading):
     """Minus the centre's displacement along the goal heading (minimising it swims forward)."""
-    centre, direction = _dolphin_centre(model), jnp.asarray(_direction(heading), jnp.float32)
+    centre, direction = _dolphin_centre(model), _direction(heading, jnp).astype(jnp.float32)
     return lambda states, controls, end: -jnp.dot(centre(states[end]) - centre(states[0]), direction)
 
 
