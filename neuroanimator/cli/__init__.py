@@ -302,12 +302,13 @@ def cmd_control(args):
     if not args.overwrite:
         _refuse_existing(out / "summary.json")
     model, emulator, source = _control_emulator(task, args)
-    problem = TaskProblem(task, model, emulator, goal, args.method)
+    method = args.method or task.method
+    problem = TaskProblem(task, model, emulator, goal, method)
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, progress=True,
-                            metadata={**source, "model_hash": model.content_hash, "method": args.method,
+                            metadata={**source, "model_hash": model.content_hash, "method": method,
                                       "seed": args.seed})
     s = result.synthesis
     print(f"\n{task.name}: goal {', '.join(f'{k}={v:g}' for k, v in summary['goal'].items())}")
@@ -339,9 +340,10 @@ def _add_control_parser(sub):
                    help="comma-separated goal (see above; default: the task's example goal)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --out")
-    p.add_argument("--method", default="levenberg-marquardt", choices=METHODS,
+    p.add_argument("--method", default=None, choices=METHODS,
                    help="update rule: gradient-descent (paper eq. 13), momentum (eq. 14-15), adam, or "
-                        "levenberg-marquardt (default; Gauss-Newton steps on the sum-of-squares objective)")
+                        "levenberg-marquardt (Gauss-Newton steps on a sum-of-squares objective). Default: the "
+                        "task's, levenberg-marquardt except dolphin-swim's momentum")
     p.add_argument("--lr", type=float, default=None,
                    help="learning rate eta for gradient-descent, momentum and adam (default: the task's)")
     p.add_argument("--momentum", type=float, default=None,

@@ -46,11 +46,13 @@ def plot_state_error(times: np.ndarray, error: np.ndarray, names, path: str | Pa
 
 def plot_convergence(histories: dict[str, list[float]], path: str | Path, *, title: str,
                      ylabel: str = "objective J") -> Path:
-    """Objective per iteration for one or more runs (log scale), e.g. paper Fig. 14."""
+    """Objective per iteration for one or more runs (log scale where every value is positive,
+    linear otherwise, e.g. a forward distance to maximise), e.g. paper Fig. 14."""
     figure, ax = plt.subplots(figsize=(7, 4))
     for label, history in histories.items():
         ax.plot(np.arange(len(history)), history, marker="o", ms=3, lw=1.5, label=label)
-    ax.set_yscale("log")
+    if all(v > 0 for h in histories.values() for v in h):
+        ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
