@@ -223,9 +223,11 @@ def test_control_cli_bad_goal_writes_nothing(tmp_path):
 
 def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
     out = tmp_path / "c"
+    cache = tmp_path / "cache"
     r = run_cli("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 8,
-                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video")
+                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache)
     assert r.returncode == 0, r.stderr
+    assert any((cache / "xla").iterdir())  # the compiled synthesis is kept for the next run
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goal"] == {"angle1": 0.3, "angle2": 0.0, "angle3": 0.0}
     assert summary["synthesis"]["iterations"] <= 8 and (out / "convergence.png").stat().st_size > 0

@@ -291,6 +291,18 @@ def _control_emulator(task, args):
     return model, emulator, {"emulator": record["path"]}
 
 
+def compilation_cache(folder: Path) -> None:
+    """Keep compiled functions in `folder` (JAX's persistent compilation cache): a later
+    process compiling the same function (same emulator, task and update rule; the goal is an
+    argument) loads it from there."""
+    import jax
+
+    folder.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+
+
 def cmd_control(args):
     from ..control import get_task
     from ..control._solve import TaskProblem, solve
@@ -303,6 +315,8 @@ def cmd_control(args):
         _refuse_existing(out / "summary.json")
     model, emulator, source = _control_emulator(task, args)
     method = args.method or task.method
+    if not args.no_compilation_cache:
+        compilation_cache(Path(args.cache) / "xla")
     problem = TaskProblem(task, model, emulator, goal, method)
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
@@ -337,7 +351,7 @@ def _add_control_parser(sub):
                                    f"(physical left, emulated plan right) and summary.json. Tasks: {lines}.")
     p.add_argument("task", choices=list(TASKS), metavar="TASK", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--goal", type=_csv("numbers", float), default=None,
-                   help="comma-separated goal (see above; default: the task's example goal)")
+                   help="comma-separated goal (see above; default: the task's example goal); a goal that starts with a minus sign is written --goal=-2,2,0")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier result in --out")
     p.add_argument("--method", default=None, choices=METHODS,
@@ -358,6 +372,10 @@ def _add_control_parser(sub):
     p.add_argument("--seed", type=int, default=0, help="seed of the benchmark emulator's data and training (default 0)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
     p.add_argument("--no-video", action="store_true", help="skip rendering the mp4")
+    p.add_argument("--no-compilation-cache", action="store_true",
+                   help="compile from scratch: by default the compiled synthesis function is kept in --cache/xla "
+                        "(JAX's persistent cache), so a later run of the task with the same emulator, any goal, "
+                        "loads it instead of compiling")
     p.set_defaults(func=cmd_control)
 
 

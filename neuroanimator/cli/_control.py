@@ -12,9 +12,8 @@ from .. import _io
 from ..control import save_controller
 from ..control._solve import TaskResult
 from ..emulate import resample
-from ..render import render_side_by_side
 from ..render._plot import plot_convergence
-from ._emulation import unit_quaternions
+from ._emulation import render_animation, unit_quaternions
 
 
 def replay_summary(replay) -> dict:
@@ -54,21 +53,12 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
         title=f"{task.name}: objective on the emulator per iteration"))
     if video:
         physical = np.concatenate([result.initial_state[None], final.fine])
-        physical_frames = resample(physical, model.dt, fps)
-        emulated_frames = resample(result.synthesis.states, task.n * model.dt, fps)
-        if hasattr(model, "structure"):  # the dolphin: shaded surfaces
-            from ..render._dolphin import render_dolphin
-
-            nodes = lambda frames: frames[:, : model.layout.position_size].reshape(len(frames), -1, 3)
-            files["video"] = str(render_dolphin(model.structure, nodes(physical_frames), nodes(emulated_frames),
-                                                out / "control.mp4", fps=fps, progress=progress))
-        else:
-            frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / (task.n * model.dt) + 1e-9).astype(int),
-                                     task.steps - 1)
-            files["video"] = str(render_side_by_side(
-                model.mjmodel, model.qpos(unit_quaternions(model.layout, physical_frames)),
-                model.qpos(unit_quaternions(model.layout, emulated_frames)), out / "control.mp4", fps=fps,
-                progress=progress, controls=final.controls[frame_steps]))
+        physical_frames = unit_quaternions(model.layout, resample(physical, model.dt, fps))
+        emulated_frames = unit_quaternions(model.layout, resample(result.synthesis.states, task.n * model.dt, fps))
+        frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / (task.n * model.dt) + 1e-9).astype(int),
+                                 task.steps - 1)
+        files["video"] = render_animation(model, physical_frames, emulated_frames, out / "control.mp4", fps=fps,
+                                          progress=progress, controls=final.controls[frame_steps])
     summary = {**result_summary(result), **metadata, "files": files}
     _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
     return summary

@@ -26,6 +26,20 @@ def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: 
     return s0, u, f
 
 
+def render_animation(model, physical_frames, emulated_frames, path, *, fps: float, progress: bool,
+                     controls=None) -> str:
+    """The side-by-side mp4 of two animations (frames of states): MuJoCo's renderer for a
+    MuJoCo model (`controls`, per frame, light its flames), a shaded surface for the dolphin."""
+    if hasattr(model, "structure"):  # the dolphin
+        from ..render._dolphin import render_dolphin
+
+        nodes = lambda frames: np.asarray(frames)[:, : model.layout.position_size].reshape(len(frames), -1, 3)
+        return str(render_dolphin(model.structure, nodes(physical_frames), nodes(emulated_frames), path, fps=fps,
+                                  progress=progress))
+    return str(render_side_by_side(model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames), path,
+                                   fps=fps, progress=progress, controls=controls))
+
+
 def unit_quaternions(layout, frames: np.ndarray) -> np.ndarray:
     """Linearly interpolated frames with their quaternions renormalised."""
     frames = np.array(frames, copy=True)
@@ -109,18 +123,9 @@ def run_emulation(
          "seed": seed},
     )
     paths = {"plot": str(plot), "trajectories": str(out / "trajectories.npz")}
-    if video and hasattr(model, "structure"):  # the dolphin: a shaded surface
-        from ..render._dolphin import render_dolphin
-
-        nodes = model.layout.position_size // 3
-        paths["video"] = str(render_dolphin(
-            model.structure, physical_frames[:, : 3 * nodes].reshape(-1, nodes, 3),
-            emulated_frames[:, : 3 * nodes].reshape(-1, nodes, 3), out / "emulation.mp4", fps=fps, progress=progress))
-    elif video:
-        paths["video"] = str(render_side_by_side(
-            model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames), out / "emulation.mp4",
-            fps=fps, progress=progress, controls=frame_controls,
-        ))
+    if video:
+        paths["video"] = render_animation(model, physical_frames, emulated_frames, out / "emulation.mp4", fps=fps,
+                                          progress=progress, controls=frame_controls)
     summary = {
         "model": model.name,
         "n": emulator.n,
