@@ -151,7 +151,10 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
         from ..emulate import resample
         from ..render._dolphin import render_dolphin
 
-        best = variants["hierarchical+regularisation"]
+        # the emulator that keeps the shape best over the trials
+        shown = min(rows, key=lambda name: rows[name]["shape_error"])
+        files["video_emulator"] = shown
+        best = variants[shown]
         vs0, vu = s0[:1], u[:1, :40]
         phys = np.concatenate([vs0, model.simulate(vs0, hold(vu, N))[0]])
         emu = np.concatenate([vs0, best.simulate(vs0, vu)[0]])

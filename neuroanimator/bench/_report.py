@@ -364,7 +364,8 @@ def _dolphin_section(result: dict, relative) -> str:
         _table(["emulator", "state error", "shape error m", f"<= {result['shape_bound']:g}", "forward physical m",
                 "forward emulated m", "ratio", "within 10%"], fid_rows),
         "",
-        *([f"Video: [physical left, hierarchical with regularisation right]({relative(video)})", ""] if video else []),
+        *([f"Video: [physical left, {result['files'].get('video_emulator', 'hierarchical+regularisation')} right "
+           "(the emulator with the smallest shape error)]" f"({relative(video)})", ""] if video else []),
     ])
 
 
