@@ -241,7 +241,7 @@ def test_muscle_work_is_paid_only_for_moving_muscles(dolphin):
     assert float(work(moving, u, 10)) < float(work(moving, u, 20))  # steps after `end` count for nothing
 
 
-def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, tiny_emulator):
+def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, tiny_emulator, tmp_path):
     from neuroanimator.control import get_task
     from neuroanimator.control._solve import TaskProblem, solve
 
@@ -262,3 +262,12 @@ def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, ti
     assert result.open_loop.met == (open_loop["shortfall"] <= 0.1)
     with pytest.raises(NeuroAnimatorError, match="outside"):
         task.check_goal([2.0])
+    # the controller file round-trips and drives the dolphin simulator to the same animation
+    from neuroanimator.control import load_controller, replay, save_controller
+
+    path = tmp_path / "controller.npz"
+    save_controller(path, controls=result.open_loop.controls, variables=s.variables,
+                    initial_state=result.initial_state, metadata={"task": task.name, "n": task.n})
+    arrays, meta = load_controller(path)
+    states = replay(dolphin, arrays["initial_state"], arrays["controls"], meta["n"])
+    np.testing.assert_allclose(states, result.open_loop.states, atol=1e-9)
