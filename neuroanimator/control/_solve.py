@@ -130,8 +130,12 @@ class TaskProblem:
         re-synthesise the rest from the physical state (warm-started, `iterations` at most).
         `planned` is the first plan's emulated animation, for the errors measured against it."""
         steps = self.task.steps
+        controls = self.controls(variables)
+        # One-time compilation is not timed: a simulator that compiles per shape (the
+        # dolphin's) compiles its `every`-step rollout here, before the clock starts.
+        self.physics(controls[:every])
         t = time.perf_counter()
-        state, controls, total = self.initial_state, self.controls(variables), 0
+        state, total = self.initial_state, 0
         for start in range(every, steps, every):
             _, fine = self.physics(controls[start - every : start], state)
             state = fine[-1]
