@@ -112,12 +112,11 @@ class TaskProblem:
     def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, progress=False, **kwargs) -> Synthesis:
         task = self.task
 
-        def success(states):
+        def goal_met(states):
             return task.met(task.errors(self.model, self.goal, states, states), task.emulator_margin)
 
-        if task.converged_below is not None:  # no goal state: stop when the objective settles
-            success = None
-
+        # A task without a goal state stops when its objective settles (`converged_below`).
+        success = goal_met if task.converged_below is None else None
         return synthesise(self.emulator, self.controller, self.objective_of, self.initial_state, method=self.method,
                           learning_rate=task.learning_rate if learning_rate is None else learning_rate,
                           momentum=task.momentum if momentum is None else momentum,
