@@ -5,8 +5,6 @@ same objective value, success over random goals, and the Fig. 14 convergence plo
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -90,7 +88,7 @@ def fig14(options, emulator, model, *, iterations: int = 60, rates=(3e-5, 1e-4, 
 def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
                 baseline_evaluations: int = 5000, baseline_seconds: float = 120.0, baselines=BASELINES,
                 video: bool = True) -> dict:
-    from ._run import _write
+    from ._run import _write, earlier_result
 
     results = {}
     for name in tasks:
@@ -145,8 +143,7 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
     for entry in results.values():
         entry.update(command=options.command, machine=machine_info(), settings=settings)
     # A run over some tasks keeps the other tasks' last results (each records its own run).
-    path = options.out / "control.json"
-    earlier = json.loads(path.read_text()) if path.exists() else {}
+    earlier = earlier_result(options, "control")
     tasks = {**earlier.get("tasks", {}), **results}
     result = {"command": options.command, "machine": machine_info(), **settings,
               "tasks": {name: tasks[name] for name in TASKS if name in tasks},

@@ -37,12 +37,6 @@ _STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_
 SHAPE_BOUND = _paper.DOLPHIN_SHAPE_BOUND  # the issue's bound, stated and argued there
 
 
-def _centre(model, states):
-    x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
-    m = model.structure.masses
-    return np.einsum("...nk,n->...k", x, m) / m.sum()
-
-
 def spring_lengths(model, states):
     x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
     s = model.structure.springs
@@ -69,10 +63,10 @@ def fidelity(model, emulator, s0, u) -> dict:
     result = compare(model, emulator, s0, u, f)
     physical, emulated = result.physical, result.emulated
     shape = np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))
-    start = _centre(model, s0)
+    start = model.centre_of_mass(s0)
     forward = s0[:, 0:3] - start  # towards the nose (node 0)
     forward /= np.linalg.norm(forward, axis=1, keepdims=True)
-    distance = lambda states: np.einsum("bk,bk->b", _centre(model, states[:, -1]) - start, forward)
+    distance = lambda states: np.einsum("bk,bk->b", model.centre_of_mass(states[:, -1]) - start, forward)
     d_phys, d_emu = distance(physical), distance(emulated)
     return {
         "mean_abs_error": float(result.error[:, 1:].mean()),
@@ -148,8 +142,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
                                              repeats=repeats)
     files = {}
     if video:
+        from ..cli._emulation import render_animation
         from ..emulate import resample
-        from ..render._dolphin import render_dolphin
 
         # the emulator that keeps the shape best over the trials
         shown = min(rows, key=lambda name: rows[name]["shape_error"])
@@ -158,11 +152,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
         vs0, vu = s0[:1], u[:1, :40]
         phys = np.concatenate([vs0, model.simulate(vs0, hold(vu, N))[0]])
         emu = np.concatenate([vs0, best.simulate(vs0, vu)[0]])
-        pf = resample(phys, model.dt, 30.0)
-        ef = resample(emu, model.dt * N, 30.0)
-        files["video"] = str(render_dolphin(model.structure, pf[:, : 3 * NODES].reshape(-1, NODES, 3),
-                                            ef[:, : 3 * NODES].reshape(-1, NODES, 3),
-                                            options.out / "dolphin" / "swim.mp4", progress=options.progress))
+        files["video"] = render_animation(model, resample(phys, model.dt, 30.0), resample(emu, model.dt * N, 30.0),
+                                          options.out / "dolphin" / "swim.mp4", fps=30.0, progress=options.progress)
     result = {"command": options.command, "machine": machine_info(), "n": N, "examples": examples,
               "train_seconds": train_seconds, "trials": trial_count, "seconds": seconds, "shape_bound": SHAPE_BOUND,
               "data": data_record, "training": records, "fidelity": rows, "timing": timings, "files": files,

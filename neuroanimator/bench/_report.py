@@ -325,8 +325,7 @@ def _control_section(result: dict, relative) -> str:
 
 def _dolphin_section(result: dict, relative) -> str:
     p = _paper
-    paper = p.TABLE2_SECONDS["dolphin"]
-    plain, regularised = paper["physical"] / paper[50], paper["physical"] / paper["50+regularisation"]
+    plain, regularised = p.paper_speedup("dolphin", 50), p.paper_speedup("dolphin", "50+regularisation")
     paper_ratio = {name: regularised if name.endswith("+regularisation") else plain for name in result["timing"]}
     time_rows, fid_rows = [], []
     for name, t in result["timing"].items():

@@ -82,11 +82,17 @@ def _variants(model, emulator) -> dict[str, object]:
     return {"": emulator, "regularisation": emulator.with_regulariser(model.regulariser())}
 
 
+def earlier_result(options: BenchOptions, name: str) -> dict:
+    """The result an earlier run wrote to `<out>/<name>.json` ({} if none), for a run over
+    some models or tasks that keeps the others'."""
+    path = options.out / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
 def _merged_rows(options: BenchOptions, name: str, rows: list[dict], key: str = "rows") -> list[dict]:
     """This run's rows after the earlier result's rows of the models not run now (each row
     keeps the command that produced it)."""
-    path = options.out / f"{name}.json"
-    earlier = json.loads(path.read_text()) if path.exists() else {}
+    earlier = earlier_result(options, name)
     kept = [{"command": earlier.get("command"), **r} if "command" not in r else r
             for r in earlier.get(key, []) if r["model"] not in options.models]
     return kept + [{"command": options.command, **r} for r in rows]
@@ -211,8 +217,7 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
                     result.pop("emulated"), result.pop("physical")
                 models[model_name][str(n)] = result
                 bar.update(1)
-    path = options.out / "fig12.json"
-    earlier = json.loads(path.read_text()) if path.exists() else {}
+    earlier = earlier_result(options, "fig12")
     # The models not run now keep their earlier curves (each with the command that made it).
     kept = {m: {n: {"command": earlier.get("command"), **v} if "command" not in v else v for n, v in by_n.items()}
             for m, by_n in earlier.get("models", {}).items() if m not in models}

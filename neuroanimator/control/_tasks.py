@@ -286,21 +286,13 @@ def _lander_errors(model, goal, states, fine, planned=None):
 
 # --- dolphin-swim -------------------------------------------------------------------------------
 
-def _dolphin_centre(model):
-    """`states (..., S) -> (..., 3)`: the mass-weighted centre of the node positions."""
-    weights = np.asarray(model.structure.masses) / np.sum(model.structure.masses)
-    nodes = len(weights)
-    return lambda states, xp=jnp: xp.einsum("...nk,n->...k", states[..., : 3 * nodes].reshape(
-        *states.shape[:-1], nodes, 3), xp.asarray(weights, states.dtype))
-
-
 def _direction(heading, xp=np):
     return xp.stack([xp.cos(heading), xp.sin(heading), xp.zeros_like(heading)])
 
 
 def _forward_term(model, heading):
     """Minus the centre's displacement along the goal heading (minimising it swims forward)."""
-    centre, direction = _dolphin_centre(model), _direction(heading, jnp).astype(jnp.float32)
+    centre, direction = model.centre_of_mass, _direction(heading, jnp).astype(jnp.float32)
     return lambda states, controls, end: -jnp.dot(centre(states[end]) - centre(states[0]), direction)
 
 
@@ -328,8 +320,8 @@ def _dolphin_objective(model, goal):
 
 
 def _dolphin_errors(model, goal, states, fine, planned=None):
-    centre, direction = _dolphin_centre(model), _direction(goal[0])
-    distance = lambda s: float(np.dot(centre(s[-1], np) - centre(s[0], np), direction))
+    centre, direction = model.centre_of_mass, _direction(goal[0])
+    distance = lambda s: float(np.dot(centre(np.asarray(s[-1])) - centre(np.asarray(s[0])), direction))
     travelled = distance(states)
     promised = travelled if planned is None else distance(planned)
     # Only a plan that goes somewhere (over 0.1 m) can be kept on physics.

@@ -302,6 +302,13 @@ class DolphinModel:
     def dt(self) -> float:
         return self.physics.dt
 
+    def centre_of_mass(self, states):
+        """The mass-weighted centre of the node positions, `(..., S) -> (..., 3)`, for numpy
+        and JAX arrays alike (differentiable)."""
+        weights = self.structure.masses / self.structure.masses.sum()
+        x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
+        return (weights.astype(x.dtype) @ x) if isinstance(x, np.ndarray) else (jnp.asarray(weights, x.dtype) @ x)
+
     def segments(self):
         """The hierarchy (paper Fig. 7): each body segment's nodes and the ring (top,
         bottom-left, bottom-right) that carries its axes."""
