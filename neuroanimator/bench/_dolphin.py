@@ -115,15 +115,18 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
                               "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
         emulators[label] = emulator
 
-    hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(options.seed))
-    bar = tqdm(desc="training hierarchical", unit="epoch", disable=not options.progress)
-    t = time.perf_counter()
-    hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=train_seconds, max_epochs=2000,
-                                    seed=options.seed, progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
-    bar.close()
-    records["hierarchical"] = {"validation_loss": meta["validation_loss"], "cached": False,
-                               "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
-    emulators["hierarchical"] = hier
+    for label, noise in (("hierarchical", 0.0), (f"hierarchical, noise {input_noise:g}", input_noise)):
+        hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt,
+                                           key=jax.random.PRNGKey(options.seed))
+        bar = tqdm(desc=f"training {label}", unit="epoch", disable=not options.progress)
+        t = time.perf_counter()
+        hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=train_seconds, max_epochs=2000,
+                                        seed=options.seed, input_noise=noise,
+                                        progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
+        bar.close()
+        records[label] = {"validation_loss": meta["validation_loss"], "cached": False,
+                          "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
+        emulators[label] = hier
 
     regulariser = model.regulariser()
     variants = {}

@@ -73,17 +73,20 @@ class EmulatorSpec:
     velocity_range: tuple[float, float] | None = None
     rest_fraction: float = 0.0  # runs that start at rest (see `data.generate`)
     control_amplitude: tuple[float, float] = (1.0, 1.0)  # per-run control amplitudes (ditto)
+    starts: str | None = None  # one of the model's named start distributions (ditto)
 
     def to_json(self) -> dict:
         spec = {
             "model": self.model, "n": self.n, "examples": self.examples, "data_seed": self.data_seed,
             "run_seconds": self.run_seconds, "angle_range": self.angle_range, "velocity_range": self.velocity_range,
-            "training": dataclasses.asdict(self.config),
+            "training": _training_json(self.config),
         }
         if self.rest_fraction:  # only when set, so that earlier cache keys stay valid
             spec["rest_fraction"] = self.rest_fraction
         if tuple(self.control_amplitude) != (1.0, 1.0):
             spec["control_amplitude"] = list(self.control_amplitude)
+        if self.starts is not None:
+            spec["starts"] = self.starts
         return spec
 
     def cache_key(self, model_hash: str) -> str:
@@ -98,6 +101,15 @@ class EmulatorSpec:
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+def _training_json(config: TrainConfig) -> dict:
+    """The training settings of a spec; settings added later are left out at their defaults,
+    so that the cache keys of emulators trained before them stay valid."""
+    training = dataclasses.asdict(config)
+    if training.get("loss") == "mse":
+        del training["loss"]
+    return training
+
+
 def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorSpec:
     """The benchmark emulator for `model` and `n`; `overrides` (examples, hidden, max_epochs,
     method, activation, ...) replace the defaults, `None` values are ignored."""
@@ -106,7 +118,7 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
     data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction",
-                                         "control_amplitude") if k in settings}
+                                         "control_amplitude", "starts") if k in settings}
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = set(settings) - fields
     if unknown:
@@ -136,7 +148,7 @@ def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool 
     dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
                        angle_range=spec.angle_range, velocity_range=spec.velocity_range,
                        rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude,
-                       progress=progress)
+                       starts=spec.starts, progress=progress)
     seconds = time.perf_counter() - t
     dataset.save(path)
     return dataset, seconds

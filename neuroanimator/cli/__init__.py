@@ -38,8 +38,13 @@ def _train_arguments(p, **defaults):
     g.add_argument("--patience", type=int, default=d.patience,
                    help=f"stop after this many epochs without validation improvement (default {d.patience})")
     g.add_argument("--max-seconds", type=float, default=None, help="stop training after this wall time")
-    g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled"],
-                   help="T_sigma per variable (default) or pooled per group (paper Appendix A)")
+    g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled", "robust"],
+                   help="T_sigma per variable (default), pooled per group (paper Appendix A), or robust: outputs "
+                        "centred on their median and scaled by their median absolute deviation, so that rare large "
+                        "changes (contacts) do not set the unit of the common small ones (beyond the paper)")
+    g.add_argument("--loss", default=d.loss, choices=["mse", "huber"],
+                   help="training loss on the normalised state change: mse (paper) or huber (squared within one "
+                        "normalised unit, linear beyond: unfittable outliers pull less; beyond the paper)")
     g.add_argument("--input-noise", type=float, default=d.input_noise,
                    help="train on input states perturbed by this many standard deviations of each variable's "
                         "one-step change, targets to the true next state (beyond the paper; default 0: off)")
@@ -53,7 +58,7 @@ def _config_from(args):
         method=args.method, hidden=args.hidden, depth=args.depth, activation=args.activation,
         learning_rate=args.lr, momentum=args.momentum, batch_size=args.batch_size, max_epochs=args.max_epochs,
         patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation,
-        input_noise=args.input_noise, seed=args.train_seed,
+        input_noise=args.input_noise, loss=args.loss, seed=args.train_seed,
     )
 
 

@@ -10,7 +10,9 @@ physical model's replay.
 - `truck-park`: the truck, at rest at the origin facing +x, must end at a goal position and
   heading, at rest.
 - `lander-land`: the lander, hovering 8 m up at the origin, must touch down softly at a goal
-  position and heading, upright.
+  position and heading, upright, and stand there still for the last 2 s. Its objective
+  prices the touchdown speed the lander would reach inside a super step (the emulator sees
+  only the super steps, 0.5 s apart).
 - `dolphin-swim`: the dolphin, at rest facing +x, must swim as far as it can in 10 s along a
   goal heading, paying for its actuator work; there is no goal state to meet, so synthesis
   runs until the objective stops improving, and the goal check is the issue's: the distance
@@ -235,11 +237,34 @@ def _lander_goal(rng):
     return np.array([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(-0.6, 0.6)])
 
 
-def _soft_descent(height_index, velocity_index, rest_height, speed):
-    """Near the ground (within 1.5 m of resting height) descent faster than `speed` costs."""
+def _lander_thrust_physics(model) -> tuple[float, float]:
+    """Gravity and the main engine's full-thrust acceleration, from the MJCF (m/s^2)."""
+    m = model.mjmodel
+    gravity = float(-m.opt.gravity[2])
+    return gravity, float(m.actuator_gear[0, 2] / m.body_mass.sum())
+
+
+def _soft_touchdown(model, layout, rest_height, descent, sideways):
+    """Near the ground (within 1.5 m of resting height), at every super step: the speed the
+    lander would touch down at if it held that step's thrust (`v^2 = vz^2 + 2 a h`, `a` the
+    net downward acceleration) costs beyond `descent`, and horizontal speed beyond
+    `sideways` (feet that catch while sliding tip the lander). The emulator sees only the
+    super steps, 0.5 s apart, so a touchdown inside one is invisible to a term on the
+    states alone: plans cut the engine 0.4 m up and hit the ground at 1.2 m/s."""
+    p, _, v, _ = layout.root
+    gravity, full_thrust = _lander_thrust_physics(model)
+
     def residuals(states, controls, end):
-        near = jnp.clip((rest_height + 1.5 - states[1:, height_index]) / 1.5, 0.0, 1.0)
-        return _active(controls, end)[:, 0] * near * jnp.maximum(-states[1:, velocity_index] - speed, 0.0) / 0.05
+        s = states[:-1]
+        height = jnp.maximum(s[:, p + 2] - rest_height, 0.0)
+        near = jnp.clip((rest_height + 1.5 - s[:, p + 2]) / 1.5, 0.0, 1.0)
+        down = gravity - full_thrust * controls[:, 0]
+        falling = (s[:, v + 2] < 0) | (down > 0)
+        impact = jnp.sqrt(jnp.maximum(s[:, v + 2] ** 2 + 2 * down * height, 0.0) * falling + 1e-6)
+        horizontal = jnp.sqrt(jnp.sum(s[:, v:v + 2] ** 2, -1) + 1e-6)
+        active = _active(controls, end)[:, 0] * near
+        return jnp.concatenate([active * jnp.maximum(impact - descent, 0.0) / 0.05,
+                                active * jnp.maximum(horizontal - sideways, 0.0) / 0.05])
 
     return Squares(residuals)
 
@@ -256,17 +281,34 @@ def _steady_attitude(quaternion_index, angular_index, tilt, turning):
     return Squares(residuals)
 
 
+_LANDED_STEPS = 4  # super steps (2 s) at the end that the lander must spend landed
+
+
+def _landed(residuals):
+    """A final-state term held over the last `_LANDED_STEPS` super steps as well as the end
+    (RMS over them): the lander must be down, upright and still by 2 s before the end, not
+    arrive at the last moment (plans that did touched down still sliding sideways, 0.3-0.9
+    m/s, and tipped or bounced on their legs)."""
+    back = jnp.arange(_LANDED_STEPS + 1)
+
+    def term(states, controls, end):
+        return residuals(states[end - back]) / jnp.sqrt(_LANDED_STEPS + 1.0)
+
+    return Squares(term)
+
+
 def _lander_objective(model, goal):
     layout = model.layout
     p, q, v, w = layout.root
     rest = _lander_rest_height(model)
+    target = jnp.stack([goal[0], goal[1], jnp.asarray(rest, goal.dtype)])
     return Objective.of(
         effort=(1e-3, effort(layout.control.low, layout.control.high)),
-        position=(1.0, goal_distance([p, p + 1, p + 2], jnp.stack([goal[0], goal[1], jnp.asarray(rest, goal.dtype)]), 0.1)),
+        position=(1.0, _landed(lambda s: (s[:, p:p + 3] - target) / 0.1)),
         heading=(1.0, _heading_term(layout.root, goal[2], 0.05)),
-        upright=(1.0, Squares(lambda states, controls, end: _up_tilt(states[end, q:q + 4]) / 0.05)),
-        rest=(1.0, _at_rest_term(range(v, v + 6), 0.1)),
-        descent=(1.0, _soft_descent(p + 2, v + 2, rest, 0.3)),
+        upright=(1.0, _landed(lambda s: _up_tilt(s[:, q:q + 4]) / 0.05)),
+        rest=(1.0, _landed(lambda s: s[:, v:v + 6] / 0.1)),
+        touchdown=(1.0, _soft_touchdown(model, layout, rest, 0.3, 0.2)),
         steady=(1.0, _steady_attitude(q, w, 0.1, 0.3)),
     )
 
@@ -356,7 +398,11 @@ TASKS: dict[str, Task] = {
         goal_sampler=_lander_goal, initial_state=_lander_start,
         objective=_lander_objective, errors=_lander_errors,
         tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
-        emulator={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3, "control_amplitude": (0.05, 1.0)},
+        # Half the runs start low (`landing` starts: gentle touchdowns, standing under thrust);
+        # robust normalisation and the Huber loss keep the rare hard impacts from drowning
+        # the flight's small attitude changes (see benchmarks/NOTES.md).
+        emulator={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3, "control_amplitude": (0.05, 1.0),
+                  "starts": "landing", "normalisation": "robust", "loss": "huber"},
     ),
     "dolphin-swim": Task(
         name="dolphin-swim", model="dolphin",

@@ -97,6 +97,7 @@ def generate(
     velocity_range: tuple[float, float] | None = None,
     rest_fraction: float = 0.0,
     control_amplitude: tuple[float, float] = (1.0, 1.0),
+    starts: str | None = None,
     progress: bool = True,
 ) -> Dataset:
     """Sample `examples` transitions over a super timestep of `n` simulator steps.
@@ -105,7 +106,8 @@ def generate(
     `velocity_range` (default: the model's training ranges) and restart every `run_seconds`.
     A `rest_fraction` of the runs start at rest instead (every velocity zero), where tasks
     such as parking start and end. Each run's random controls have an amplitude drawn from
-    `control_amplitude` (see `smooth_random_inputs`).
+    `control_amplitude` (see `smooth_random_inputs`). `starts` names one of the model's own
+    start distributions (`model.samplers`) to draw the runs' starts from instead.
     """
     angle_range = tuple(angle_range or model.initial_angle_range)
     velocity_range = tuple(velocity_range or model.initial_velocity_range)
@@ -122,7 +124,8 @@ def generate(
     with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
         while collected < examples:
             runs = int(min(chunk_runs, np.ceil((examples - collected) / per_run * 1.2) + 1))
-            s0 = model.sample_initial_states(rng, runs, angle_range=angle_range, velocity_range=velocity_range)
+            s0 = model.sample_initial_states(rng, runs, angle_range=angle_range, velocity_range=velocity_range,
+                                             starts=starts)
             if rest_fraction:
                 s0[rng.uniform(size=runs) < rest_fraction, layout.position_size:] = 0.0
             times = _sample_times(rng, runs, run_steps, n)
@@ -161,6 +164,7 @@ def generate(
                 "initial_velocity_range": list(velocity_range),
                 "rest_fraction": rest_fraction,
                 "control_amplitude": list(control_amplitude),
+                "starts": starts,
             },
         },
     )

@@ -123,8 +123,10 @@ class Emulator(eqx.Module):
         """The network's target for one transition: the normalised local state change."""
         return self.sigma_output(self.frame.change_to_local(state, self.delta(state, next_state)))
 
-    def fit_normalisation(self, states, controls, forces, next_states, *, pooled: bool = False) -> Emulator:
-        """Fit the `T^sigma` operators once from training data (arrays with an example axis)."""
+    def fit_normalisation(self, states, controls, forces, next_states, *, pooled: bool = False,
+                          robust_output: bool = False) -> Emulator:
+        """Fit the `T^sigma` operators once from training data (arrays with an example axis);
+        `robust_output` fits the output's by median and median absolute deviation."""
         embedded = np.asarray(jax.vmap(self._embedded_state)(jnp.asarray(states)))
         changes = np.asarray(
             jax.vmap(lambda s, s1: self.frame.change_to_local(s, self.delta(s, s1)))(
@@ -138,7 +140,7 @@ class Emulator(eqx.Module):
                 TSigma.fit(embedded, pooled=pooled),
                 TSigma.fit(forces, pooled=pooled),
                 TSigma.fit(controls, pooled=pooled),
-                TSigma.fit(changes, pooled=pooled),
+                TSigma.fit(changes, pooled=pooled, robust=robust_output),
             ),
         )
 

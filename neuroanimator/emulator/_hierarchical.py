@@ -231,9 +231,14 @@ def _batched(emulator, s0, u):
 
 def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: dict, *, max_seconds: float,
                        max_epochs: int = 300, batch_size: int = 64, learning_rate: float = 3e-3, seed: int = 0,
-                       progress=None) -> tuple[HierarchicalEmulator, dict]:
+                       input_noise: float = 0.0, progress=None) -> tuple[HierarchicalEmulator, dict]:
     """Fit the normalisation, then train the global and local networks together (one loss,
-    the sum of their normalised mean squared errors) with Adam until `max_seconds`."""
+    the sum of their normalised mean squared errors) with Adam until `max_seconds`.
+
+    `input_noise` (beyond the paper, as for the monolithic emulator): each epoch the input
+    states are moved by Gaussian noise of that many times the spread of each variable's
+    one-step change, the global and local targets taken from the moved state's frames to the
+    true next state's, so that every network learns to pull a drifting emulation back."""
     pairs = jax.jit(jax.vmap(emulator.training_pairs))
     g_in, g_out, l_in, l_out = pairs(*(jnp.asarray(split[k], jnp.float32) for k in ("states", "controls", "next_states")))
     fit = lambda a: TSigma.fit(np.asarray(a))
@@ -254,6 +259,8 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
 
     x, y = normalised(emulator, split)
     xv, yv = normalised(emulator, validation)
+    states = jnp.asarray(split["states"], jnp.float32)
+    scale = input_noise * jnp.std(jnp.asarray(split["next_states"], jnp.float32) - states, axis=0)
     nets = (emulator.global_net, emulator.local_nets)
     params, static = eqx.partition(nets, eqx.is_array)
 
@@ -290,6 +297,9 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
     started = time.perf_counter()
     for i in range(max_epochs):
         key, sub = jax.random.split(key)
+        if input_noise > 0:
+            noise = scale * jax.random.normal(jax.random.fold_in(sub, 1), states.shape)
+            x, y = normalised(emulator, {**split, "states": states + noise})
         params, opt_state, train_loss = epoch(params, opt_state, sub, x, y)
         value = float(validate(params, xv, yv))
         history.append(value)

@@ -283,11 +283,15 @@ class TSigma(eqx.Module):
     std: jnp.ndarray
 
     @classmethod
-    def fit(cls, x: np.ndarray, *, pooled: bool = False) -> TSigma:
+    def fit(cls, x: np.ndarray, *, pooled: bool = False, robust: bool = False) -> TSigma:
         """Fit to samples `x` of shape `(examples, size)`.
 
         `pooled=True` is the paper's Appendix A: one mean and one variance over all of the
-        group's variables. The default fits each variable on its own.
+        group's variables. The default fits each variable on its own. `robust=True` (an
+        option beyond the paper) centres each variable on its median and scales it by its
+        median absolute deviation (times 1.4826, the standard deviation of a normal sample),
+        so that rare large values (a lander's touchdowns) do not set the unit of the common
+        small ones (its flight).
         """
         x = np.asarray(x, dtype=np.float64)
         size = x.shape[1]
@@ -296,6 +300,10 @@ class TSigma(eqx.Module):
         if pooled:
             mean = np.full(size, x.mean())
             std = np.full(size, x.std())
+        elif robust:
+            mean = np.median(x, axis=0)
+            mad = 1.4826 * np.median(np.abs(x - mean), axis=0)
+            std = np.where(mad > 1e-3 * x.std(axis=0), mad, x.std(axis=0))  # a spike at one value: std
         else:
             mean, std = x.mean(axis=0), x.std(axis=0)
         # A variable that varies by float32 rounding only (like the heading entry of a local-frame

@@ -185,7 +185,9 @@ class MujocoModel:
     `initial_angle_range` and `initial_velocity_range` describe where the long runs of the
     training data start (uniform per hinge angle / per velocity); the registry pins them for
     the shipped models. `initial_state_sampler(model, rng, count) -> states` replaces that
-    rule where a model needs its own (a free body's height, heading and speed).
+    rule where a model needs its own (a free body's height, heading and speed); `samplers`
+    names other start distributions that a dataset may ask for instead (`starts`), such as
+    the lander's `landing` starts near the ground.
     """
 
     def __init__(
@@ -196,6 +198,7 @@ class MujocoModel:
         initial_angle_range: tuple[float, float] = (-np.pi, np.pi),
         initial_velocity_range: tuple[float, float] = (-1.0, 1.0),
         initial_state_sampler=None,
+        samplers: dict | None = None,
         nthread: int | None = None,
     ):
         try:
@@ -208,6 +211,7 @@ class MujocoModel:
         self.initial_angle_range = tuple(initial_angle_range)
         self.initial_velocity_range = tuple(initial_velocity_range)
         self._sampler = initial_state_sampler
+        self.samplers = dict(samplers or {})
         m = self.mjmodel
         self.forces = _parse_forces(m)
         structure = _structure(m)
@@ -308,10 +312,16 @@ class MujocoModel:
         *,
         angle_range: tuple[float, float] | None = None,
         velocity_range: tuple[float, float] | None = None,
+        starts: str | None = None,
     ) -> np.ndarray:
         """Initial states, `(count, state_size)`: hinge and slide positions and all velocities
         uniform in their ranges (the model's training ranges unless given), or the model's
-        own sampler where it has one."""
+        own sampler where it has one, or its named sampler `starts`."""
+        if starts is not None:
+            if starts not in self.samplers:
+                known = ", ".join(self.samplers) or "none"
+                raise NeuroAnimatorError(f"{self.name} has no {starts!r} starts (it has: {known})")
+            return self.samplers[starts](self, rng, count)
         if self._sampler is not None:
             return self._sampler(self, rng, count)
         m = self.mjmodel

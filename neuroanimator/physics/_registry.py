@@ -40,6 +40,30 @@ def _lander_states(model: MujocoModel, rng: np.random.Generator, count: int) -> 
     return np.concatenate([position, quaternion, velocity, angular], axis=1)
 
 
+LANDING_FRACTION = 0.5
+LANDER_REST_HEIGHT = 1.1  # the root's height when the lander stands upright on level ground (measured: 1.09998)
+
+
+def _lander_landing_states(model: MujocoModel, rng: np.random.Generator, count: int, *,
+                           fraction: float = LANDING_FRACTION) -> np.ndarray:
+    """The `landing` starts, for the emulators of landing tasks: a `fraction` of the runs
+    start low (0-2 m above standing height), nearly upright (tilt up to 0.1 rad), drifting
+    gently (+-0.5 m/s sideways, -1 to +0.2 m/s vertically) and barely turning, so that the
+    data hold gentle touchdowns, standing on the ground under thrust and lift-offs, not only
+    the hard crashes of random thrust from high up; the others are the flight starts above.
+    """
+    states = _lander_states(model, rng, count)
+    low = rng.uniform(size=count) < fraction
+    k = int(low.sum())
+    states[low, 2] = LANDER_REST_HEIGHT + rng.uniform(0.0, 2.0, k)
+    states[low, 3:7] = _yaw_quaternions(rng.uniform(-np.pi, np.pi, k), rng.uniform(-0.1, 0.1, k),
+                                        rng.uniform(-0.1, 0.1, k))
+    states[low, 7:9] = rng.uniform(-0.5, 0.5, (k, 2))
+    states[low, 9] = rng.uniform(-1.0, 0.2, k)
+    states[low, 10:13] = rng.uniform(-0.1, 0.1, (k, 3))
+    return states
+
+
 TRUCK_REST_HEIGHT = 0.5496  # chassis height when the truck stands on level ground (measured)
 _TRUCK_WHEEL_RADIUS = 0.3
 
@@ -62,7 +86,8 @@ _MODELS: dict[str, tuple[str, dict]] = {
     "pendulum-passive": ("pendulum-passive.xml", _PENDULUM),
     "pendulum-active": ("pendulum-active.xml", _PENDULUM),
     "pendulum-force": ("pendulum-force.xml", _PENDULUM),
-    "lander": ("lander.xml", {"initial_state_sampler": _lander_states}),
+    "lander": ("lander.xml", {"initial_state_sampler": _lander_states,
+                              "samplers": {"landing": _lander_landing_states}}),
     "truck": ("truck.xml", {"initial_state_sampler": _truck_states}),
 }
 

@@ -33,6 +33,8 @@ from ..emulator import Emulator, load_checkpoint, save_checkpoint
 from ..emulator._checkpoint import emulator_metadata, tree_from_arrays
 
 METHODS = ("adam", "sgd-momentum", "lbfgs")
+NORMALISATIONS = ("per-variable", "pooled", "robust")
+LOSSES = ("mse", "huber")
 _DEFAULT_LR = {"adam": 3e-3, "sgd-momentum": 0.02, "lbfgs": 1.0}
 _DEFAULT_BATCH = {"adam": 64, "sgd-momentum": 30, "lbfgs": 0}
 _LBFGS_ITERATIONS_PER_EPOCH = 25
@@ -53,7 +55,12 @@ class TrainConfig:
     patience: int = 30
     min_improvement: float = 1e-3  # relative drop in validation loss that counts as progress
     max_seconds: float | None = None
-    normalisation: str = "per-variable"  # or "pooled" (paper Appendix A)
+    normalisation: str = "per-variable"  # or "pooled" (paper Appendix A), or "robust" (outputs by median/MAD)
+    # The loss on the normalised state change: the paper's squared error ("mse"), or the Huber
+    # loss ("huber": squared within one normalised unit, linear beyond), an option beyond the
+    # paper for data whose rare large changes (contacts) cannot be fitted and would otherwise
+    # drown the common small ones.
+    loss: str = "mse"
     # Noise injection (an option beyond the paper, as in GNS / MeshGraphNets): each epoch the
     # input states are perturbed by Gaussian noise of `input_noise` times the spread of each
     # variable's one-step change, and the target becomes the change from the perturbed state
@@ -70,8 +77,10 @@ class TrainConfig:
             raise NeuroAnimatorError(f"unknown training method {self.method!r}: use one of {', '.join(METHODS)}")
         if not (self.input_noise >= 0):
             raise NeuroAnimatorError("input noise must be a non-negative number")
-        if self.normalisation not in ("per-variable", "pooled"):
-            raise NeuroAnimatorError("normalisation must be 'per-variable' or 'pooled'")
+        if self.normalisation not in NORMALISATIONS:
+            raise NeuroAnimatorError(f"normalisation must be one of {', '.join(NORMALISATIONS)}")
+        if self.loss not in LOSSES:
+            raise NeuroAnimatorError(f"loss must be one of {', '.join(LOSSES)}")
         c = dataclasses.replace(self)
         if c.learning_rate is None:
             c.learning_rate = _DEFAULT_LR[c.method]
@@ -89,18 +98,21 @@ def _optimizer(config: TrainConfig, steps_per_epoch: int) -> optax.GradientTrans
     return optax.lbfgs(learning_rate=config.learning_rate)
 
 
-def _loss(params, static, x, y):
+def _loss(params, static, x, y, kind: str = "mse"):
     network = eqx.combine(params, static)
-    return jnp.mean((jax.vmap(network)(x) - y) ** 2)
+    residual = jax.vmap(network)(x) - y
+    if kind == "huber":
+        return jnp.mean(optax.huber_loss(residual, delta=1.0))
+    return jnp.mean(residual ** 2)
 
 
-def _make_epoch(optimizer, static, batch_size: int, method: str):
+def _make_epoch(optimizer, static, batch_size: int, method: str, loss: str = "mse"):
     """One epoch as one compiled function (a `lax.scan` over mini-batches)."""
 
     if method == "lbfgs":
 
         def epoch(params, opt_state, key, x, y):
-            value_fn = lambda p: _loss(p, static, x, y)
+            value_fn = lambda p: _loss(p, static, x, y, loss)
             value_and_grad = optax.value_and_grad_from_state(value_fn)
 
             def body(carry, _):
@@ -120,7 +132,7 @@ def _make_epoch(optimizer, static, batch_size: int, method: str):
 
         def body(carry, idx):
             p, s = carry
-            value, grad = jax.value_and_grad(_loss)(p, static, x[idx], y[idx])
+            value, grad = jax.value_and_grad(_loss)(p, static, x[idx], y[idx], loss)
             updates, s = optimizer.update(grad, s, p)
             return (optax.apply_updates(p, updates), s), value
 
@@ -183,7 +195,7 @@ def train(
     )
     emulator = emulator.fit_normalisation(
         *(train_split[k] for k in ("states", "controls", "forces", "next_states")),
-        pooled=config.normalisation == "pooled",
+        pooled=config.normalisation == "pooled", robust_output=config.normalisation == "robust",
     )
     x_train, y_train = prepare(emulator, train_split)
     x_val, y_val = prepare(emulator, val_split)
@@ -231,11 +243,11 @@ def train(
             extra={"current": params, "best": best_params, "optimizer": opt_state},
         )
 
-    run_epoch = _make_epoch(optimizer, static, config.batch_size, config.method)
+    run_epoch = _make_epoch(optimizer, static, config.batch_size, config.method, config.loss)
     if config.input_noise > 0:
         change = jax.vmap(emulator.delta)(jnp.asarray(train_split["states"]), jnp.asarray(train_split["next_states"]))
         noise_scale = config.input_noise * np.asarray(jnp.std(change, axis=0))
-    val_fn = eqx.filter_jit(_loss)
+    val_fn = eqx.filter_jit(lambda p, st, x, y: _loss(p, st, x, y, config.loss))
     started = time.perf_counter() - state["elapsed"]
     last_write = 0.0
     bar = tqdm(total=config.max_epochs, initial=state["epoch"], desc="training", unit="epoch", disable=not progress)
