@@ -140,3 +140,14 @@ def test_one_trajectory_rollout_is_one_kernel(trained):
     args = (jnp.zeros(6), jnp.zeros((40, 3)), jnp.zeros((40, 0)))
     text = jax.jit(lambda *a: emulator.rollout(*a)).lower(*args).compile().as_text()
     assert 'xla_cpu_small_call="true"' in text
+
+
+def test_spec_keys_record_new_settings_only_when_set():
+    """Settings added later (`starts`, `loss`) appear in a spec only when set, so the cache
+    keys of the emulators trained before them stay valid; set, they change the keys."""
+    plain = default_spec("lander", 50)
+    assert "starts" not in plain.to_json() and "loss" not in plain.to_json()["training"]
+    landing = default_spec("lander", 50, starts="landing", loss="huber", normalisation="robust")
+    assert landing.to_json()["starts"] == "landing" and landing.to_json()["training"]["loss"] == "huber"
+    assert landing.data_key("h") != plain.data_key("h") and landing.cache_key("h") != plain.cache_key("h")
+    assert default_spec("lander", 50, loss="huber").data_key("h") == plain.data_key("h")

@@ -125,3 +125,44 @@ def test_emulator_is_an_equinox_module_with_fig6_parts(trained):
     assert isinstance(emulator, Emulator)
     names = {"network", "frame", "embed", "sigma_state", "sigma_force", "sigma_control", "sigma_output", "delta"}
     assert names <= set(vars(emulator))
+
+
+def test_robust_t_sigma_takes_the_unit_of_the_common_values(rng):
+    """Rare large values (a lander's impacts among its flight) set a plain standard deviation;
+    the robust fit's median and MAD scale follow the common ones."""
+    x = rng.normal(1.0, 0.01, size=(2000, 3))
+    x[:100] = rng.normal(0.0, 10.0, size=(100, 3))
+    plain, robust = TSigma.fit(x), TSigma.fit(x, robust=True)
+    assert np.all(np.asarray(plain.std) > 1.0)
+    np.testing.assert_allclose(np.asarray(robust.mean), 1.0, atol=0.005)
+    np.testing.assert_allclose(np.asarray(robust.std), 0.01, rtol=0.3)
+    y = jax.vmap(robust)(jnp.asarray(x, jnp.float32))
+    np.testing.assert_allclose(jax.vmap(robust.inverse)(y), x, rtol=1e-4, atol=1e-4)
+
+
+def test_robust_normalisation_and_huber_loss_fit_past_outliers(small_dataset, tmp_path):
+    """5% of the transitions get an unfittable jump in their velocity change (like contacts).
+    Against the same training on clean data, the paper's normalisation and squared error fit
+    the clean transitions much worse; the robust normalisation and the Huber loss lose little
+    (measured: 0.71 and 0.47 against 0.37 clean, excess ratio 0.27; bound 0.5)."""
+    from neuroanimator.data import Dataset
+    from neuroanimator.train import TrainConfig, train
+
+    arrays = {k: v.copy() for k, v in small_dataset.arrays.items()}
+    total = len(arrays["states"])
+    corrupt = np.random.default_rng(0).uniform(size=total) < 0.05
+    arrays["next_states"][corrupt, 3:] += np.random.default_rng(1).normal(0.0, 30.0, (int(corrupt.sum()), 3))
+    noisy = Dataset(arrays, small_dataset.metadata)
+    splits = small_dataset.metadata["splits"]
+    lo, hi = splits["train"], splits["train"] + splits["validation"]
+    clean = {k: v[lo:hi][~corrupt[lo:hi]] for k, v in small_dataset.arrays.items()}
+
+    def clean_error(data=noisy, **options):
+        emulator, _ = train(data, tmp_path / f"{len(options)}-{data is noisy}.npz",
+                            TrainConfig(hidden=32, max_epochs=15, seed=0, **options), progress=False)
+        s, u, f, s1 = (jnp.asarray(clean[k], jnp.float32) for k in ("states", "controls", "forces", "next_states"))
+        return float(jnp.mean((jax.vmap(emulator.step)(s, u, f) - s1)[:, 3:] ** 2))
+
+    reference = clean_error(small_dataset)
+    plain, robust = clean_error(), clean_error(normalisation="robust", loss="huber")
+    assert robust - reference < 0.5 * (plain - reference), (reference, plain, robust)

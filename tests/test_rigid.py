@@ -169,3 +169,62 @@ def test_truck_drives_forward_backward_and_turns(truck, truck_emulator, which):
     assert forward[0] > 1.0 and backward[0] < -1.0
     heading = lambda s: float(rotations.yaw(jnp.asarray(s[3:7])))
     assert heading(left) > 0.2 and heading(right) < -0.2
+
+
+def test_landing_starts_are_low_and_gentle(lander):
+    """The `landing` starts: half the runs low over the ground (standing height to 2 m above),
+    nearly upright and slow; the rest the flight starts. An unknown name is a one-line error."""
+    from neuroanimator.physics._registry import LANDER_REST_HEIGHT
+
+    rng = np.random.default_rng(0)
+    flight = lander.sample_initial_states(rng, 2000)
+    landing = lander.sample_initial_states(rng, 2000, starts="landing")
+    # flight starts are 2-10 m up; below 2 m (0.9 m of the low starts' 2 m) only low ones
+    low = landing[:, 2] < 2.0
+    assert np.all(flight[:, 2] >= 2.0) and 0.15 < low.mean() < 0.3
+    assert np.all(landing[:, 2] >= LANDER_REST_HEIGHT) and np.all(np.abs(landing[low, 9]) <= 1.0)
+    assert np.all(np.abs(landing[low, 7:9]) <= 0.5) and np.all(np.abs(landing[low, 10:13]) <= 0.1)
+    np.testing.assert_allclose(np.linalg.norm(landing[:, 3:7], axis=1), 1.0, atol=1e-12)
+    with pytest.raises(NeuroAnimatorError, match="no 'gentle' starts"):
+        lander.sample_initial_states(rng, 10, starts="gentle")
+
+
+def test_lander_objective_prices_a_touchdown_between_super_steps(lander):
+    """A super step that starts 0.4 m up falling at 0.4 m/s with the engine cut hits the
+    ground at ~1.2 m/s before the next state: the touchdown term prices it from that state
+    and its thrust; hovering thrust (0.5 s of deceleration-free descent at 0.4 m/s) costs
+    far less, standing still on the ground and flying high cost nothing."""
+    from neuroanimator.control._tasks import _lander_rest_height, _soft_touchdown
+
+    rest = _lander_rest_height(lander)
+    term = _soft_touchdown(lander, lander.layout, rest, 0.3, 0.2)
+
+    def cost(height, vz, thrust):
+        s = np.zeros((2, 13), np.float32)
+        s[:, 2], s[:, 3], s[:, 9] = rest + height, 1.0, vz
+        return float(term(jnp.asarray(s), jnp.asarray([[thrust, 0, 0, 0]], jnp.float32), 1))
+
+    cut, hover = cost(0.4, -0.4, 0.0), cost(0.4, -0.4, 0.5)
+    assert cut > 20 * hover > 0
+    assert cost(0.0, 0.0, 0.0) == pytest.approx(0.0, abs=1e-6) and cost(6.0, -0.4, 0.0) == 0.0
+
+
+def test_lander_objective_wants_it_landed_before_the_end(lander):
+    """Arriving at the goal only on the last super step costs more than being there, still,
+    for the last 2 s."""
+    from neuroanimator.control import get_task
+    from neuroanimator.control._tasks import _lander_rest_height
+
+    task = get_task("lander-land")
+    goal = np.array([2.0, 1.0, 0.0], np.float32)
+    objective = task.objective(lander, jnp.asarray(goal))
+    rest = _lander_rest_height(lander)
+    early = np.zeros((41, 13), np.float32)
+    early[:, 3] = 1.0
+    early[:, 2] = np.linspace(8.0, rest, 41)
+    early[:, :2] = np.linspace(0, 1, 41)[:, None] * goal[:2]
+    early[30:, :3] = [goal[0], goal[1], rest]  # down at 15 s
+    late = early.copy()
+    late[36:40, :2] = 0.8 * goal[:2]  # still 0.45 m off at 18-19.5 s
+    controls = jnp.full((40, 4), 0.5, jnp.float32)
+    assert float(objective(jnp.asarray(late), controls)) > float(objective(jnp.asarray(early), controls))

@@ -53,7 +53,8 @@ def _random_goals(options, task, problem_factory, count, replan_every, replan_it
     }
 
 
-def fig14(options, emulator, model, *, iterations: int = 60, rates=(3e-5, 1e-4, 3e-4, 1e-3)) -> dict:
+def fig14(options, emulator, model, *, iterations: int = 60,
+          rates=(1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 1e-4, 1e-3)) -> dict:
     """Paper Fig. 14 on the lander: plain gradient descent against momentum (alpha 0.5).
 
     The paper's rates (eta 1.0 plain, 1.5 with momentum) belong to its objective's scale, not
