@@ -87,7 +87,7 @@ def fig14(options, emulator, model, *, iterations: int = 60,
 
 
 def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
-                baseline_evaluations: int = 5000, baseline_seconds: float = 120.0, baselines=BASELINES,
+                baseline_evaluations: int = 20_000, baseline_seconds: float = 120.0, baselines=BASELINES,
                 video: bool = True) -> dict:
     from ._run import _write, earlier_result
 

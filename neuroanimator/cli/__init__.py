@@ -436,8 +436,9 @@ def _add_bench_parser(sub):
             b.add_argument("--replan-every", type=int, default=1,
                            help="closed loop: re-plan every this many super steps (default 1; 0: open loop only)")
             b.add_argument("--replan-iterations", type=int, default=5, help="iterations per re-plan (default 5)")
-            b.add_argument("--baseline-evaluations", type=int, default=5000,
-                           help="evaluation budget of each gradient-free baseline (default 5000)")
+            b.add_argument("--baseline-evaluations", type=int, default=20_000,
+                           help="evaluation budget of each gradient-free baseline (default 20000; the 120 s time budget "
+                                "usually ends them first)")
             b.add_argument("--baseline-seconds", type=float, default=120.0,
                            help="time budget of each gradient-free baseline (default 120)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4 of each task")
