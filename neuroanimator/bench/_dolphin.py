@@ -1,9 +1,9 @@
 """`bench dolphin`: the deformable dolphin (issue 5; paper sec. 3.3, 5.3, Table 1-2).
 
-Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame),
-the same with noise injection (beyond the paper) and the hierarchical one (a global network
-over the 6 segments' frames, a local network per segment) for the same wall time on the
-same data, then for each, with and without the regularisation steps:
+Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
+and the hierarchical one (a global network over the 6 segments' frames, a local network per
+segment), each without and with noise injection (beyond the paper), for the same wall time
+on the same data, then for each, with and without the regularisation steps:
 
 - Table 2: 20,000 physical steps of one trajectory on our JAX simulator against the emulator
   (medians of a few repeats in alternating blocks, compilation apart);
