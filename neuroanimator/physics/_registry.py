@@ -51,6 +51,7 @@ def _lander_landing_states(model: MujocoModel, rng: np.random.Generator, count: 
     gently (+-0.5 m/s sideways, -1 to +0.2 m/s vertically) and barely turning, so that the
     data hold gentle touchdowns, standing on the ground under thrust and lift-offs, not only
     the hard crashes of random thrust from high up; the others are the flight starts above.
+    Caches know these starts by their name alone: a change to them needs a new name.
     """
     states = _lander_states(model, rng, count)
     low = rng.uniform(size=count) < fraction
