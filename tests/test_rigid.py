@@ -228,3 +228,23 @@ def test_lander_objective_wants_it_landed_before_the_end(lander):
     late[36:40, :2] = 0.8 * goal[:2]  # still 0.45 m off at 18-19.5 s
     controls = jnp.full((40, 4), 0.5, jnp.float32)
     assert float(objective(jnp.asarray(late), controls)) > float(objective(jnp.asarray(early), controls))
+
+
+def test_lander_landings_on_an_emulator_count_against_its_own_ground(lander, lander_emulator):
+    """Synthesis judges an emulated landing against where that emulator stands (its ground
+    sits off the real one), the physical replay against the real standing height."""
+    from neuroanimator.control import get_task
+    from neuroanimator.control._tasks import _lander_rest_height
+
+    task = get_task("lander-land")
+    goal = np.array([1.0, 2.0, 0.0])
+    check = task.emulated_check(lander, lander_emulator)
+    s = np.zeros(13)
+    s[2], s[3] = _lander_rest_height(lander), 1.0
+    standing = lander_emulator.simulate(s[None], np.zeros((1, 10, 4)))[0, -1, 2]
+    states = np.repeat(s[None], 41, axis=0)
+    states[:, :2] = goal[:2]
+    states[-1, 2] = standing
+    assert check(goal, states)["height"] == pytest.approx(0.0, abs=1e-9)
+    physical = task.errors(lander, goal, states, states)["height"]
+    assert physical == pytest.approx(abs(standing - s[2]))

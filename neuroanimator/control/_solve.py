@@ -70,6 +70,7 @@ class TaskProblem:
                 raise ValueError("`like` must be a problem of the same task, model, emulator and method")
             self.base_emulator, self.emulator, self.controller = like.base_emulator, like.emulator, like.controller
             self.compiled, self._score, self.compile_seconds = like.compiled, like._score, 0.0
+            self.emulated_errors = like.emulated_errors
             return
         self.base_emulator = emulator
         if task.regularise and emulator.regulariser is None:
@@ -78,6 +79,7 @@ class TaskProblem:
         self.compiled, self.compile_seconds = compile_synthesis(self.emulator, self.controller, self.objective_of,
                                                                 method, len(task.goal_names))
         self._score = jax.jit(lambda states, controls, goal: self.objective_of(goal)(states, controls))
+        self.emulated_errors = task.emulated_check(model, self.emulator)  # `(goal, states) -> errors`
 
     def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
         """The physical animation of per-super-step controls: super-step states (with the
@@ -113,7 +115,7 @@ class TaskProblem:
         task = self.task
 
         def goal_met(states):
-            return task.met(task.errors(self.model, self.goal, states, states), task.emulator_margin)
+            return task.met(self.emulated_errors(self.goal, states), task.emulator_margin)
 
         # A task without a goal state stops when its objective settles (`converged_below`).
         success = goal_met if task.converged_below is None else None
@@ -157,7 +159,7 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
     result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
                                 progress=progress)
     result.compile_seconds = problem.compile_seconds
-    emulator_errors = task.errors(problem.model, problem.goal, result.states, result.states)
+    emulator_errors = problem.emulated_errors(problem.goal, result.states)
     open_loop = problem.replay(result.controls, result.seconds, result.iterations, result.states)
     closed = None
     if replan_every:

@@ -84,6 +84,16 @@ class Task:
     # a task without a goal state (`None`) stops when the objective improved by less than
     # this fraction over the last 3 iterations.
     converged_below: float | None = None
+    # (model, emulator) -> (goal, emulated states) -> errors: how synthesis judges an emulated
+    # animation, where the emulator's world differs from the model's in a way the errors
+    # measure (the lander's emulated ground); None: `errors` on the super steps.
+    emulated_errors: Callable | None = None
+
+    def emulated_check(self, model, emulator) -> Callable[[np.ndarray, np.ndarray], dict[str, float]]:
+        """`(goal, states) -> errors` for animations on `emulator`."""
+        if self.emulated_errors is not None:
+            return self.emulated_errors(model, emulator)
+        return lambda goal, states: self.errors(model, goal, states, states)
 
     def control_group(self, model: MujocoModel) -> Group:
         group = model.layout.control
@@ -313,9 +323,9 @@ def _lander_objective(model, goal):
     )
 
 
-def _lander_errors(model, goal, states, fine, planned=None):
+def _lander_errors(model, goal, states, fine, planned=None, *, rest=None):
     p, q, v, w = model.layout.root
-    rest = _lander_rest_height(model)
+    rest = _lander_rest_height(model) if rest is None else rest
     near = fine[:, p + 2] <= rest + _TOUCHDOWN_BAND
     touchdown = float(np.max(-fine[near, v + 2])) if near.any() else float("inf")
     end = states[-1]
@@ -324,6 +334,17 @@ def _lander_errors(model, goal, states, fine, planned=None):
             "touchdown_speed": max(touchdown, 0.0), "tilt": tilt,
             "height": float(abs(end[p + 2] - rest)),
             "heading": _angle_error(yaw_numpy(end[q:q + 4]), goal[2])}
+
+
+def _lander_emulated_errors(model, emulator):
+    """The lander's errors on an emulator, against the emulator's own ground: where it comes
+    to rest standing upright with the engine off (its ground sits a few centimetres off the
+    real one, so on the physical standing height its touchdown band is never reached and
+    its landings never count)."""
+    s = _lander_start(model)
+    s[2] = _lander_rest_height(model)
+    standing = float(emulator.simulate(s[None], np.zeros((1, 10, model.layout.control.size)))[0, -1, 2])
+    return lambda goal, states: _lander_errors(model, goal, states, states, rest=standing)
 
 
 # --- dolphin-swim -------------------------------------------------------------------------------
@@ -398,6 +419,7 @@ TASKS: dict[str, Task] = {
         goal_sampler=_lander_goal, initial_state=_lander_start,
         objective=_lander_objective, errors=_lander_errors,
         tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
+        emulated_errors=_lander_emulated_errors,
         # Half the runs start low (`landing` starts: gentle touchdowns, standing under thrust);
         # robust normalisation and the Huber loss keep the rare hard impacts from drowning
         # the flight's small attitude changes (see benchmarks/NOTES.md).
