@@ -197,7 +197,7 @@ def test_lander_objective_prices_a_touchdown_between_super_steps(lander):
     from neuroanimator.control._tasks import _lander_rest_height, _soft_touchdown
 
     rest = _lander_rest_height(lander)
-    term = _soft_touchdown(lander, lander.layout, rest, 0.3, 0.2)
+    term = _soft_touchdown(lander, rest, 0.3, 0.2)
 
     def cost(height, vz, thrust):
         s = np.zeros((2, 13), np.float32)

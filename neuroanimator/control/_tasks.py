@@ -254,14 +254,14 @@ def _lander_thrust_physics(model) -> tuple[float, float]:
     return gravity, float(m.actuator_gear[0, 2] / m.body_mass.sum())
 
 
-def _soft_touchdown(model, layout, rest_height, descent, sideways):
+def _soft_touchdown(model, rest_height, descent, sideways):
     """Near the ground (within 1.5 m of resting height), at every super step: the speed the
     lander would touch down at if it held that step's thrust (`v^2 = vz^2 + 2 a h`, `a` the
     net downward acceleration) costs beyond `descent`, and horizontal speed beyond
     `sideways` (feet that catch while sliding tip the lander). The emulator sees only the
     super steps, 0.5 s apart, so a touchdown inside one is invisible to a term on the
     states alone: plans cut the engine 0.4 m up and hit the ground at 1.2 m/s."""
-    p, _, v, _ = layout.root
+    p, _, v, _ = model.layout.root
     gravity, full_thrust = _lander_thrust_physics(model)
 
     def residuals(states, controls, end):
@@ -318,7 +318,7 @@ def _lander_objective(model, goal):
         heading=(1.0, _heading_term(layout.root, goal[2], 0.05)),
         upright=(1.0, _landed(lambda s: _up_tilt(s[:, q:q + 4]) / 0.05)),
         rest=(1.0, _landed(lambda s: s[:, v:v + 6] / 0.1)),
-        touchdown=(1.0, _soft_touchdown(model, layout, rest, 0.3, 0.2)),
+        touchdown=(1.0, _soft_touchdown(model, rest, 0.3, 0.2)),
         steady=(1.0, _steady_attitude(q, w, 0.1, 0.3)),
     )
 

@@ -302,8 +302,8 @@ class TSigma(eqx.Module):
             std = np.full(size, x.std())
         elif robust:
             mean = np.median(x, axis=0)
-            mad = 1.4826 * np.median(np.abs(x - mean), axis=0)
-            std = np.where(mad > 1e-3 * x.std(axis=0), mad, x.std(axis=0))  # a spike at one value: std
+            mad, spread = 1.4826 * np.median(np.abs(x - mean), axis=0), x.std(axis=0)
+            std = np.where(mad > 1e-3 * spread, mad, spread)  # a spike at one value: the plain std
         else:
             mean, std = x.mean(axis=0), x.std(axis=0)
         # A variable that varies by float32 rounding only (like the heading entry of a local-frame
