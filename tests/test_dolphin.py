@@ -201,8 +201,9 @@ def test_bench_dolphin_tiny(tmp_path):
 
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False)
     result = run_dolphin(options, examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1,
-                         monolithic_hidden=16, video=False, physical_steps=200)
-    names = {"monolithic", "monolithic, noise 0.03", "hierarchical", "hierarchical, noise 0.03"}
+                         monolithic_hidden=16, video=False, physical_steps=200, window_runs=4, window_seconds=4.0)
+    names = {"monolithic", "monolithic, noise 0.03", "hierarchical", "hierarchical, noise 0.03",
+             "monolithic, noise 0.03, 4-step", "hierarchical, noise 0.03, 4-step"}
     assert set(result["fidelity"]) == names | {n + "+regularisation" for n in names}
     for name, f in result["fidelity"].items():
         assert len(f["curve"]) == 11 and f["curve"][0] == 0.0 and f["shape_curve"][0] == pytest.approx(0, abs=1e-5)
@@ -271,3 +272,49 @@ def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, ti
     arrays, meta = load_controller(path)
     states = replay(dolphin, arrays["initial_state"], arrays["controls"], meta["n"])
     np.testing.assert_allclose(states, result.open_loop.states, atol=1e-9)
+
+
+def test_windows_are_consecutive_physical_super_steps(dolphin):
+    from neuroanimator.data import sample_windows
+    from neuroanimator.physics import hold
+
+    w = sample_windows(dolphin, 50, 3, 3.0, 2, seed=0, progress=False)
+    assert w["states"].shape == (3 * 5, 3, 138) and w["controls"].shape == (3 * 5, 2, 6)
+    # windows of one run overlap: the next window starts one super step later
+    np.testing.assert_array_equal(w["states"][1, 0], w["states"][0, 1])
+    # every run starts where animations start: undeformed at rest
+    assert np.abs(w["states"][0, 0, 69:]).max() == 0
+    # the window's states are the physics driven by its controls, held over each super step
+    again = dolphin.simulate(w["states"][2, :1].astype(np.float64), hold(w["controls"][2:3], 50))[0, 49::50]
+    np.testing.assert_allclose(again, w["states"][2, 1:], atol=1e-4)
+
+
+def test_rollout_training_lowers_the_multi_step_error_and_keeps_the_operators(dolphin, tiny_emulator):
+    import jax
+
+    from neuroanimator.data import sample_windows
+    from neuroanimator.train import train_rollout
+
+    windows = sample_windows(dolphin, 50, 6, 4.0, 3, seed=0, progress=False)
+    validation = sample_windows(dolphin, 50, 2, 4.0, 3, seed=1, progress=False)
+    tuned, record = train_rollout(tiny_emulator, windows, validation, max_epochs=15, learning_rate=1e-3)
+    assert record["epochs"] == 15 and record["rollout_steps"] == 3 and record["windows"] == 36
+    assert record["validation_loss"] < 0.9 * record["initial_validation_loss"]
+    # only the network is trained: the normalisations are the one-step fit's
+    for a, b in zip(jax.tree_util.tree_leaves(tiny_emulator.sigma_output), jax.tree_util.tree_leaves(tuned.sigma_output)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # and the free-running emulation of the validation windows is closer to the physics
+    s0, u = validation["states"][:, 0], validation["controls"]
+    err = lambda e: np.abs(e.simulate(s0, u) - validation["states"][:, 1:]).mean()
+    assert err(tuned) < err(tiny_emulator)
+
+
+def test_a_time_budget_anneals_the_learning_rate():
+    from neuroanimator.train._rollout import annealed_adam, budget_progress, set_progress
+
+    state = annealed_adam(1e-3).init({"w": np.zeros(2, np.float32)})
+    lr = lambda p: float(set_progress(state, 1e-3, p).hyperparams["learning_rate"])
+    assert lr(0.0) == pytest.approx(1e-3) and lr(1.0) == pytest.approx(2e-5) and lr(0.5) == pytest.approx(5.1e-4)
+    # progress is the share of the budget spent, epochs or seconds, whichever runs out first
+    assert budget_progress(10, 100, 30.0, 60.0) == 0.5 and budget_progress(50, 100, 3.0, 60.0) == 0.5
+    assert budget_progress(50, 100, 1e9, None) == 0.5

@@ -2,8 +2,11 @@
 
 Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
 and the hierarchical one (a global network over the 6 segments' frames, a local network per
-segment), each without and with noise injection (beyond the paper), for the same wall time
-on the same data, then for each, with and without the regularisation steps:
+segment), each without and with noise injection (beyond the paper), and each with noise
+injection and then multi-step training through 4-step rollouts (beyond the paper,
+`train.train_rollout`), all for the same wall time on the same data (the rollout-trained
+ones also on windows of swimming runs of their own), then for each, with and without the
+regularisation steps:
 
 - Table 2: 20,000 physical steps of one trajectory on our JAX simulator against the emulator
   (medians of a few repeats in alternating blocks, compilation apart);
@@ -21,13 +24,13 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..data import Dataset, typical_controls
+from ..data import Dataset, sample_windows, typical_controls
 from ..emulate import compare, time_against_physics
 from ..emulator import load_checkpoint
 from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
 from ..physics import hold, load_model
 from ..physics._dolphin import NODES
-from ..train import TrainConfig, train
+from ..train import TrainConfig, train, train_rollout
 from . import _paper
 from ._machine import machine_info
 from ._suite import cached_dataset, default_spec, model_key
@@ -87,48 +90,96 @@ def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
     return ds, {"cached": seconds == 0.0, "seconds": seconds, "key": spec.data_key(model_key(model))}
 
 
-def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0, trial_count: int = 10,
+def _monolithic(options, ds, data_record, hidden: int, seconds: float, noise: float):
+    """A monolithic `N^50` trained one step at a time for `seconds`, from the cache where it is."""
+    # keyed by the data (model, strokes, sampling) too, so that new data trains anew; "cos":
+    # the learning rate's cosine runs over the time budget (before: over 2000 epochs)
+    key = f"{data_record['key']}-H{hidden}-T{seconds:g}-s{options.seed}" + (f"-noise{noise:g}" if noise else "") + "-cos"
+    path = options.cache / f"dolphin-N{N}-monolithic-{key}.npz"
+    if path.exists() and not options.retrain:
+        emulator, meta, _ = load_checkpoint(path)
+        return emulator, {"validation_loss": meta["validation_loss"], "cached": True,
+                          "train_seconds": meta["progress"].get("elapsed"), "epochs": meta["progress"]["epoch"]}
+    t = time.perf_counter()
+    config = TrainConfig(hidden=hidden, max_epochs=2000, patience=2000, max_seconds=seconds, input_noise=noise,
+                         seed=options.seed)
+    emulator, meta = train(ds, path, config, progress=options.progress)
+    return emulator, {"validation_loss": meta["validation_loss"], "cached": False,
+                      "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
+
+
+def _hierarchical(options, model, train_split, validation, seconds: float, noise: float, label: str):
+    hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(options.seed))
+    bar = tqdm(desc=f"training {label}", unit="epoch", disable=not options.progress)
+    t = time.perf_counter()
+    hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=seconds, max_epochs=2000,
+                                    seed=options.seed, input_noise=noise,
+                                    progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
+    bar.close()
+    return hier, {"validation_loss": meta["validation_loss"], "cached": False,
+                  "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
+
+
+def _rollout_tuned(options, emulator, record, windows, label: str, seconds: float, regulariser):
+    """`emulator` fine-tuned through `K`-step rollouts with its regularisation steps for
+    `seconds` (its one-step training took the rest of the equal time)."""
+    bar = tqdm(desc=f"rollout training {label}", unit="epoch", disable=not options.progress)
+    t = time.perf_counter()
+    tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
+                                max_seconds=seconds, max_epochs=200, seed=options.seed,
+                                progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
+    bar.close()
+    tuned = tuned.with_regulariser(None)
+    return tuned, {**record, "one_step_train_seconds": record["train_seconds"],
+                   "train_seconds": record["train_seconds"] + time.perf_counter() - t, "rollout": {
+                       k: meta[k] for k in ("rollout_steps", "windows", "initial_validation_loss", "validation_loss",
+                                            "epochs", "seconds")}}
+
+
+def rollout_windows(model, steps: int, runs: int, seconds: float, seed: int, progress: bool) -> tuple[dict, float]:
+    """Training and validation windows for rollout training, from a stream of their own."""
+    t = time.perf_counter()
+    train_w = sample_windows(model, N, runs, seconds, steps, seed=seed, progress=progress)
+    val_w = sample_windows(model, N, max(2, runs // 10), seconds, steps, seed=seed + 1000, progress=progress)
+    return {"train": train_w, "validation": val_w}, time.perf_counter() - t
+
+
+def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0, trial_count: int = 30,
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
-                physical_steps: int = 20_000, input_noise: float = 0.03) -> dict:
+                physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 4,
+                rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0) -> dict:
+    """Every emulator gets `train_seconds` of training. The rollout-trained ones ("4-step")
+    spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
+    `window_seconds`, through their regularisation steps, after one-step training (with noise
+    injection) for the rest."""
     from ._run import _write
 
     model = load_model("dolphin")
     ds, data_record = dataset(options, examples, options.progress)
     train_split, validation = ds.split("train"), ds.split("validation")
     emulators, records = {}, {}
+    regulariser = model.regulariser()
+    one_step = train_seconds * (1 - rollout_share)
+    windows, window_seconds_taken = rollout_windows(model, rollout_steps, window_runs, window_seconds, options.seed,
+                                                    options.progress)
+    data_record["windows"] = {"runs": window_runs, "seconds": window_seconds, "steps": rollout_steps,
+                              "count": int(windows["train"]["states"].shape[0]),
+                              "sampling_seconds": window_seconds_taken}
+    tuned = f"noise {input_noise:g}, {rollout_steps}-step"
 
     for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):
-        # keyed by the data (model, strokes, sampling) too, so that new data trains anew
-        key = (f"{data_record['key']}-H{monolithic_hidden}-T{train_seconds:g}-s{options.seed}"
-               + (f"-noise{noise:g}" if noise else ""))
-        path = options.cache / f"dolphin-N{N}-monolithic-{key}.npz"
-        if path.exists() and not options.retrain:
-            emulator, meta, _ = load_checkpoint(path)
-            records[label] = {"validation_loss": meta["validation_loss"], "cached": True,
-                              "train_seconds": meta["progress"].get("elapsed"), "epochs": meta["progress"]["epoch"]}
-        else:
-            t = time.perf_counter()
-            config = TrainConfig(hidden=monolithic_hidden, max_epochs=2000, patience=2000, max_seconds=train_seconds,
-                                 input_noise=noise, seed=options.seed)
-            emulator, meta = train(ds, path, config, progress=options.progress)
-            records[label] = {"validation_loss": meta["validation_loss"], "cached": False,
-                              "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
-        emulators[label] = emulator
+        emulators[label], records[label] = _monolithic(options, ds, data_record, monolithic_hidden, train_seconds, noise)
+    first, record = _monolithic(options, ds, data_record, monolithic_hidden, one_step, input_noise)
+    emulators[f"monolithic, {tuned}"], records[f"monolithic, {tuned}"] = _rollout_tuned(
+        options, first, record, windows, "monolithic", train_seconds - one_step, regulariser)
 
     for label, noise in (("hierarchical", 0.0), (f"hierarchical, noise {input_noise:g}", input_noise)):
-        hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt,
-                                           key=jax.random.PRNGKey(options.seed))
-        bar = tqdm(desc=f"training {label}", unit="epoch", disable=not options.progress)
-        t = time.perf_counter()
-        hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=train_seconds, max_epochs=2000,
-                                        seed=options.seed, input_noise=noise,
-                                        progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
-        bar.close()
-        records[label] = {"validation_loss": meta["validation_loss"], "cached": False,
-                          "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
-        emulators[label] = hier
+        emulators[label], records[label] = _hierarchical(options, model, train_split, validation, train_seconds,
+                                                         noise, label)
+    first, record = _hierarchical(options, model, train_split, validation, one_step, input_noise, "hierarchical")
+    emulators[f"hierarchical, {tuned}"], records[f"hierarchical, {tuned}"] = _rollout_tuned(
+        options, first, record, windows, "hierarchical", train_seconds - one_step, regulariser)
 
-    regulariser = model.regulariser()
     variants = {}
     for name, e in emulators.items():
         variants[name] = e
@@ -158,7 +209,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 150.0
         files["video"] = render_animation(model, resample(phys, model.dt, 30.0), resample(emu, model.dt * N, 30.0),
                                           options.out / "dolphin" / "swim.mp4", fps=30.0, progress=options.progress)
     result = {"command": options.command, "machine": machine_info(), "n": N, "examples": examples,
-              "train_seconds": train_seconds, "trials": trial_count, "seconds": seconds, "shape_bound": SHAPE_BOUND,
+              "train_seconds": train_seconds, "rollout_share": rollout_share, "trials": trial_count,
+              "seconds": seconds, "shape_bound": SHAPE_BOUND,
               "data": data_record, "training": records, "fidelity": rows, "timing": timings, "files": files,
               "physical_us_per_step": timings["monolithic"]["physical_seconds"] / timings["monolithic"]["physical_steps"] * 1e6}
     _write(options, "dolphin", result)

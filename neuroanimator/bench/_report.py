@@ -323,6 +323,20 @@ def _control_section(result: dict, relative) -> str:
     return "\n".join(text)
 
 
+def _rollout_sentence(result: dict) -> str:
+    tuned = {k: v["rollout"] for k, v in result["training"].items() if "rollout" in v}
+    if not tuned:
+        return ""
+    w = result["data"]["windows"]
+    share = result["rollout_share"]
+    return (f" The {next(iter(tuned.values()))['rollout_steps']}-step ones spent {1 - share:.0%} of that time on "
+            f"one-step training with noise injection and {share:.0%} on rollout training, through their "
+            f"regularisation steps, on {w['count']:,} windows of {w['runs']} swimming runs of {w['seconds']:g} s "
+            f"(sampled in {w['sampling_seconds']:.0f} s); their rollout validation loss fell "
+            + "; ".join(f"{k.split(',')[0]} {_fmt(v['initial_validation_loss'])} -> {_fmt(v['validation_loss'])} "
+                        f"in {v['epochs']} epochs" for k, v in tuned.items()) + ".")
+
+
 def _dolphin_section(result: dict, relative) -> str:
     p = _paper
     plain, regularised = p.paper_speedup("dolphin", 50), p.paper_speedup("dolphin", "50+regularisation")
@@ -346,8 +360,8 @@ def _dolphin_section(result: dict, relative) -> str:
         f"Physical model: our JAX mass-spring dolphin, {result['physical_us_per_step']:.0f} us per step "
         f"(one trajectory, `lax.scan` of linearised backward Euler steps). The emulators are all `N^{result['n']}`, "
         f"trained on the same {result['examples']:,} examples for {result['train_seconds']:g} s of wall time each "
-        "(validation loss: " + "; ".join(f"{k} {_fmt(v['validation_loss'])}" for k, v in tr.items())
-        + "; the hierarchical one's is the mean over its 7 networks).",
+        "(one-step validation loss: " + "; ".join(f"{k} {_fmt(v['validation_loss'])}" for k, v in tr.items())
+        + "; the hierarchical one's is the mean over its 7 networks)." + _rollout_sentence(result),
         "",
         "Table 2 (20,000 physical steps, one trajectory; ours in ms, medians in alternating blocks; paper: "
         "63.00 s physical, 0.95 s `N^50`, 2.48 s with regularisation). Target: 2.5x the paper's ratio.",

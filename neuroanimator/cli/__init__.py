@@ -37,7 +37,7 @@ def _train_arguments(p, **defaults):
     g.add_argument("--max-epochs", type=int, default=d.max_epochs, help=f"epoch budget (default {d.max_epochs})")
     g.add_argument("--patience", type=int, default=d.patience,
                    help=f"stop after this many epochs without validation improvement (default {d.patience})")
-    g.add_argument("--max-seconds", type=float, default=None, help="stop training after this wall time")
+    g.add_argument("--max-seconds", type=float, default=None, help="stop training after this wall time (adam then anneals its learning rate over this budget)")
     g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled", "robust"],
                    help="T_sigma per variable (default), pooled per group (paper Appendix A), or robust: outputs "
                         "centred on their median and scaled by their median absolute deviation, so that rare large "
@@ -261,12 +261,15 @@ def cmd_bench(args):
     elif args.benchmark == "dolphin":
         if args.examples_dolphin < 100 or args.train_seconds <= 0 or args.trials < 1:
             raise NeuroAnimatorError("--dolphin-examples >= 100, --train-seconds > 0 and --trials >= 1 are needed")
+        if args.rollout_steps < 1 or not 0 < args.rollout_share < 1:
+            raise NeuroAnimatorError("--rollout-steps >= 1 and --rollout-share between 0 and 1 are needed")
         result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
                                    trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
-                                   video=not args.no_video)
-        print(f"\n{'dolphin emulator':<32}{'state err':>10}{'shape err m':>12}{'forward':>9}{'speed-up':>10}")
+                                   video=not args.no_video, rollout_steps=args.rollout_steps,
+                                   rollout_share=args.rollout_share)
+        print(f"\n{'dolphin emulator':<48}{'state err':>10}{'shape err m':>12}{'forward':>9}{'speed-up':>10}")
         for name, r in result["fidelity"].items():
-            print(f"{name:<32}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
+            print(f"{name:<48}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
                   f"{result['timing'][name]['speedup']:>9.0f}x")
     else:
         result = bench.run_train(options)
@@ -398,7 +401,8 @@ def _add_bench_parser(sub):
         "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
                  "--retrain measures again)",
         "dolphin": "the deformable dolphin: monolithic and hierarchical N^50 emulators trained for the same "
-                   "time, with and without regularisation: speed against our simulator, 60 s fidelity and shape",
+                   "time (one step at a time, with noise injection, and then through 4-step rollouts), with and "
+                   "without regularisation: speed against our simulator, 60 s fidelity and shape",
         "control": "controller synthesis per task: BPTT iterations and time, replay on physics (open and "
                    "closed loop), random goals, gradient-free baselines on physics, Fig. 14",
     }
@@ -445,11 +449,16 @@ def _add_bench_parser(sub):
         if name == "dolphin":
             b.add_argument("--dolphin-examples", dest="examples_dolphin", type=int, default=40000,
                            help="training examples (default 40000; paper Table 1: 64,000 global, 32,000 local)")
-            b.add_argument("--train-seconds", type=float, default=150.0,
-                           help="training wall time of each emulator (equal for both; default 150)")
-            b.add_argument("--trials", type=int, default=10, help="swimming trials for fidelity (default 10)")
+            b.add_argument("--train-seconds", type=float, default=240.0,
+                           help="training wall time of each emulator (equal for all; default 240)")
+            b.add_argument("--trials", type=int, default=30, help="swimming trials for fidelity (default 30)")
             b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60)")
             b.add_argument("--repeats", type=int, default=5, help="timing repeats, median reported (default 5)")
+            b.add_argument("--rollout-steps", type=int, default=4,
+                           help="super steps per window of the rollout-trained emulators (default 4)")
+            b.add_argument("--rollout-share", type=float, default=0.6,
+                           help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
+                                "one-step training for the rest (default 0.6)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")

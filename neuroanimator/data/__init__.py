@@ -2,5 +2,6 @@
 
 from ._dataset import Dataset as Dataset
 from ._sampling import generate as generate
+from ._sampling import sample_windows as sample_windows
 from ._sampling import smooth_random_inputs as smooth_random_inputs
 from ._sampling import typical_controls as typical_controls

@@ -168,3 +168,30 @@ def generate(
             },
         },
     )
+
+
+def sample_windows(model, n: int, runs: int, seconds: float, steps: int, *, seed: int = 0,
+                   progress: bool = True) -> dict[str, np.ndarray]:
+    """Windows of physical trajectories for multi-step training (`train.train_rollout`):
+    `runs` runs of `seconds` from where animations start (the model's release states where it
+    has them), driven by its typical controls held over each super timestep of `n` steps,
+    cut into every window of `steps` consecutive super steps. Returns `states`
+    `(W, steps + 1, S)` (the first the window's start) and `controls` `(W, steps, U)`,
+    float32, with `W = runs * (super steps per run - steps + 1)`."""
+    rng = np.random.default_rng([seed, 77])  # a stream of its own: not the one-step data's
+    super_steps = int(round(seconds / (model.dt * n)))
+    if super_steps < steps or steps < 1:
+        raise ValueError(f"runs of {seconds} s hold fewer than {steps} super steps of {model.dt * n} s")
+    if hasattr(model, "sample_release_states"):
+        s0 = model.sample_release_states(rng, runs)
+    else:
+        s0 = model.sample_initial_states(rng, runs)
+    u = typical_controls(model, rng, runs, super_steps, model.dt * n)
+    states, chunk = [], 64
+    for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
+        states.append(model.simulate(s0[i : i + chunk], np.repeat(u[i : i + chunk], n, axis=1))[:, n - 1 :: n])
+    trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
+    starts = np.arange(super_steps - steps + 1)
+    take = starts[:, None] + np.arange(steps + 1)[None, :]
+    return {"states": trajectory[:, take].reshape(-1, steps + 1, trajectory.shape[-1]).astype(np.float32),
+            "controls": u[:, take[:, :-1]].reshape(-1, steps, u.shape[-1]).astype(np.float32)}

@@ -20,7 +20,8 @@ orientation, velocity, spin: 78 for the dolphin's 6 segments, the paper's global
 
 Every network is the paper's: one hidden layer of logistic units, its inputs and outputs
 normalised (`TSigma`), predicting changes (`T_Delta`). Trained one step at a time, the
-local networks on the true frame change (teacher forcing).
+local networks on the true frame change (teacher forcing); `train.train_rollout` then
+fine-tunes all of them together through the composed step (beyond the paper).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import numpy as np
 import optax
 
 from ..physics import Layout, check_inputs
+from ..train._rollout import annealed_adam, budget_progress, set_progress
 from ._regularise import SpringRegulariser
 from ._transforms import NodeFrame, TSigma
 
@@ -233,7 +235,8 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
                        max_epochs: int = 300, batch_size: int = 64, learning_rate: float = 3e-3, seed: int = 0,
                        input_noise: float = 0.0, progress=None) -> tuple[HierarchicalEmulator, dict]:
     """Fit the normalisation, then train the global and local networks together (one loss,
-    the sum of their normalised mean squared errors) with Adam until `max_seconds`.
+    the sum of their normalised mean squared errors) with Adam, its rate annealed along a
+    cosine over `max_epochs` or `max_seconds`, whichever ends first.
 
     `input_noise` (beyond the paper, as for the monolithic emulator): each epoch the input
     states are moved by Gaussian noise of that many times the spread of each variable's
@@ -273,7 +276,7 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
 
     count = x[0].shape[0]
     steps_per_epoch = max(1, count // batch_size)
-    optimizer = optax.adam(optax.cosine_decay_schedule(learning_rate, max_epochs * steps_per_epoch))
+    optimizer = annealed_adam(learning_rate)
     opt_state = optimizer.init(params)
 
     # The data are arguments, not closed over: closed-over arrays become constants in the
@@ -296,6 +299,8 @@ def train_hierarchical(emulator: HierarchicalEmulator, split: dict, validation: 
     best, history = (np.inf, params, 0), []
     started = time.perf_counter()
     for i in range(max_epochs):
+        opt_state = set_progress(opt_state, learning_rate,
+                                 budget_progress(i, max_epochs, time.perf_counter() - started, max_seconds))
         key, sub = jax.random.split(key)
         if input_noise > 0:
             noise = scale * jax.random.normal(jax.random.fold_in(sub, 1), states.shape)

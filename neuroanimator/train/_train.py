@@ -2,8 +2,9 @@
 
 The paper's methods are here as they were: mini-batch (~30 examples) gradient descent with
 momentum (`sgd-momentum`) and a full-batch second-order method (`lbfgs`, standing in for the
-paper's conjugate gradient). The default `adam` (with a cosine learning-rate decay) is a
-modern option. All stop early when the validation loss stops falling.
+paper's conjugate gradient). The default `adam` (with a cosine learning-rate decay over
+`max_epochs`, or over `max_seconds` when a time budget is set, so that a run stopped by the
+clock ends annealed) is a modern option. All stop early when the validation loss stops falling.
 
 Only the inner network is trained: the data pass once through the emulator's input operators
 and the inverses of its output operators (Fig. 9), giving normalised inputs `X` and targets
@@ -31,6 +32,7 @@ from .._errors import NeuroAnimatorError
 from ..data import Dataset
 from ..emulator import Emulator, load_checkpoint, save_checkpoint
 from ..emulator._checkpoint import emulator_metadata, tree_from_arrays
+from ._rollout import annealed_adam, budget_progress, set_progress
 
 METHODS = ("adam", "sgd-momentum", "lbfgs")
 NORMALISATIONS = ("per-variable", "pooled", "robust")
@@ -90,6 +92,8 @@ class TrainConfig:
 
 
 def _optimizer(config: TrainConfig, steps_per_epoch: int) -> optax.GradientTransformation:
+    if config.method == "adam" and config.max_seconds is not None:
+        return annealed_adam(config.learning_rate)  # the cosine runs over the budget (see the loop)
     if config.method == "adam":
         schedule = optax.cosine_decay_schedule(config.learning_rate, config.max_epochs * steps_per_epoch, alpha=0.02)
         return optax.adam(schedule)
@@ -254,6 +258,9 @@ def train(
     while not state["finished"]:
         epoch = state["epoch"]
         epoch_key = jax.random.fold_in(key, epoch)
+        if config.method == "adam" and config.max_seconds is not None:
+            opt_state = set_progress(opt_state, config.learning_rate, budget_progress(
+                epoch, config.max_epochs, time.perf_counter() - started, config.max_seconds))
         if config.input_noise > 0:
             x_train, y_train = _noisy_training_pairs(emulator, train_split, noise_scale, jax.random.fold_in(epoch_key, 1))
         params, opt_state, train_loss = run_epoch(params, opt_state, epoch_key, x_train, y_train)

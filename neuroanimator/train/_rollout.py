@@ -1,0 +1,134 @@
+"""Multi-step ("rollout") training: an option beyond the paper's one-step training (sec. 3.5).
+
+A trained emulator is fine-tuned on short windows of physical trajectories, its networks
+trained through `K` of its own composed steps (and through its regularisation steps where it
+has them), so that what is learnt is the error of a free-running emulation and not of one
+step from the true state. The loss is the mean squared error of every predicted state in
+the window, in the body frame of the true state (`T_0`: no place or heading is special),
+each variable divided by the spread of its one-step change. Normalisations stay as fitted.
+
+The hierarchical dolphin is where this was needed: trained one step at a time, its global
+network's small bias in the body's velocity change adds up, over 60 s of swimming, to a
+forward distance half the physical model's (`benchmarks/NOTES.md`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+
+def annealed_adam(learning_rate: float):
+    """Adam whose learning rate `set_progress` moves along a cosine from `learning_rate` down
+    to 2% of it, by the fraction of the budget spent (epochs or seconds, whichever runs out
+    first): a schedule that ends annealed when a time budget, not an epoch count, stops
+    training."""
+    return optax.inject_hyperparams(optax.adam)(learning_rate=learning_rate)
+
+
+def set_progress(opt_state, learning_rate: float, progress: float, alpha: float = 0.02):
+    scale = alpha + (1 - alpha) * 0.5 * (1 + math.cos(math.pi * min(max(progress, 0.0), 1.0)))
+    opt_state.hyperparams["learning_rate"] = jnp.asarray(learning_rate * scale, jnp.float32)
+    return opt_state
+
+
+def budget_progress(epochs_done: int, max_epochs: int, elapsed: float, max_seconds: float | None) -> float:
+    spent = epochs_done / max_epochs
+    return max(spent, elapsed / max_seconds) if max_seconds else spent
+
+
+def _networks(emulator):
+    """What rollout training changes: the networks, not the normalisations or frames."""
+    if hasattr(emulator, "global_net"):
+        return lambda e: (e.global_net, e.local_nets)
+    return lambda e: e.network
+
+
+def _frame(emulator):
+    return emulator.body if hasattr(emulator, "body") else emulator.frame
+
+
+def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
+                  max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-4, seed: int = 0,
+                  progress=None):
+    """Fine-tune `emulator`'s networks through `K`-step rollouts.
+
+    - `windows`, `validation`: `states` `(W, K + 1, S)` (the first the start), `controls`
+      `(W, K, U)`, optionally `forces` `(W, K, F)` (see `data.sample_windows`).
+    - Trains with Adam, its rate annealed over `max_epochs` or `max_seconds`, whichever
+      ends first; keeps the networks of the best validation loss.
+
+    Returns the emulator (its regulariser as given) and a record of the training."""
+    states = jnp.asarray(windows["states"], jnp.float32)
+    controls = jnp.asarray(windows["controls"], jnp.float32)
+    count, horizon = states.shape[0], controls.shape[1]
+    forces_of = lambda w: jnp.asarray(w.get("forces", np.zeros((*w["controls"].shape[:2], 0))), jnp.float32)
+    forces = forces_of(windows)
+    frame = _frame(emulator)
+    change = jax.vmap(frame.change_to_local)(states[:, 0], states[:, 1] - states[:, 0])
+    scale = jnp.std(change, axis=0) + 1e-6
+
+    select = _networks(emulator)
+    spec = eqx.tree_at(select, jax.tree_util.tree_map(lambda _: False, emulator),
+                       replace=jax.tree_util.tree_map(eqx.is_inexact_array, select(emulator)))
+    params, static = eqx.partition(emulator, spec)
+
+    def loss(p, w, u, f):
+        e = eqx.combine(p, static)
+
+        def one(w, u, f):
+            predicted = e.rollout(w[0], u, f)
+            error = jax.vmap(frame.change_to_local)(w[1:], predicted - w[1:]) / scale
+            return jnp.mean(error**2)
+
+        return jnp.mean(jax.vmap(one)(w, u, f))
+
+    batch_size = min(batch_size, count)
+    steps_per_epoch = max(1, count // batch_size)
+    optimizer = annealed_adam(learning_rate)
+    opt_state = optimizer.init(params)
+
+    @jax.jit
+    def epoch(p, s, key, w, u, f):
+        order = jax.random.permutation(key, count)[: steps_per_epoch * batch_size].reshape(steps_per_epoch, batch_size)
+
+        def body(carry, idx):
+            p, s = carry
+            value, grads = jax.value_and_grad(loss)(p, w[idx], u[idx], f[idx])
+            updates, s = optimizer.update(grads, s, p)
+            return (optax.apply_updates(p, updates), s), value
+
+        (p, s), values = jax.lax.scan(body, (p, s), order)
+        return p, s, values.mean()
+
+    validate = jax.jit(loss)
+    val_data = tuple(jnp.asarray(validation[k], jnp.float32) for k in ("states", "controls")) + (forces_of(validation),)
+    initial = float(validate(params, *val_data))
+    best, history = (initial, params, 0), []
+    key = jax.random.PRNGKey(seed)
+    started = time.perf_counter()
+    for i in range(max_epochs):
+        opt_state = set_progress(opt_state, learning_rate,
+                                 budget_progress(i, max_epochs, time.perf_counter() - started, max_seconds))
+        key, sub = jax.random.split(key)
+        params, opt_state, _ = epoch(params, opt_state, sub, states, controls, forces)
+        value = float(validate(params, *val_data))
+        if not np.isfinite(value):
+            break
+        history.append(value)
+        if value < best[0]:
+            best = (value, params, i + 1)
+        if progress is not None:
+            progress(i + 1, value)
+        if max_seconds is not None and time.perf_counter() - started >= max_seconds:
+            break
+    tuned = eqx.combine(best[1], static)
+    return tuned, {"rollout_steps": int(horizon), "windows": int(count), "initial_validation_loss": initial,
+                   "validation_loss": best[0], "epochs": len(history), "best_epoch": best[2],
+                   "seconds": time.perf_counter() - started, "history": history}
