@@ -203,7 +203,7 @@ def test_bench_dolphin_tiny(tmp_path):
     result = run_dolphin(options, examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1,
                          monolithic_hidden=16, video=False, physical_steps=200, window_runs=4, window_seconds=4.0)
     names = {"monolithic", "monolithic, noise 0.03", "hierarchical", "hierarchical, noise 0.03",
-             "monolithic, noise 0.03, 4-step", "hierarchical, noise 0.03, 4-step"}
+             "monolithic, noise 0.03, 8-step", "hierarchical, noise 0.03, 8-step"}
     assert set(result["fidelity"]) == names | {n + "+regularisation" for n in names}
     for name, f in result["fidelity"].items():
         assert len(f["curve"]) == 11 and f["curve"][0] == 0.0 and f["shape_curve"][0] == pytest.approx(0, abs=1e-5)

@@ -3,7 +3,7 @@
 Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
 and the hierarchical one (a global network over the 6 segments' frames, a local network per
 segment), each without and with noise injection (beyond the paper), and each with noise
-injection and then multi-step training through 4-step rollouts (beyond the paper,
+injection and then multi-step training through 8-step rollouts (beyond the paper,
 `train.train_rollout`), all for the same wall time on the same data (the rollout-trained
 ones also on windows of swimming runs of their own), then for each, with and without the
 regularisation steps:
@@ -146,9 +146,9 @@ def rollout_windows(model, steps: int, runs: int, seconds: float, seed: int, pro
 
 def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0, trial_count: int = 30,
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
-                physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 4,
+                physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 8,
                 rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0) -> dict:
-    """Every emulator gets `train_seconds` of training. The rollout-trained ones ("4-step")
+    """Every emulator gets `train_seconds` of training. The rollout-trained ones ("8-step")
     spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
     `window_seconds`, through their regularisation steps, after one-step training (with noise
     injection) for the rest."""

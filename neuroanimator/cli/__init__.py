@@ -401,7 +401,7 @@ def _add_bench_parser(sub):
         "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
                  "--retrain measures again)",
         "dolphin": "the deformable dolphin: monolithic and hierarchical N^50 emulators trained for the same "
-                   "time (one step at a time, with noise injection, and then through 4-step rollouts), with and "
+                   "time (one step at a time, with noise injection, and then through 8-step rollouts), with and "
                    "without regularisation: speed against our simulator, 60 s fidelity and shape",
         "control": "controller synthesis per task: BPTT iterations and time, replay on physics (open and "
                    "closed loop), random goals, gradient-free baselines on physics, Fig. 14",
@@ -454,8 +454,8 @@ def _add_bench_parser(sub):
             b.add_argument("--trials", type=int, default=30, help="swimming trials for fidelity (default 30)")
             b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60)")
             b.add_argument("--repeats", type=int, default=5, help="timing repeats, median reported (default 5)")
-            b.add_argument("--rollout-steps", type=int, default=4,
-                           help="super steps per window of the rollout-trained emulators (default 4)")
+            b.add_argument("--rollout-steps", type=int, default=8,
+                           help="super steps per window of the rollout-trained emulators (default 8)")
             b.add_argument("--rollout-share", type=float, default=0.6,
                            help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
                                 "one-step training for the rest (default 0.6)")
