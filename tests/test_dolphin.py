@@ -310,7 +310,7 @@ def test_rollout_training_lowers_the_multi_step_error_and_keeps_the_operators(do
 
 
 def test_a_time_budget_anneals_the_learning_rate():
-    from neuroanimator.train._rollout import annealed_adam, budget_progress, set_progress
+    from neuroanimator.train._schedule import annealed_adam, budget_progress, set_progress
 
     state = annealed_adam(1e-3).init({"w": np.zeros(2, np.float32)})
     lr = lambda p: float(set_progress(state, 1e-3, p).hyperparams["learning_rate"])

@@ -37,7 +37,8 @@ def _train_arguments(p, **defaults):
     g.add_argument("--max-epochs", type=int, default=d.max_epochs, help=f"epoch budget (default {d.max_epochs})")
     g.add_argument("--patience", type=int, default=d.patience,
                    help=f"stop after this many epochs without validation improvement (default {d.patience})")
-    g.add_argument("--max-seconds", type=float, default=None, help="stop training after this wall time (adam then anneals its learning rate over this budget)")
+    g.add_argument("--max-seconds", type=float, default=None,
+                   help="stop training after this wall time (adam then anneals its learning rate over this budget)")
     g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled", "robust"],
                    help="T_sigma per variable (default), pooled per group (paper Appendix A), or robust: outputs "
                         "centred on their median and scaled by their median absolute deviation, so that rare large "

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..physics import Group, MujocoModel
+from ..physics import Group, MujocoModel, hold
 from ._dataset import Dataset
 
 # Lags between examples of one run, in super timesteps (paper: uniform in [DT, 5 DT]).
@@ -189,7 +189,7 @@ def sample_windows(model, n: int, runs: int, seconds: float, steps: int, *, seed
     u = typical_controls(model, rng, runs, super_steps, model.dt * n)
     states, chunk = [], 64
     for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
-        states.append(model.simulate(s0[i : i + chunk], np.repeat(u[i : i + chunk], n, axis=1))[:, n - 1 :: n])
+        states.append(model.simulate(s0[i : i + chunk], hold(u[i : i + chunk], n))[:, n - 1 :: n])
     trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
     starts = np.arange(super_steps - steps + 1)
     take = starts[:, None] + np.arange(steps + 1)[None, :]

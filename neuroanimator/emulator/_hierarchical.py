@@ -35,7 +35,7 @@ import numpy as np
 import optax
 
 from ..physics import Layout, check_inputs
-from ..train._rollout import annealed_adam, budget_progress, set_progress
+from ..train._schedule import annealed_adam, budget_progress, set_progress
 from ._regularise import SpringRegulariser
 from ._transforms import NodeFrame, TSigma
 

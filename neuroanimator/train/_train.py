@@ -32,7 +32,7 @@ from .._errors import NeuroAnimatorError
 from ..data import Dataset
 from ..emulator import Emulator, load_checkpoint, save_checkpoint
 from ..emulator._checkpoint import emulator_metadata, tree_from_arrays
-from ._rollout import annealed_adam, budget_progress, set_progress
+from ._schedule import annealed_adam, budget_progress, set_progress
 
 METHODS = ("adam", "sgd-momentum", "lbfgs")
 NORMALISATIONS = ("per-variable", "pooled", "robust")
@@ -91,9 +91,14 @@ class TrainConfig:
         return c
 
 
+def _anneals_over_budget(config: TrainConfig) -> bool:
+    """Adam under a time budget: its cosine runs over the budget spent (set each epoch)."""
+    return config.method == "adam" and config.max_seconds is not None
+
+
 def _optimizer(config: TrainConfig, steps_per_epoch: int) -> optax.GradientTransformation:
-    if config.method == "adam" and config.max_seconds is not None:
-        return annealed_adam(config.learning_rate)  # the cosine runs over the budget (see the loop)
+    if _anneals_over_budget(config):
+        return annealed_adam(config.learning_rate)
     if config.method == "adam":
         schedule = optax.cosine_decay_schedule(config.learning_rate, config.max_epochs * steps_per_epoch, alpha=0.02)
         return optax.adam(schedule)
@@ -258,7 +263,7 @@ def train(
     while not state["finished"]:
         epoch = state["epoch"]
         epoch_key = jax.random.fold_in(key, epoch)
-        if config.method == "adam" and config.max_seconds is not None:
+        if _anneals_over_budget(config):
             opt_state = set_progress(opt_state, config.learning_rate, budget_progress(
                 epoch, config.max_epochs, time.perf_counter() - started, config.max_seconds))
         if config.input_noise > 0:
