@@ -146,6 +146,27 @@ def test_swims_forward_under_a_travelling_wave_and_not_without(dolphin):
         assert np.linalg.norm(_centre(dolphin, still[-1]) - _centre(dolphin, s0)) < 1e-4
 
 
+def test_forward_distance_is_travel_along_the_body_axis(dolphin):
+    """The bench's forward distance (`bench._dolphin.swum`) counts travel along the body's own
+    forward axis, wherever it points: 1 m ahead, a quarter turn on the spot, 1 m ahead again
+    is 2 m swum (and 1 m along the start heading); 1 m sideways is none."""
+    from neuroanimator.bench._dolphin import swum
+
+    centre = dolphin.centre_of_mass(dolphin.rest_state())
+
+    def body(place, heading):
+        turn = np.array([[np.cos(heading), -np.sin(heading), 0], [np.sin(heading), np.cos(heading), 0], [0, 0, 1]])
+        return dolphin.rest_state(position=np.asarray(place) - turn @ centre, heading=heading)
+
+    ahead = [body((0.1 * i, 0, 0), 0.0) for i in range(11)]
+    turned = [body((1.0, 0.1 * i, 0), np.pi / 2) for i in range(11)]
+    path = np.stack(ahead + turned)[None]
+    assert swum(dolphin, path)[0] == pytest.approx(2.0, abs=1e-5)
+    assert dolphin.centre_of_mass(path[0, -1]) @ np.array([1.0, 0, 0]) == pytest.approx(1.0, abs=1e-5)
+    sideways = np.stack([body((0, 0.1 * i, 0), 0.0) for i in range(11)])[None]
+    assert swum(dolphin, sideways)[0] == pytest.approx(0.0, abs=1e-5)
+
+
 def test_coasts_to_rest(dolphin):
     """Released at 1 m/s without muscles the water slows it monotonically, below 10% of its
     speed within 60 s (drag vanishes with speed, so rest is approached, not reached)."""
@@ -201,7 +222,8 @@ def test_bench_dolphin_tiny(tmp_path):
 
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False)
     result = run_dolphin(options, examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1,
-                         monolithic_hidden=16, video=False, physical_steps=200, window_runs=4, window_seconds=4.0)
+                         monolithic_hidden=16, video=False, physical_steps=200, window_runs=4, window_seconds=4.0,
+                         validation_runs=3)
     names = {"monolithic", "monolithic, noise 0.03", "hierarchical", "hierarchical, noise 0.03",
              "monolithic, noise 0.03, 8-step", "hierarchical, noise 0.03, 8-step"}
     assert set(result["fidelity"]) == names | {n + "+regularisation" for n in names}
@@ -210,10 +232,18 @@ def test_bench_dolphin_tiny(tmp_path):
         t = result["timing"][name]
         assert t["speedup"] == pytest.approx(t["physical_seconds"] / t["emulator_seconds"], rel=1e-12)
     assert result["training"]["hierarchical"]["train_seconds"] >= 2.0
+    for name in ("monolithic, noise 0.03, 8-step", "hierarchical, noise 0.03, 8-step"):
+        # the epoch kept is the one that swims the validation runs nearest the physics
+        r = result["training"][name]["rollout"]
+        assert len(r["scores"]) == r["epochs"] + 1 and r["scores"][r["best_epoch"]] == min(r["scores"])
+    f = result["fidelity"]["hierarchical+regularisation"]
+    assert len(f["forward_emulated"]) == len(f["start_heading_emulated"]) == len(f["heading_error_degrees"]) == 2
+    assert f["forward_ratio"] == pytest.approx(np.mean(f["forward_emulated"]) / np.mean(f["forward_physical"]))
     # Regularisation reduces the shape error of every trained emulator (measured 3-4x here).
     for name in names:
         assert result["fidelity"][name + "+regularisation"]["shape_error"] < result["fidelity"][name]["shape_error"]
-    assert "## The dolphin" in (tmp_path / "B.md").read_text()
+    report = (tmp_path / "B.md").read_text()
+    assert "## The dolphin" in report and "nearest the physical one" in report
 
 
 @pytest.fixture(scope="module")
@@ -307,6 +337,57 @@ def test_rollout_training_lowers_the_multi_step_error_and_keeps_the_operators(do
     s0, u = validation["states"][:, 0], validation["controls"]
     err = lambda e: np.abs(e.simulate(s0, u) - validation["states"][:, 1:]).mean()
     assert err(tuned) < err(tiny_emulator)
+
+
+def test_rollout_training_keeps_the_epoch_its_select_score_prefers(dolphin, tiny_emulator):
+    import jax
+
+    from neuroanimator.data import sample_windows
+    from neuroanimator.train import train_rollout
+
+    windows = sample_windows(dolphin, 50, 4, 3.0, 2, seed=0, progress=False)
+    validation = sample_windows(dolphin, 50, 2, 3.0, 2, seed=1, progress=False)
+    leaves = lambda e: [np.asarray(a) for a in jax.tree_util.tree_leaves(e.network)]
+    # a score lowest after the second epoch keeps that epoch, whatever the window loss says
+    calls = iter([5.0, 4.0, 1.0, 3.0, 2.0])
+    tuned, record = train_rollout(tiny_emulator, windows, validation, max_epochs=4, learning_rate=1e-3,
+                                  select=lambda e: next(calls))
+    assert record["best_epoch"] == 2 and record["scores"] == [5.0, 4.0, 1.0, 3.0, 2.0]
+    assert record["validation_loss"] == record["history"][1]
+    # lowest before any epoch: the emulator comes back as it was given
+    calls = iter([0.0, 4.0, 3.0])
+    same, record = train_rollout(tiny_emulator, windows, validation, max_epochs=2, learning_rate=1e-3,
+                                 select=lambda e: next(calls))
+    assert record["best_epoch"] == 0 and record["validation_loss"] == record["initial_validation_loss"]
+    for a, b in zip(leaves(tiny_emulator), leaves(same)):
+        np.testing.assert_array_equal(a, b)
+    assert any(np.any(a != b) for a, b in zip(leaves(tiny_emulator), leaves(tuned)))
+
+
+def test_swim_score_is_zero_for_the_physics_and_grows_with_a_slower_swimmer(dolphin):
+    """`bench._dolphin.swim_score` compares distances swum over whole validation runs: the
+    physical model itself scores 0; a swimmer whose every step covers 80% of the physical
+    step scores 0.2."""
+    from neuroanimator.bench._dolphin import swim_score
+    from neuroanimator.data import sample_windows
+    from neuroanimator.physics import hold
+
+    runs = sample_windows(dolphin, 50, 3, 5.0, 2, seed=0, progress=False)
+
+    class Replay:
+        def __init__(self, slowdown):
+            self.slowdown = slowdown
+
+        def simulate(self, s0, u):
+            states = dolphin.simulate(s0.astype(np.float64), hold(u, 50))[:, 49::50]
+            x = states[..., : 3 * NODES].reshape(*states.shape[:2], NODES, 3)
+            start = s0[:, None, : 3 * NODES].reshape(len(s0), 1, NODES, 3)
+            x = start + self.slowdown * (x - start)  # every node's path shrunk about its start
+            return np.concatenate([x.reshape(*states.shape[:2], -1), states[..., 3 * NODES :]], axis=-1)
+
+    score = swim_score(dolphin, runs)
+    assert score(Replay(1.0)) == pytest.approx(0.0, abs=1e-4)
+    assert score(Replay(0.8)) == pytest.approx(0.2, abs=0.02)
 
 
 def test_a_time_budget_anneals_the_learning_rate():

@@ -12,8 +12,11 @@ regularisation steps:
   (medians of a few repeats in alternating blocks, compilation apart);
 - Fig. 12: 60 s of swimming with typical strokes from rest (trials drawn from a stream the
   data never use): the mean |state error|, the shape error (mean |spring length| deviation
-  from the physical model's, metres) and the forward distance of the centre of mass against
-  the physical model's.
+  from the physical model's, metres) and the forward distance swum against the physical
+  model's: the centre of mass's travel along the body's own forward axis. Beside it, the
+  displacement along the start heading and the heading error at the end, which measure
+  turning: the trials' strokes pitch and roll the body (160-180 degrees in 60 s on average),
+  so the start heading's displacement is a small, turning-dominated part of the swim.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from ..data import Dataset, sample_windows, typical_controls
 from ..emulate import compare, time_against_physics
 from ..emulator import load_checkpoint
 from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
+from ..emulator._transforms import NodeFrame
 from ..physics import hold, load_model
 from ..physics._dolphin import NODES
 from ..train import TrainConfig, train, train_rollout
@@ -52,6 +56,23 @@ def shape_error(model, emulated, physical) -> float:
     return float(np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))[:, 1:].mean())
 
 
+def swum(model, states) -> np.ndarray:
+    """Distance swum forward (m) along `(B, T, S)` super-step states: each step's
+    centre-of-mass displacement along the body's forward axis (the mean of the step's two
+    ends), summed."""
+    com = model.centre_of_mass(states.reshape(-1, states.shape[-1])).reshape(*states.shape[:2], 3)
+    axis = forward_axes(model, states)
+    mid = axis[:, 1:] + axis[:, :-1]
+    mid /= np.linalg.norm(mid, axis=-1, keepdims=True)
+    return np.einsum("btk,btk->b", np.diff(com, axis=1), mid)
+
+
+def forward_axes(model, states) -> np.ndarray:
+    """`(..., 3)`: the body's forward (tail-to-nose) axis in each state."""
+    axes = jax.vmap(NodeFrame.from_layout(model.layout).axes)(np.asarray(states, np.float32).reshape(-1, states.shape[-1]))
+    return np.asarray(axes, np.float64)[..., 0].reshape(*states.shape[:-1], 3)
+
+
 def trials(model, count: int, seconds: float, seed: int):
     rng = np.random.default_rng([seed, _STREAM])
     steps = int(round(seconds / (model.dt * N)))
@@ -67,17 +88,23 @@ def fidelity(model, emulator, s0, u) -> dict:
     physical, emulated = result.physical, result.emulated
     shape = np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))
     start = model.centre_of_mass(s0)
-    forward = s0[:, 0:3] - start  # towards the nose (node 0)
-    forward /= np.linalg.norm(forward, axis=1, keepdims=True)
-    distance = lambda states: np.einsum("bk,bk->b", model.centre_of_mass(states[:, -1]) - start, forward)
-    d_phys, d_emu = distance(physical), distance(emulated)
+    heading = s0[:, 0:3] - start  # towards the nose (node 0)
+    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    along_start = lambda states: np.einsum("bk,bk->b", model.centre_of_mass(states[:, -1]) - start, heading)
+    d_phys, d_emu = along_start(physical), along_start(emulated)
+    f_phys, f_emu = swum(model, physical), swum(model, emulated)
+    ends = forward_axes(model, physical[:, -1]), forward_axes(model, emulated[:, -1])
+    heading_error = np.degrees(np.arccos(np.clip(np.einsum("bk,bk->b", *ends), -1.0, 1.0)))
     return {
         "mean_abs_error": float(result.error[:, 1:].mean()),
         "curve": result.error.mean(axis=(0, 2)).tolist(),
         "shape_error": float(shape[:, 1:].mean()),
         "shape_curve": shape.mean(axis=(0, 2)).tolist(),
-        "forward_physical": d_phys.tolist(), "forward_emulated": d_emu.tolist(),
-        "forward_ratio": float(np.mean(d_emu) / np.mean(d_phys)),
+        "forward_physical": f_phys.tolist(), "forward_emulated": f_emu.tolist(),
+        "forward_ratio": float(np.mean(f_emu) / np.mean(f_phys)),
+        "start_heading_physical": d_phys.tolist(), "start_heading_emulated": d_emu.tolist(),
+        "start_heading_ratio": float(np.mean(d_emu) / np.mean(d_phys)),
+        "heading_error_degrees": heading_error.tolist(),
         "finite": bool(np.all(np.isfinite(emulated))),
     }
 
@@ -120,38 +147,61 @@ def _hierarchical(options, model, train_split, validation, seconds: float, noise
                   "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
 
 
-def _rollout_tuned(options, emulator, record, windows, label: str, seconds: float, regulariser):
+def swim_score(model, runs: dict):
+    """The error of the distance swum over whole validation runs (`data.sample_windows`'s
+    `run_states`, `run_controls`), free-running from their starts: `|emulated / physical - 1|`
+    of the runs' mean. Short windows cannot see it: the water hardly damps gliding, so a small
+    bias in the velocity change adds up over tens of seconds."""
+    s0, u = runs["run_states"][:, 0], runs["run_controls"]
+    physical = swum(model, runs["run_states"]).mean()
+
+    def score(emulator) -> float:
+        emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u)], axis=1)
+        ratio = swum(model, emulated).mean() / physical
+        return float(abs(ratio - 1)) if np.isfinite(ratio) else np.inf
+
+    return score
+
+
+def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser, select: bool):
     """`emulator` fine-tuned through `K`-step rollouts with its regularisation steps for
-    `seconds` (its one-step training took the rest of the equal time)."""
+    `seconds` (its one-step training took the rest of the equal time), keeping the epoch
+    that swims the validation runs best where `select`, else the best validation windows."""
     bar = tqdm(desc=f"rollout training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
                                 max_seconds=seconds, max_epochs=200, seed=options.seed,
+                                select=swim_score(model, windows["validation"]) if select else None,
                                 progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
     bar.close()
     tuned = tuned.with_regulariser(None)
     return tuned, {**record, "one_step_train_seconds": record["train_seconds"],
                    "train_seconds": record["train_seconds"] + time.perf_counter() - t, "rollout": {
                        k: meta[k] for k in ("rollout_steps", "windows", "initial_validation_loss", "validation_loss",
-                                            "epochs", "seconds")}}
+                                            "epochs", "best_epoch", "seconds", "history", "scores") if k in meta}}
 
 
-def rollout_windows(model, steps: int, runs: int, seconds: float, seed: int, progress: bool) -> tuple[dict, float]:
-    """Training and validation windows for rollout training, from a stream of their own."""
+def rollout_windows(model, steps: int, runs: int, seconds: float, validation_runs: int, validation_seconds: float,
+                    seed: int, progress: bool) -> tuple[dict, float]:
+    """Training and validation windows for rollout training, from streams of their own (the
+    validation runs as long as the trials, for `swim_score`)."""
     t = time.perf_counter()
     train_w = sample_windows(model, N, runs, seconds, steps, seed=seed, progress=progress)
-    val_w = sample_windows(model, N, max(2, runs // 10), seconds, steps, seed=seed + 1000, progress=progress)
+    val_w = sample_windows(model, N, validation_runs, validation_seconds, steps, seed=seed + 1000, progress=progress)
     return {"train": train_w, "validation": val_w}, time.perf_counter() - t
 
 
 def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0, trial_count: int = 30,
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
                 physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 8,
-                rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0) -> dict:
+                rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0,
+                validation_runs: int = 30, select: bool = True) -> dict:
     """Every emulator gets `train_seconds` of training. The rollout-trained ones ("8-step")
     spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
     `window_seconds`, through their regularisation steps, after one-step training (with noise
-    injection) for the rest."""
+    injection) for the rest; where `select`, they keep the epoch whose distance swum over
+    `validation_runs` validation runs as long as the trials is nearest the physical one
+    (`swim_score`), else the one of the lowest validation window loss."""
     from ._run import _write
 
     model = load_model("dolphin")
@@ -160,25 +210,26 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
     emulators, records = {}, {}
     regulariser = model.regulariser()
     one_step = train_seconds * (1 - rollout_share)
-    windows, window_seconds_taken = rollout_windows(model, rollout_steps, window_runs, window_seconds, options.seed,
-                                                    options.progress)
+    windows, window_seconds_taken = rollout_windows(model, rollout_steps, window_runs, window_seconds,
+                                                    validation_runs, seconds, options.seed, options.progress)
     data_record["windows"] = {"runs": window_runs, "seconds": window_seconds, "steps": rollout_steps,
                               "count": int(windows["train"]["states"].shape[0]),
-                              "sampling_seconds": window_seconds_taken}
+                              "validation_runs": validation_runs, "validation_seconds": seconds,
+                              "select": "swim" if select else "windows", "sampling_seconds": window_seconds_taken}
     tuned = f"noise {input_noise:g}, {rollout_steps}-step"
 
     for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):
         emulators[label], records[label] = _monolithic(options, ds, data_record, monolithic_hidden, train_seconds, noise)
     first, record = _monolithic(options, ds, data_record, monolithic_hidden, one_step, input_noise)
     emulators[f"monolithic, {tuned}"], records[f"monolithic, {tuned}"] = _rollout_tuned(
-        options, first, record, windows, "monolithic", train_seconds - one_step, regulariser)
+        options, model, first, record, windows, "monolithic", train_seconds - one_step, regulariser, select)
 
     for label, noise in (("hierarchical", 0.0), (f"hierarchical, noise {input_noise:g}", input_noise)):
         emulators[label], records[label] = _hierarchical(options, model, train_split, validation, train_seconds,
                                                          noise, label)
     first, record = _hierarchical(options, model, train_split, validation, one_step, input_noise, "hierarchical")
     emulators[f"hierarchical, {tuned}"], records[f"hierarchical, {tuned}"] = _rollout_tuned(
-        options, first, record, windows, "hierarchical", train_seconds - one_step, regulariser)
+        options, model, first, record, windows, "hierarchical", train_seconds - one_step, regulariser, select)
 
     variants = {}
     for name, e in emulators.items():

@@ -334,7 +334,18 @@ def _rollout_sentence(result: dict) -> str:
             f"regularisation steps, on {w['count']:,} windows of {w['runs']} swimming runs of {w['seconds']:g} s "
             f"(sampled in {w['sampling_seconds']:.0f} s); their rollout validation loss fell "
             + "; ".join(f"{k.split(',')[0]} {_fmt(v['initial_validation_loss'])} -> {_fmt(v['validation_loss'])} "
-                        f"in {v['epochs']} epochs" for k, v in tuned.items()) + ".")
+                        f"in {v['epochs']} epochs" for k, v in tuned.items()) + "." + _selection_sentence(w, tuned))
+
+
+def _selection_sentence(windows: dict, tuned: dict) -> str:
+    if windows.get("select") != "swim":
+        return " Each kept the epoch of its lowest validation loss." if tuned else ""
+    kept = "; ".join(
+        f"{k.split(',')[0]} epoch {v['best_epoch']} of {v['epochs']} (error {_fmt(v['scores'][v['best_epoch']])}; "
+        f"the epochs' errors {_fmt(min(v['scores']))}-{_fmt(max(v['scores']))})" for k, v in tuned.items())
+    return (f" Each kept the epoch (0: before rollout training) whose distance swum over {windows['validation_runs']} "
+            f"free validation runs of {windows['validation_seconds']:g} s (a stream of their own, not the trials) is "
+            f"nearest the physical one, |emulated / physical - 1|: {kept}.")
 
 
 def _dolphin_section(result: dict, relative) -> str:
@@ -349,7 +360,9 @@ def _dolphin_section(result: dict, relative) -> str:
     for name, f in result["fidelity"].items():
         fid_rows.append([name, f["mean_abs_error"], f["shape_error"], f["shape_error"] <= result["shape_bound"],
                          float(np.mean(f["forward_physical"])), float(np.mean(f["forward_emulated"])),
-                         f["forward_ratio"], abs(f["forward_ratio"] - 1) <= 0.1])
+                         f["forward_ratio"], abs(f["forward_ratio"] - 1) <= 0.1,
+                         *([f["start_heading_ratio"], float(np.median(f["heading_error_degrees"]))]
+                           if "start_heading_ratio" in f else ["-", "-"])])
     tr = result["training"]
     video = result.get("files", {}).get("video")
     return "\n".join([
@@ -372,10 +385,13 @@ def _dolphin_section(result: dict, relative) -> str:
         f"Fidelity over {result['seconds']:g} s of swimming with typical strokes from rest ({result['trials']} trials): "
         "mean |state error| (m, m/s, world frame), shape error (mean |spring length| deviation from the physical "
         f"model's, m; bound {result['shape_bound']:g} m: a fifth of a full muscle contraction), and the centre of "
-        "mass's forward distance (target: within 10% of the physical model's).",
+        "mass's forward distance: its travel along the body's own forward axis, summed over the super steps "
+        "(target: within 10% of the physical model's). The trials turn (their strokes pitch and roll the body), so "
+        "beside it are two measures of turning: the ratio of the displacements along the start heading, and the "
+        "median angle between the emulated and physical forward axes at the end.",
         "",
         _table(["emulator", "state error", "shape error m", f"<= {result['shape_bound']:g}", "forward physical m",
-                "forward emulated m", "ratio", "within 10%"], fid_rows),
+                "forward emulated m", "ratio", "within 10%", "start-heading ratio", "heading error deg"], fid_rows),
         "",
         *([f"Video: [physical left, {result['files'].get('video_emulator', 'hierarchical+regularisation')} right "
            "(the emulator with the smallest shape error)]" f"({relative(video)})", ""] if video else []),

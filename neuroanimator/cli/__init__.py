@@ -267,11 +267,12 @@ def cmd_bench(args):
         result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
                                    trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
                                    video=not args.no_video, rollout_steps=args.rollout_steps,
-                                   rollout_share=args.rollout_share)
-        print(f"\n{'dolphin emulator':<48}{'state err':>10}{'shape err m':>12}{'forward':>9}{'speed-up':>10}")
+                                   rollout_share=args.rollout_share, select=args.select == "swim")
+        print(f"\n{'dolphin emulator':<48}{'state err':>10}{'shape err m':>12}{'forward':>9}{'start heading':>14}"
+              f"{'speed-up':>10}")
         for name, r in result["fidelity"].items():
             print(f"{name:<48}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
-                  f"{result['timing'][name]['speedup']:>9.0f}x")
+                  f"{r['start_heading_ratio']:>14.2f}{result['timing'][name]['speedup']:>9.0f}x")
     else:
         result = bench.run_train(options)
         print(f"\n{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}")
@@ -460,6 +461,10 @@ def _add_bench_parser(sub):
             b.add_argument("--rollout-share", type=float, default=0.6,
                            help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
                                 "one-step training for the rest (default 0.6)")
+            b.add_argument("--select", choices=("swim", "windows"), default="swim",
+                           help="which epoch of rollout training to keep: 'swim' the one whose distance swum over 30 "
+                                "free validation runs as long as the trials is nearest the physical one (default), "
+                                "'windows' the one of the lowest validation loss on the short windows")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")

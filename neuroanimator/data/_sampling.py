@@ -177,7 +177,8 @@ def sample_windows(model, n: int, runs: int, seconds: float, steps: int, *, seed
     has them), driven by its typical controls held over each super timestep of `n` steps,
     cut into every window of `steps` consecutive super steps. Returns `states`
     `(W, steps + 1, S)` (the first the window's start) and `controls` `(W, steps, U)`,
-    float32, with `W = runs * (super steps per run - steps + 1)`."""
+    float32, with `W = runs * (super steps per run - steps + 1)`, and the whole runs they
+    were cut from: `run_states` `(runs, T + 1, S)` and `run_controls` `(runs, T, U)`."""
     rng = np.random.default_rng([seed, 77])  # a stream of its own: not the one-step data's
     super_steps = int(round(seconds / (model.dt * n)))
     if super_steps < steps or steps < 1:
@@ -194,4 +195,5 @@ def sample_windows(model, n: int, runs: int, seconds: float, steps: int, *, seed
     starts = np.arange(super_steps - steps + 1)
     take = starts[:, None] + np.arange(steps + 1)[None, :]
     return {"states": trajectory[:, take].reshape(-1, steps + 1, trajectory.shape[-1]).astype(np.float32),
-            "controls": u[:, take[:, :-1]].reshape(-1, steps, u.shape[-1]).astype(np.float32)}
+            "controls": u[:, take[:, :-1]].reshape(-1, steps, u.shape[-1]).astype(np.float32),
+            "run_states": trajectory.astype(np.float32), "run_controls": u.astype(np.float32)}

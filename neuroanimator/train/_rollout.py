@@ -38,13 +38,16 @@ def _frame(emulator):
 
 def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
                   max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-4, seed: int = 0,
-                  progress=None):
+                  select=None, progress=None):
     """Fine-tune `emulator`'s networks through `K`-step rollouts.
 
     - `windows`, `validation`: `states` `(W, K + 1, S)` (the first the start), `controls`
       `(W, K, U)`, optionally `forces` `(W, K, F)` (see `data.sample_windows`).
     - Trains with Adam, its rate annealed over `max_epochs` or `max_seconds`, whichever
-      ends first; keeps the networks of the best validation loss.
+      ends first; keeps the networks of the best validation loss, or, where `select` is
+      given (a function of the emulator, lower is better: e.g. an error over long free runs
+      of validation data, which short windows cannot see), of the best `select` score among
+      the emulator as given and after each epoch. Scoring counts in the time budget.
 
     Returns the emulator (its regulariser as given) and a record of the training."""
     states = jnp.asarray(windows["states"], jnp.float32)
@@ -56,9 +59,9 @@ def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: flo
     change = jax.vmap(frame.change_to_local)(states[:, 0], states[:, 1] - states[:, 0])
     scale = jnp.std(change, axis=0) + 1e-6
 
-    select = _networks(emulator)
-    spec = eqx.tree_at(select, jax.tree_util.tree_map(lambda _: False, emulator),
-                       replace=jax.tree_util.tree_map(eqx.is_inexact_array, select(emulator)))
+    networks = _networks(emulator)
+    spec = eqx.tree_at(networks, jax.tree_util.tree_map(lambda _: False, emulator),
+                       replace=jax.tree_util.tree_map(eqx.is_inexact_array, networks(emulator)))
     params, static = eqx.partition(emulator, spec)
 
     def loss(p, w, u, f):
@@ -92,7 +95,9 @@ def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: flo
     validate = jax.jit(loss)
     val_data = tuple(jnp.asarray(validation[k], jnp.float32) for k in ("states", "controls")) + (forces_of(validation),)
     initial = float(validate(params, *val_data))
-    best, history = (initial, params, 0), []
+    score = (lambda p: float(select(eqx.combine(p, static)))) if select is not None else None
+    scores = [score(params)] if score else []
+    best, history = (scores[0] if score else initial, params, 0), []
     key = jax.random.PRNGKey(seed)
     started = time.perf_counter()
     for i in range(max_epochs):
@@ -104,13 +109,17 @@ def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: flo
         if not np.isfinite(value):
             break
         history.append(value)
-        if value < best[0]:
-            best = (value, params, i + 1)
+        if score:
+            scores.append(score(params))
+        if (scores[-1] if score else value) < best[0]:
+            best = (scores[-1] if score else value, params, i + 1)
         if progress is not None:
             progress(i + 1, value)
         if max_seconds is not None and time.perf_counter() - started >= max_seconds:
             break
     tuned = eqx.combine(best[1], static)
+    chosen = best[2]
     return tuned, {"rollout_steps": int(horizon), "windows": int(count), "initial_validation_loss": initial,
-                   "validation_loss": best[0], "epochs": len(history), "best_epoch": best[2],
-                   "seconds": time.perf_counter() - started, "history": history}
+                   "validation_loss": history[chosen - 1] if chosen else initial, "epochs": len(history),
+                   "best_epoch": chosen, "seconds": time.perf_counter() - started,
+                   "history": history, **({"scores": scores, "score": scores[chosen]} if score else {})}
