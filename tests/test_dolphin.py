@@ -223,16 +223,19 @@ def test_bench_dolphin_tiny(tmp_path):
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False)
     result = run_dolphin(options, examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1,
                          monolithic_hidden=16, video=False, physical_steps=200, window_runs=4, window_seconds=4.0,
-                         validation_runs=3)
+                         validation_runs=3, tuned_seeds=2)
     names = {"monolithic", "monolithic, noise 0.03", "hierarchical", "hierarchical, noise 0.03",
-             "monolithic, noise 0.03, 8-step", "hierarchical, noise 0.03, 8-step"}
+             "monolithic, noise 0.03, 4-step", "hierarchical, noise 0.03, 4-step",
+             "hierarchical, noise 0.03, 4-step (seed 1)"}
     assert set(result["fidelity"]) == names | {n + "+regularisation" for n in names}
     for name, f in result["fidelity"].items():
         assert len(f["curve"]) == 11 and f["curve"][0] == 0.0 and f["shape_curve"][0] == pytest.approx(0, abs=1e-5)
-        t = result["timing"][name]
+    for t in result["timing"].values():
         assert t["speedup"] == pytest.approx(t["physical_seconds"] / t["emulator_seconds"], rel=1e-12)
     assert result["training"]["hierarchical"]["train_seconds"] >= 2.0
-    for name in ("monolithic, noise 0.03, 8-step", "hierarchical, noise 0.03, 8-step"):
+    # the other training seed is measured for fidelity, not timed again
+    assert "hierarchical, noise 0.03, 4-step (seed 1)+regularisation" not in result["timing"]
+    for name in ("monolithic, noise 0.03, 4-step", "hierarchical, noise 0.03, 4-step"):
         # the epoch kept is the one that swims the validation runs nearest the physics
         r = result["training"][name]["rollout"]
         assert len(r["scores"]) == r["epochs"] + 1 and r["scores"][r["best_epoch"]] == min(r["scores"])

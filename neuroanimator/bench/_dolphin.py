@@ -3,7 +3,7 @@
 Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
 and the hierarchical one (a global network over the 6 segments' frames, a local network per
 segment), each without and with noise injection (beyond the paper), and each with noise
-injection and then multi-step training through 8-step rollouts (beyond the paper,
+injection and then multi-step training through 4-step rollouts (beyond the paper,
 `train.train_rollout`), all for the same wall time on the same data (the rollout-trained
 ones also on windows of swimming runs of their own), then for each, with and without the
 regularisation steps:
@@ -135,12 +135,14 @@ def _monolithic(options, ds, data_record, hidden: int, seconds: float, noise: fl
                       "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
 
 
-def _hierarchical(options, model, train_split, validation, seconds: float, noise: float, label: str):
-    hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(options.seed))
+def _hierarchical(options, model, train_split, validation, seconds: float, noise: float, label: str,
+                  seed: int | None = None):
+    seed = options.seed if seed is None else seed
+    hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(seed))
     bar = tqdm(desc=f"training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=seconds, max_epochs=2000,
-                                    seed=options.seed, input_noise=noise,
+                                    seed=seed, input_noise=noise,
                                     progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
     bar.close()
     return hier, {"validation_loss": meta["validation_loss"], "cached": False,
@@ -163,14 +165,15 @@ def swim_score(model, runs: dict):
     return score
 
 
-def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser, select: bool):
+def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser, select: bool,
+                   seed: int | None = None):
     """`emulator` fine-tuned through `K`-step rollouts with its regularisation steps for
     `seconds` (its one-step training took the rest of the equal time), keeping the epoch
     that swims the validation runs best where `select`, else the best validation windows."""
     bar = tqdm(desc=f"rollout training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
-                                max_seconds=seconds, max_epochs=200, seed=options.seed,
+                                max_seconds=seconds, max_epochs=200, seed=options.seed if seed is None else seed,
                                 select=swim_score(model, windows["validation"]) if select else None,
                                 progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
     bar.close()
@@ -193,15 +196,17 @@ def rollout_windows(model, steps: int, runs: int, seconds: float, validation_run
 
 def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0, trial_count: int = 30,
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
-                physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 8,
+                physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 4,
                 rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0,
-                validation_runs: int = 30, select: bool = True) -> dict:
-    """Every emulator gets `train_seconds` of training. The rollout-trained ones ("8-step")
+                validation_runs: int = 30, select: bool = True, tuned_seeds: int = 3) -> dict:
+    """Every emulator gets `train_seconds` of training. The rollout-trained ones ("4-step")
     spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
     `window_seconds`, through their regularisation steps, after one-step training (with noise
     injection) for the rest; where `select`, they keep the epoch whose distance swum over
     `validation_runs` validation runs as long as the trials is nearest the physical one
-    (`swim_score`), else the one of the lowest validation window loss."""
+    (`swim_score`), else the one of the lowest validation window loss. The rollout-trained
+    hierarchy is trained with `tuned_seeds` seeds (its rows "(seed k)" beyond the first), to
+    show how much its figures depend on training's randomness."""
     from ._run import _write
 
     model = load_model("dolphin")
@@ -217,6 +222,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
                               "validation_runs": validation_runs, "validation_seconds": seconds,
                               "select": "swim" if select else "windows", "sampling_seconds": window_seconds_taken}
     tuned = f"noise {input_noise:g}, {rollout_steps}-step"
+    if tuned_seeds < 1:
+        raise ValueError("tuned_seeds >= 1 is needed")
 
     for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):
         emulators[label], records[label] = _monolithic(options, ds, data_record, monolithic_hidden, train_seconds, noise)
@@ -227,9 +234,12 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
     for label, noise in (("hierarchical", 0.0), (f"hierarchical, noise {input_noise:g}", input_noise)):
         emulators[label], records[label] = _hierarchical(options, model, train_split, validation, train_seconds,
                                                          noise, label)
-    first, record = _hierarchical(options, model, train_split, validation, one_step, input_noise, "hierarchical")
-    emulators[f"hierarchical, {tuned}"], records[f"hierarchical, {tuned}"] = _rollout_tuned(
-        options, model, first, record, windows, "hierarchical", train_seconds - one_step, regulariser, select)
+    for seed in range(options.seed, options.seed + tuned_seeds):  # the recipe's spread over training seeds
+        name = f"hierarchical, {tuned}" + ("" if seed == options.seed else f" (seed {seed})")
+        first, record = _hierarchical(options, model, train_split, validation, one_step, input_noise, "hierarchical",
+                                      seed)
+        emulators[name], records[name] = _rollout_tuned(options, model, first, record, windows, "hierarchical",
+                                                        train_seconds - one_step, regulariser, select, seed)
 
     variants = {}
     for name, e in emulators.items():
@@ -242,7 +252,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
         rows[name] = fidelity(model, e, s0, u)
     timing_s0, timing_u = trials(model, 1, physical_steps * model.dt, options.seed + 1)
     timings = {}
-    for name, e in tqdm(variants.items(), desc="dolphin timing", disable=not options.progress):
+    timed = {name: e for name, e in variants.items() if "(seed" not in name}  # the other seeds time the same
+    for name, e in tqdm(timed.items(), desc="dolphin timing", disable=not options.progress):
         timings[name] = time_against_physics(model, e, timing_s0, timing_u, np.zeros((1, timing_u.shape[1], 0)),
                                              repeats=repeats)
     files = {}
@@ -261,6 +272,7 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
                                           options.out / "dolphin" / "swim.mp4", fps=30.0, progress=options.progress)
     result = {"command": options.command, "machine": machine_info(), "n": N, "examples": examples,
               "train_seconds": train_seconds, "rollout_share": rollout_share, "trials": trial_count,
+              "tuned_seeds": tuned_seeds,
               "seconds": seconds, "shape_bound": SHAPE_BOUND,
               "data": data_record, "training": records, "fidelity": rows, "timing": timings, "files": files,
               "physical_us_per_step": timings["monolithic"]["physical_seconds"] / timings["monolithic"]["physical_steps"] * 1e6}

@@ -323,6 +323,11 @@ def _control_section(result: dict, relative) -> str:
     return "\n".join(text)
 
 
+def _short(name: str) -> str:
+    """"hierarchical, noise 0.03, 4-step (seed 1)" -> "hierarchical (seed 1)"."""
+    return name.split(",")[0] + (" " + name[name.index("("):] if "(" in name else "")
+
+
 def _rollout_sentence(result: dict) -> str:
     tuned = {k: v["rollout"] for k, v in result["training"].items() if "rollout" in v}
     if not tuned:
@@ -333,7 +338,7 @@ def _rollout_sentence(result: dict) -> str:
             f"one-step training with noise injection and {share:.0%} on rollout training, through their "
             f"regularisation steps, on {w['count']:,} windows of {w['runs']} swimming runs of {w['seconds']:g} s "
             f"(sampled in {w['sampling_seconds']:.0f} s); their rollout validation loss fell "
-            + "; ".join(f"{k.split(',')[0]} {_fmt(v['initial_validation_loss'])} -> {_fmt(v['validation_loss'])} "
+            + "; ".join(f"{_short(k)} {_fmt(v['initial_validation_loss'])} -> {_fmt(v['validation_loss'])} "
                         f"in {v['epochs']} epochs" for k, v in tuned.items()) + "." + _selection_sentence(w, tuned))
 
 
@@ -341,11 +346,23 @@ def _selection_sentence(windows: dict, tuned: dict) -> str:
     if windows.get("select") != "swim":
         return " Each kept the epoch of its lowest validation loss." if tuned else ""
     kept = "; ".join(
-        f"{k.split(',')[0]} epoch {v['best_epoch']} of {v['epochs']} (error {_fmt(v['scores'][v['best_epoch']])}; "
+        f"{_short(k)} epoch {v['best_epoch']} of {v['epochs']} (error {_fmt(v['scores'][v['best_epoch']])}; "
         f"the epochs' errors {_fmt(min(v['scores']))}-{_fmt(max(v['scores']))})" for k, v in tuned.items())
     return (f" Each kept the epoch (0: before rollout training) whose distance swum over {windows['validation_runs']} "
             f"free validation runs of {windows['validation_seconds']:g} s (a stream of their own, not the trials) is "
             f"nearest the physical one, |emulated / physical - 1|: {kept}.")
+
+
+def _seeds_sentence(result: dict) -> str:
+    seeded = [k for k in result["fidelity"] if "-step" in k and k.startswith("hierarchical")
+              and k.endswith("+regularisation")]
+    if len(seeded) < 2:
+        return ""
+    f = [result["fidelity"][k] for k in seeded]
+    return (f"The rollout-trained hierarchy with regularisation, trained with {len(seeded)} seeds: forward ratio "
+            + ", ".join(_fmt(x["forward_ratio"]) for x in f) + "; shape error "
+            + ", ".join(_fmt(x["shape_error"]) for x in f) + " m; state error "
+            + ", ".join(_fmt(x["mean_abs_error"]) for x in f) + ".")
 
 
 def _dolphin_section(result: dict, relative) -> str:
@@ -393,6 +410,7 @@ def _dolphin_section(result: dict, relative) -> str:
         _table(["emulator", "state error", "shape error m", f"<= {result['shape_bound']:g}", "forward physical m",
                 "forward emulated m", "ratio", "within 10%", "start-heading ratio", "heading error deg"], fid_rows),
         "",
+        *([_seeds_sentence(result), ""] if _seeds_sentence(result) else []),
         *([f"Video: [physical left, {result['files'].get('video_emulator', 'hierarchical+regularisation')} right "
            "(the emulator with the smallest shape error)]" f"({relative(video)})", ""] if video else []),
     ])

@@ -262,12 +262,14 @@ def cmd_bench(args):
     elif args.benchmark == "dolphin":
         if args.examples_dolphin < 100 or args.train_seconds <= 0 or args.trials < 1:
             raise NeuroAnimatorError("--dolphin-examples >= 100, --train-seconds > 0 and --trials >= 1 are needed")
-        if args.rollout_steps < 1 or not 0 < args.rollout_share < 1:
-            raise NeuroAnimatorError("--rollout-steps >= 1 and --rollout-share between 0 and 1 are needed")
+        if args.rollout_steps < 1 or not 0 < args.rollout_share < 1 or args.tuned_seeds < 1:
+            raise NeuroAnimatorError("--rollout-steps >= 1, --rollout-share between 0 and 1 and --tuned-seeds >= 1 "
+                                     "are needed")
         result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
                                    trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
                                    video=not args.no_video, rollout_steps=args.rollout_steps,
-                                   rollout_share=args.rollout_share, select=args.select == "swim")
+                                   rollout_share=args.rollout_share, select=args.select == "swim",
+                                   tuned_seeds=args.tuned_seeds)
         print(f"\n{'dolphin emulator':<48}{'state err':>10}{'shape err m':>12}{'forward':>9}{'start heading':>14}"
               f"{'speed-up':>10}")
         for name, r in result["fidelity"].items():
@@ -403,7 +405,7 @@ def _add_bench_parser(sub):
         "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
                  "--retrain measures again)",
         "dolphin": "the deformable dolphin: monolithic and hierarchical N^50 emulators trained for the same "
-                   "time (one step at a time, with noise injection, and then through 8-step rollouts), with and "
+                   "time (one step at a time, with noise injection, and then through 4-step rollouts), with and "
                    "without regularisation: speed against our simulator, 60 s fidelity and shape",
         "control": "controller synthesis per task: BPTT iterations and time, replay on physics (open and "
                    "closed loop), random goals, gradient-free baselines on physics, Fig. 14",
@@ -456,8 +458,10 @@ def _add_bench_parser(sub):
             b.add_argument("--trials", type=int, default=30, help="swimming trials for fidelity (default 30)")
             b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60)")
             b.add_argument("--repeats", type=int, default=5, help="timing repeats, median reported (default 5)")
-            b.add_argument("--rollout-steps", type=int, default=8,
-                           help="super steps per window of the rollout-trained emulators (default 8)")
+            b.add_argument("--rollout-steps", type=int, default=4,
+                           help="super steps per window of the rollout-trained emulators (default 4)")
+            b.add_argument("--tuned-seeds", type=int, default=3,
+                           help="training seeds of the rollout-trained hierarchy, to show its spread (default 3)")
             b.add_argument("--rollout-share", type=float, default=0.6,
                            help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
                                 "one-step training for the rest (default 0.6)")
