@@ -247,6 +247,10 @@ def test_bench_dolphin_tiny(tmp_path):
         assert result["fidelity"][name + "+regularisation"]["shape_error"] < result["fidelity"][name]["shape_error"]
     report = (tmp_path / "B.md").read_text()
     assert "## The dolphin" in report and "nearest the physical one" in report
+    from neuroanimator.cli import dolphin_summary
+
+    lines = dolphin_summary(result).splitlines()  # what `bench dolphin` prints: every row, untimed ones too
+    assert len(lines) == 1 + len(result["fidelity"]) and lines[-1].endswith(" -")
 
 
 @pytest.fixture(scope="module")

@@ -218,6 +218,17 @@ def _bench_options(args):
     )
 
 
+def dolphin_summary(result: dict) -> str:
+    """`bench dolphin`'s table on the terminal."""
+    lines = [f"{'dolphin emulator':<60}{'state err':>10}{'shape err m':>12}{'forward':>9}{'start heading':>14}"
+             f"{'speed-up':>10}"]
+    for name, r in result["fidelity"].items():
+        timed = result["timing"].get(name)  # the hierarchy's other training seeds are not timed again
+        lines.append(f"{name:<60}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
+                     f"{r['start_heading_ratio']:>14.2f}" + (f"{timed['speedup']:>9.0f}x" if timed else f"{'-':>10}"))
+    return "\n".join(lines)
+
+
 def cmd_bench(args):
     from .. import bench
 
@@ -270,11 +281,7 @@ def cmd_bench(args):
                                    video=not args.no_video, rollout_steps=args.rollout_steps,
                                    rollout_share=args.rollout_share, select=args.select == "swim",
                                    tuned_seeds=args.tuned_seeds)
-        print(f"\n{'dolphin emulator':<48}{'state err':>10}{'shape err m':>12}{'forward':>9}{'start heading':>14}"
-              f"{'speed-up':>10}")
-        for name, r in result["fidelity"].items():
-            print(f"{name:<48}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
-                  f"{r['start_heading_ratio']:>14.2f}{result['timing'][name]['speedup']:>9.0f}x")
+        print("\n" + dolphin_summary(result))
     else:
         result = bench.run_train(options)
         print(f"\n{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}")
