@@ -15,8 +15,9 @@ regularisation steps:
   from the physical model's, metres) and the forward distance swum against the physical
   model's: the centre of mass's travel along the body's own forward axis. Beside it, the
   displacement along the start heading and the heading error at the end, which measure
-  turning: the trials' strokes pitch and roll the body (160-180 degrees in 60 s on average),
-  so the start heading's displacement is a small, turning-dominated part of the swim.
+  turning: the trials' strokes pitch and turn the body (13-141 degrees off its start heading
+  after 60 s), so the start heading's displacement is a small, turning-dominated part of the
+  swim (8 m of 35 m on average).
 """
 
 from __future__ import annotations
