@@ -153,7 +153,7 @@ def _hierarchical(options, model, train_split, validation, seconds: float, noise
 def swim_score(model, runs: dict):
     """The error of the distance swum over whole validation runs (`data.sample_windows`'s
     `run_states`, `run_controls`), free-running from their starts: `|emulated / physical - 1|`
-    of the runs' mean. Short windows cannot see it: the water hardly damps gliding, so a small
+    of the runs' mean. Short windows cannot see it: the water damps gliding weakly, so a small
     bias in the velocity change adds up over tens of seconds."""
     s0, u = runs["run_states"][:, 0], runs["run_controls"]
     physical = swum(model, runs["run_states"]).mean()
@@ -210,6 +210,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
     show how much its figures depend on training's randomness."""
     from ._run import _write
 
+    if tuned_seeds < 1:
+        raise ValueError("tuned_seeds >= 1 is needed")
     model = load_model("dolphin")
     ds, data_record = dataset(options, examples, options.progress)
     train_split, validation = ds.split("train"), ds.split("validation")
@@ -223,8 +225,6 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
                               "validation_runs": validation_runs, "validation_seconds": seconds,
                               "select": "swim" if select else "windows", "sampling_seconds": window_seconds_taken}
     tuned = f"noise {input_noise:g}, {rollout_steps}-step"
-    if tuned_seeds < 1:
-        raise ValueError("tuned_seeds >= 1 is needed")
 
     for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):
         emulators[label], records[label] = _monolithic(options, ds, data_record, monolithic_hidden, train_seconds, noise)

@@ -273,14 +273,15 @@ def cmd_bench(args):
     elif args.benchmark == "dolphin":
         if args.examples_dolphin < 100 or args.train_seconds <= 0 or args.trials < 1:
             raise NeuroAnimatorError("--dolphin-examples >= 100, --train-seconds > 0 and --trials >= 1 are needed")
-        if args.rollout_steps < 1 or not 0 < args.rollout_share < 1 or args.tuned_seeds < 1:
-            raise NeuroAnimatorError("--rollout-steps >= 1, --rollout-share between 0 and 1 and --tuned-seeds >= 1 "
-                                     "are needed")
+        if (args.rollout_steps < 1 or not 0 < args.rollout_share < 1 or args.tuned_seeds < 1
+                or args.validation_runs < 1):
+            raise NeuroAnimatorError("--rollout-steps >= 1, --rollout-share between 0 and 1, --tuned-seeds >= 1 and "
+                                     "--validation-runs >= 1 are needed")
         result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
                                    trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
                                    video=not args.no_video, rollout_steps=args.rollout_steps,
                                    rollout_share=args.rollout_share, select=args.select == "swim",
-                                   tuned_seeds=args.tuned_seeds)
+                                   tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs)
         print("\n" + dolphin_summary(result))
     else:
         result = bench.run_train(options)
@@ -473,9 +474,11 @@ def _add_bench_parser(sub):
                            help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
                                 "one-step training for the rest (default 0.6)")
             b.add_argument("--select", choices=("swim", "windows"), default="swim",
-                           help="which epoch of rollout training to keep: 'swim' the one whose distance swum over 30 "
-                                "free validation runs as long as the trials is nearest the physical one (default), "
+                           help="which epoch of rollout training to keep: 'swim' the one whose distance swum over the "
+                                "free validation runs (as long as the trials) is nearest the physical one (default), "
                                 "'windows' the one of the lowest validation loss on the short windows")
+            b.add_argument("--validation-runs", type=int, default=30,
+                           help="validation runs for rollout training and --select swim (default 30)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
