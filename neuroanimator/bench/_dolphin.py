@@ -136,9 +136,7 @@ def _monolithic(options, ds, data_record, hidden: int, seconds: float, noise: fl
                       "train_seconds": time.perf_counter() - t, "epochs": meta["progress"]["epoch"]}
 
 
-def _hierarchical(options, model, train_split, validation, seconds: float, noise: float, label: str,
-                  seed: int | None = None):
-    seed = options.seed if seed is None else seed
+def _hierarchical(options, model, train_split, validation, seconds: float, noise: float, label: str, seed: int):
     hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(seed))
     bar = tqdm(desc=f"training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
@@ -167,14 +165,14 @@ def swim_score(model, runs: dict):
 
 
 def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser, select: bool,
-                   seed: int | None = None):
+                   seed: int):
     """`emulator` fine-tuned through `K`-step rollouts with its regularisation steps for
     `seconds` (its one-step training took the rest of the equal time), keeping the epoch
     that swims the validation runs best where `select`, else the best validation windows."""
     bar = tqdm(desc=f"rollout training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
-                                max_seconds=seconds, max_epochs=200, seed=options.seed if seed is None else seed,
+                                max_seconds=seconds, max_epochs=200, seed=seed,
                                 select=swim_score(model, windows["validation"]) if select else None,
                                 progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
     bar.close()
@@ -230,11 +228,12 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
         emulators[label], records[label] = _monolithic(options, ds, data_record, monolithic_hidden, train_seconds, noise)
     first, record = _monolithic(options, ds, data_record, monolithic_hidden, one_step, input_noise)
     emulators[f"monolithic, {tuned}"], records[f"monolithic, {tuned}"] = _rollout_tuned(
-        options, model, first, record, windows, "monolithic", train_seconds - one_step, regulariser, select)
+        options, model, first, record, windows, "monolithic", train_seconds - one_step, regulariser, select,
+        options.seed)
 
     for label, noise in (("hierarchical", 0.0), (f"hierarchical, noise {input_noise:g}", input_noise)):
         emulators[label], records[label] = _hierarchical(options, model, train_split, validation, train_seconds,
-                                                         noise, label)
+                                                         noise, label, options.seed)
     for seed in range(options.seed, options.seed + tuned_seeds):  # the recipe's spread over training seeds
         name = f"hierarchical, {tuned}" + ("" if seed == options.seed else f" (seed {seed})")
         first, record = _hierarchical(options, model, train_split, validation, one_step, input_noise, "hierarchical",

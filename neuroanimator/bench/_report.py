@@ -381,6 +381,7 @@ def _dolphin_section(result: dict, relative) -> str:
                          *([f["start_heading_ratio"], float(np.median(f["heading_error_degrees"]))]
                            if "start_heading_ratio" in f else ["-", "-"])])
     tr = result["training"]
+    seeds = _seeds_sentence(result)
     video = result.get("files", {}).get("video")
     return "\n".join([
         "## The dolphin (paper sec. 3.3, 5.3)",
@@ -410,7 +411,7 @@ def _dolphin_section(result: dict, relative) -> str:
         _table(["emulator", "state error", "shape error m", f"<= {result['shape_bound']:g}", "forward physical m",
                 "forward emulated m", "ratio", "within 10%", "start-heading ratio", "heading error deg"], fid_rows),
         "",
-        *([_seeds_sentence(result), ""] if _seeds_sentence(result) else []),
+        *([seeds, ""] if seeds else []),
         *([f"Video: [physical left, {result['files'].get('video_emulator', 'hierarchical+regularisation')} right "
            "(the emulator with the smallest shape error)]" f"({relative(video)})", ""] if video else []),
     ])

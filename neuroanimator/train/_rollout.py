@@ -7,9 +7,10 @@ step from the true state. The loss is the mean squared error of every predicted 
 the window, in the body frame of the true state (`T_0`: no place or heading is special),
 each variable divided by the spread of its one-step change. Normalisations stay as fitted.
 
-The hierarchical dolphin is where this was needed: trained one step at a time, its global
-network's small bias in the body's velocity change adds up, over 60 s of swimming, to a
-forward distance half the physical model's (`benchmarks/NOTES.md`).
+On the dolphin it quarters the monolithic emulator's 60 s state error and keeps its
+distance swum within 1%; the hierarchy gains less (`benchmarks/NOTES.md`). The window loss
+cannot see a small bias that only adds up over tens of seconds, so `select` can pick the
+epoch by a score over long free runs instead.
 """
 
 from __future__ import annotations
@@ -97,7 +98,7 @@ def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: flo
     initial = float(validate(params, *val_data))
     score = (lambda p: float(select(eqx.combine(p, static)))) if select is not None else None
     scores = [score(params)] if score else []
-    best, history = (scores[0] if score else initial, params, 0), []
+    best, history = (scores[0] if score else initial, params, 0), []  # (criterion, networks, epoch)
     key = jax.random.PRNGKey(seed)
     started = time.perf_counter()
     for i in range(max_epochs):
@@ -111,8 +112,9 @@ def train_rollout(emulator, windows: dict, validation: dict, *, max_seconds: flo
         history.append(value)
         if score:
             scores.append(score(params))
-        if (scores[-1] if score else value) < best[0]:
-            best = (scores[-1] if score else value, params, i + 1)
+        criterion = scores[-1] if score else value
+        if criterion < best[0]:
+            best = (criterion, params, i + 1)
         if progress is not None:
             progress(i + 1, value)
         if max_seconds is not None and time.perf_counter() - started >= max_seconds:
