@@ -89,8 +89,7 @@ def fidelity(model, emulator, s0, u) -> dict:
     physical, emulated = result.physical, result.emulated
     shape = np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))
     start = model.centre_of_mass(s0)
-    heading = s0[:, 0:3] - start  # towards the nose (node 0)
-    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    heading = forward_axes(model, s0)  # the axis the distance swum and the heading error use
     along_start = lambda states: np.einsum("bk,bk->b", model.centre_of_mass(states[:, -1]) - start, heading)
     d_phys, d_emu = along_start(physical), along_start(emulated)
     f_phys, f_emu = swum(model, physical), swum(model, emulated)
@@ -197,7 +196,7 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
                 physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 4,
                 rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0,
-                validation_runs: int = 30, select: bool = True, tuned_seeds: int = 3) -> dict:
+                validation_runs: int = 60, select: bool = True, tuned_seeds: int = 3) -> dict:
     """Every emulator gets `train_seconds` of training. The rollout-trained ones ("4-step")
     spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
     `window_seconds`, through their regularisation steps, after one-step training (with noise

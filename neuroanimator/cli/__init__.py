@@ -477,8 +477,8 @@ def _add_bench_parser(sub):
                            help="which epoch of rollout training to keep: 'swim' the one whose distance swum over the "
                                 "free validation runs (as long as the trials) is nearest the physical one (default), "
                                 "'windows' the one of the lowest validation loss on the short windows")
-            b.add_argument("--validation-runs", type=int, default=30,
-                           help="validation runs for rollout training and --select swim (default 30)")
+            b.add_argument("--validation-runs", type=int, default=60,
+                           help="validation runs for rollout training and --select swim (default 60)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
