@@ -236,7 +236,7 @@ def test_bench_dolphin_tiny(tmp_path):
     # the other training seed is measured for fidelity, not timed again
     assert "hierarchical, noise 0.03, 4-step (seed 1)+regularisation" not in result["timing"]
     for name in ("monolithic, noise 0.03, 4-step", "hierarchical, noise 0.03, 4-step"):
-        # the epoch kept is the one that swims the validation runs nearest the physics
+        # the epoch kept is the one that swims the validation runs nearest both targets
         r = result["training"][name]["rollout"]
         assert len(r["scores"]) == r["epochs"] + 1 and r["scores"][r["best_epoch"]] == min(r["scores"])
     f = result["fidelity"]["hierarchical+regularisation"]
@@ -246,7 +246,7 @@ def test_bench_dolphin_tiny(tmp_path):
     for name in names:
         assert result["fidelity"][name + "+regularisation"]["shape_error"] < result["fidelity"][name]["shape_error"]
     report = (tmp_path / "B.md").read_text()
-    assert "## The dolphin" in report and "nearest the physical one" in report
+    assert "## The dolphin" in report and "nearest both targets" in report
     from neuroanimator.cli import dolphin_summary
 
     lines = dolphin_summary(result).splitlines()  # what `bench dolphin` prints: every row, untimed ones too
@@ -374,8 +374,8 @@ def test_rollout_training_keeps_the_epoch_its_select_score_prefers(dolphin, tiny
 def test_swim_score_is_zero_for_the_physics_and_grows_with_a_slower_swimmer(dolphin):
     """`bench._dolphin.swim_score` compares distances swum over whole validation runs: the
     physical model itself scores 0; a swimmer whose every step covers 80% of the physical
-    step scores 0.2."""
-    from neuroanimator.bench._dolphin import swim_score
+    step scores 0.2. `targets_score` adds the shape error, each as a share of its target."""
+    from neuroanimator.bench._dolphin import swim_score, targets_score, validation_fidelity
     from neuroanimator.data import sample_windows
     from neuroanimator.physics import hold
 
@@ -395,6 +395,11 @@ def test_swim_score_is_zero_for_the_physics_and_grows_with_a_slower_swimmer(dolp
     score = swim_score(dolphin, runs)
     assert score(Replay(1.0)) == pytest.approx(0.0, abs=1e-4)
     assert score(Replay(0.8)) == pytest.approx(0.2, abs=0.02)
+    # shrunk paths shrink the body too: `targets_score` takes the worse of the two targets
+    ratio, shape = validation_fidelity(dolphin, runs)(Replay(0.8))
+    assert ratio == pytest.approx(0.8, abs=0.02) and shape > 0.001
+    assert targets_score(dolphin, runs)(Replay(0.8)) == pytest.approx(max(abs(ratio - 1) / 0.1, shape / 0.02))
+    assert targets_score(dolphin, runs)(Replay(1.0)) == pytest.approx(0.0, abs=1e-3)
 
 
 def test_a_time_budget_anneals_the_learning_rate():

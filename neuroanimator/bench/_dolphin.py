@@ -43,6 +43,7 @@ from ._suite import cached_dataset, default_spec, model_key
 N = 50
 _STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_rng(seed))
 SHAPE_BOUND = _paper.DOLPHIN_SHAPE_BOUND  # the issue's bound, stated and argued there
+FORWARD_TOLERANCE = _paper.DOLPHIN_FORWARD_TOLERANCE
 
 
 def spring_lengths(model, states):
@@ -147,32 +148,65 @@ def _hierarchical(options, model, train_split, validation, seconds: float, noise
                   "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
 
 
-def swim_score(model, runs: dict):
-    """The error of the distance swum over whole validation runs (`data.sample_windows`'s
-    `run_states`, `run_controls`), free-running from their starts: `|emulated / physical - 1|`
-    of the runs' mean. Short windows cannot see it: the water damps gliding weakly, so a small
-    bias in the velocity change adds up over tens of seconds."""
+def validation_fidelity(model, runs: dict):
+    """`emulator -> (distance ratio, shape error)` over whole validation runs
+    (`data.sample_windows`'s `run_states`, `run_controls`), free-running from their starts: the
+    ratio of the runs' mean distances swum, emulated / physical, and the mean spring-length
+    deviation from the physical runs (m), as `fidelity` measures them on the trials."""
     s0, u = runs["run_states"][:, 0], runs["run_controls"]
     physical = swum(model, runs["run_states"]).mean()
+    lengths = spring_lengths(model, runs["run_states"])
+
+    def measure(emulator) -> tuple[float, float]:
+        emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u)], axis=1)
+        shape = np.abs(spring_lengths(model, emulated) - lengths)[:, 1:].mean()
+        return float(swum(model, emulated).mean() / physical), float(shape)
+
+    return measure
+
+
+def swim_score(model, runs: dict):
+    """`|emulated / physical - 1|` of the distance swum over whole validation runs (see
+    `validation_fidelity`). Short windows cannot see it: the water damps gliding weakly, so a
+    small bias in the velocity change adds up over tens of seconds."""
+    measure = validation_fidelity(model, runs)
 
     def score(emulator) -> float:
-        emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u)], axis=1)
-        ratio = swum(model, emulated).mean() / physical
-        return float(abs(ratio - 1)) if np.isfinite(ratio) else np.inf
+        value = abs(measure(emulator)[0] - 1)
+        return float(value) if np.isfinite(value) else np.inf
 
     return score
 
 
-def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser, select: bool,
-                   seed: int):
+def targets_score(model, runs: dict):
+    """How far the validation runs are from the issue's two targets, the worse one as a
+    fraction of its allowance: `max(|distance ratio - 1| / 0.10, shape error / SHAPE_BOUND)`
+    (below 1: both met). Rollout training moves the hierarchy's distance and its shape error
+    in opposite directions, so a score on distance alone can keep a deformed epoch."""
+    measure = validation_fidelity(model, runs)
+
+    def score(emulator) -> float:
+        ratio, shape = measure(emulator)
+        value = max(abs(ratio - 1) / FORWARD_TOLERANCE, shape / SHAPE_BOUND)
+        return float(value) if np.isfinite(value) else np.inf
+
+    return score
+
+
+SCORES = {"targets": targets_score, "swim": swim_score}
+
+
+def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser,
+                   select: str | None, seed: int):
     """`emulator` fine-tuned through `K`-step rollouts with its regularisation steps for
-    `seconds` (its one-step training took the rest of the equal time), keeping the epoch
-    that swims the validation runs best where `select`, else the best validation windows."""
+    `seconds` (its one-step training took the rest of the equal time), keeping the epoch of
+    the best `SCORES[select]` over the validation runs, or of the best validation windows
+    where `select` is None."""
     bar = tqdm(desc=f"rollout training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
                                 max_seconds=seconds, max_epochs=200, seed=seed,
-                                select=swim_score(model, windows["validation"]) if select else None,
+                                select=SCORES[select](model, windows["validation"]) if select else None,
                                 progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
     bar.close()
     tuned = tuned.with_regulariser(None)
@@ -185,7 +219,7 @@ def _rollout_tuned(options, model, emulator, record, windows, label: str, second
 def rollout_windows(model, steps: int, runs: int, seconds: float, validation_runs: int, validation_seconds: float,
                     seed: int, progress: bool) -> tuple[dict, float]:
     """Training and validation windows for rollout training, from streams of their own (the
-    validation runs as long as the trials, for `swim_score`)."""
+    validation runs as long as the trials, for `SCORES`)."""
     t = time.perf_counter()
     train_w = sample_windows(model, N, runs, seconds, steps, seed=seed, progress=progress)
     val_w = sample_windows(model, N, validation_runs, validation_seconds, steps, seed=seed + 1000, progress=progress)
@@ -196,19 +230,22 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
                 seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
                 physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 4,
                 rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0,
-                validation_runs: int = 60, select: bool = True, tuned_seeds: int = 3) -> dict:
+                validation_runs: int = 60, select: str | None = "targets", tuned_seeds: int = 3) -> dict:
     """Every emulator gets `train_seconds` of training. The rollout-trained ones ("4-step")
     spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
     `window_seconds`, through their regularisation steps, after one-step training (with noise
-    injection) for the rest; where `select`, they keep the epoch whose distance swum over
-    `validation_runs` validation runs as long as the trials is nearest the physical one
-    (`swim_score`), else the one of the lowest validation window loss. The rollout-trained
+    injection) for the rest; they keep the epoch of the best `SCORES[select]` over
+    `validation_runs` validation runs as long as the trials ("targets": nearest both the
+    distance and the shape targets; "swim": nearest the physical distance swum), or where
+    `select` is None the one of the lowest validation window loss. The rollout-trained
     hierarchy is trained with `tuned_seeds` seeds (its rows "(seed k)" beyond the first), to
     show how much its figures depend on training's randomness."""
     from ._run import _write
 
     if tuned_seeds < 1:
         raise ValueError("tuned_seeds >= 1 is needed")
+    if select is not None and select not in SCORES:
+        raise ValueError(f"select is one of {', '.join(SCORES)} or None, not {select!r}")
     model = load_model("dolphin")
     ds, data_record = dataset(options, examples, options.progress)
     train_split, validation = ds.split("train"), ds.split("validation")
@@ -220,7 +257,7 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
     data_record["windows"] = {"runs": window_runs, "seconds": window_seconds, "steps": rollout_steps,
                               "count": int(windows["train"]["states"].shape[0]),
                               "validation_runs": validation_runs, "validation_seconds": seconds,
-                              "select": "swim" if select else "windows", "sampling_seconds": window_seconds_taken}
+                              "select": select or "windows", "sampling_seconds": window_seconds_taken}
     tuned = f"noise {input_noise:g}, {rollout_steps}-step"
 
     for label, noise in (("monolithic", 0.0), (f"monolithic, noise {input_noise:g}", input_noise)):

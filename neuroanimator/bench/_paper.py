@@ -26,6 +26,8 @@ FIG12_TARGET_MODELS = ("pendulum-passive", "pendulum-active")  # the others: rep
 # over 60 s. The springs are 0.05-0.4 m long and a muscle shortens its springs by up to 30%,
 # about 0.1 m; 0.02 m is a fifth of a full contraction, a wobble rather than a wrong shape.
 DOLPHIN_SHAPE_BOUND = 0.02
+# Its forward-distance target (issue 5): within 10% of the physical model's over 60 s.
+DOLPHIN_FORWARD_TOLERANCE = 0.10
 
 # Training target (issue 3): each pendulum emulator within this wall time on 2 cores.
 TRAIN_MAX_SECONDS = 120.0

@@ -343,14 +343,18 @@ def _rollout_sentence(result: dict) -> str:
 
 
 def _selection_sentence(windows: dict, tuned: dict) -> str:
-    if windows.get("select") != "swim":
+    select = windows.get("select")
+    if select not in ("swim", "targets"):
         return " Each kept the epoch of its lowest validation loss." if tuned else ""
     kept = "; ".join(
-        f"{_short(k)} epoch {v['best_epoch']} of {v['epochs']} (error {_fmt(v['scores'][v['best_epoch']])}; "
-        f"the epochs' errors {_fmt(min(v['scores']))}-{_fmt(max(v['scores']))})" for k, v in tuned.items())
+        f"{_short(k)} epoch {v['best_epoch']} of {v['epochs']} (score {_fmt(v['scores'][v['best_epoch']])}; "
+        f"the epochs' scores {_fmt(min(v['scores']))}-{_fmt(max(v['scores']))})" for k, v in tuned.items())
+    measure = ("is nearest the physical one, |emulated / physical - 1|" if select == "swim" else
+               "and shape are nearest both targets, the worse as a fraction of its allowance, "
+               "max(|emulated / physical - 1| / 0.1, shape error / 0.02 m): below 1, both met")
     return (f" Each kept the epoch (0: before rollout training) whose distance swum over {windows['validation_runs']} "
-            f"free validation runs of {windows['validation_seconds']:g} s (a stream of their own, not the trials) is "
-            f"nearest the physical one, |emulated / physical - 1|: {kept}.")
+            f"free validation runs of {windows['validation_seconds']:g} s (a stream of their own, not the trials) "
+            f"{measure}: {kept}.")
 
 
 def _seeds_sentence(result: dict) -> str:

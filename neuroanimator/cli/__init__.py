@@ -280,7 +280,7 @@ def cmd_bench(args):
         result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
                                    trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
                                    video=not args.no_video, rollout_steps=args.rollout_steps,
-                                   rollout_share=args.rollout_share, select=args.select == "swim",
+                                   rollout_share=args.rollout_share, select=None if args.select == "windows" else args.select,
                                    tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs)
         print("\n" + dolphin_summary(result))
     else:
@@ -473,12 +473,14 @@ def _add_bench_parser(sub):
             b.add_argument("--rollout-share", type=float, default=0.6,
                            help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
                                 "one-step training for the rest (default 0.6)")
-            b.add_argument("--select", choices=("swim", "windows"), default="swim",
-                           help="which epoch of rollout training to keep: 'swim' the one whose distance swum over the "
-                                "free validation runs (as long as the trials) is nearest the physical one (default), "
-                                "'windows' the one of the lowest validation loss on the short windows")
+            b.add_argument("--select", choices=("targets", "swim", "windows"), default="targets",
+                           help="which epoch of rollout training to keep, by the free validation runs (as long as the "
+                                "trials): 'targets' the one nearest both the 10%% distance and the shape targets, "
+                                "max(|distance ratio - 1| / 0.1, shape error / 0.02 m) (default); 'swim' the one whose "
+                                "distance swum is nearest the physical one; 'windows' the one of the lowest validation "
+                                "loss on the short windows")
             b.add_argument("--validation-runs", type=int, default=60,
-                           help="validation runs for rollout training and --select swim (default 60)")
+                           help="validation runs for rollout training and --select targets|swim (default 60)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
