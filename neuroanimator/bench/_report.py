@@ -337,9 +337,10 @@ def _rollout_sentence(result: dict) -> str:
     return (f" The {next(iter(tuned.values()))['rollout_steps']}-step ones spent {1 - share:.0%} of that time on "
             f"one-step training with noise injection and {share:.0%} on rollout training, through their "
             f"regularisation steps, on {w['count']:,} windows of {w['runs']} swimming runs of {w['seconds']:g} s "
-            f"(sampled in {w['sampling_seconds']:.0f} s); their rollout validation loss fell "
+            f"(sampled in {w['sampling_seconds']:.0f} s); their rollout validation loss, before rollout training -> "
+            f"at the epoch kept: "
             + "; ".join(f"{_short(k)} {_fmt(v['initial_validation_loss'])} -> {_fmt(v['validation_loss'])} "
-                        f"in {v['epochs']} epochs" for k, v in tuned.items()) + "." + _selection_sentence(w, tuned))
+                        f"({v['epochs']} epochs)" for k, v in tuned.items()) + "." + _selection_sentence(w, tuned))
 
 
 def _selection_sentence(windows: dict, tuned: dict) -> str:
