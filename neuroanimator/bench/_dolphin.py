@@ -180,8 +180,8 @@ def swim_score(model, runs: dict):
 
 def targets_score(model, runs: dict):
     """How far the validation runs are from the issue's two targets, the worse one as a
-    fraction of its allowance: `max(|distance ratio - 1| / 0.10, shape error / SHAPE_BOUND)`
-    (below 1: both met). Rollout training moves the hierarchy's distance and its shape error
+    fraction of its allowance: `max(|distance ratio - 1| / FORWARD_TOLERANCE, shape error /
+    SHAPE_BOUND)` (below 1: both met). Rollout training moves the hierarchy's distance and its shape error
     in opposite directions, so a score on distance alone can keep a deformed epoch."""
     measure = validation_fidelity(model, runs)
 

@@ -352,7 +352,8 @@ def _selection_sentence(windows: dict, tuned: dict) -> str:
         f"the epochs' scores {_fmt(min(v['scores']))}-{_fmt(max(v['scores']))})" for k, v in tuned.items())
     measure = ("is nearest the physical one, |emulated / physical - 1|" if select == "swim" else
                "and shape are nearest both targets, the worse as a fraction of its allowance, "
-               "max(|emulated / physical - 1| / 0.1, shape error / 0.02 m): below 1, both met")
+               f"max(|emulated / physical - 1| / {_paper.DOLPHIN_FORWARD_TOLERANCE:g}, shape error / "
+               f"{_paper.DOLPHIN_SHAPE_BOUND:g} m): below 1, both met")
     return (f" Each kept the epoch (0: before rollout training) whose distance swum over {windows['validation_runs']} "
             f"free validation runs of {windows['validation_seconds']:g} s (a stream of their own, not the trials) "
             f"{measure}: {kept}.")

@@ -280,7 +280,8 @@ def cmd_bench(args):
         result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
                                    trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
                                    video=not args.no_video, rollout_steps=args.rollout_steps,
-                                   rollout_share=args.rollout_share, select=None if args.select == "windows" else args.select,
+                                   rollout_share=args.rollout_share,
+                                   select=None if args.select == "windows" else args.select,
                                    tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs)
         print("\n" + dolphin_summary(result))
     else:
