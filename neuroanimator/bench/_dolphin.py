@@ -165,32 +165,32 @@ def validation_fidelity(model, runs: dict):
     return measure
 
 
+def _validation_score(model, runs: dict, of):
+    """`emulator -> of(distance ratio, shape error)` over the validation runs (see
+    `validation_fidelity`), infinite where that is not finite."""
+    measure = validation_fidelity(model, runs)
+
+    def score(emulator) -> float:
+        value = of(*measure(emulator))
+        return float(value) if np.isfinite(value) else np.inf
+
+    return score
+
+
 def swim_score(model, runs: dict):
     """`|emulated / physical - 1|` of the distance swum over whole validation runs (see
     `validation_fidelity`). Short windows cannot see it: the water damps gliding weakly, so a
     small bias in the velocity change adds up over tens of seconds."""
-    measure = validation_fidelity(model, runs)
-
-    def score(emulator) -> float:
-        value = abs(measure(emulator)[0] - 1)
-        return float(value) if np.isfinite(value) else np.inf
-
-    return score
+    return _validation_score(model, runs, lambda ratio, shape: abs(ratio - 1))
 
 
 def targets_score(model, runs: dict):
     """How far the validation runs are from the issue's two targets, the worse one as a
     fraction of its allowance: `max(|distance ratio - 1| / FORWARD_TOLERANCE, shape error /
-    SHAPE_BOUND)` (below 1: both met). Rollout training moves the hierarchy's distance and its shape error
-    in opposite directions, so a score on distance alone can keep a deformed epoch."""
-    measure = validation_fidelity(model, runs)
-
-    def score(emulator) -> float:
-        ratio, shape = measure(emulator)
-        value = max(abs(ratio - 1) / FORWARD_TOLERANCE, shape / SHAPE_BOUND)
-        return float(value) if np.isfinite(value) else np.inf
-
-    return score
+    SHAPE_BOUND)` (below 1: both met). Rollout training moves the hierarchy's distance and its
+    shape error in opposite directions, so a score on distance alone can keep a deformed epoch."""
+    return _validation_score(model, runs,
+                             lambda ratio, shape: max(abs(ratio - 1) / FORWARD_TOLERANCE, shape / SHAPE_BOUND))
 
 
 SCORES = {"targets": targets_score, "swim": swim_score}
