@@ -15,6 +15,9 @@ demo: $(STAMP)
 	$(BIN)/neuroanimator demo --out out/demo
 
 test: $(STAMP)
+	$(BIN)/ruff check neuroanimator tests benchmarks
+	$(BIN)/mypy
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -8,12 +8,14 @@ one-line error.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
 import os
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -36,21 +38,40 @@ def digest(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write `data` to `path` so that a reader sees the old file or the new, never half of one."""
+@contextlib.contextmanager
+def atomic_path(path: str | Path, *, suffix: str = "") -> Iterator[Path]:
+    """A temporary file beside `path` (named `<name>.tmp-*<suffix>`) for the block to write;
+    renamed over `path` when the block ends, removed when it raises, so that a reader sees the
+    old file or the new, never half of one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=suffix)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
+        yield Path(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Write `data` to `path` so that a reader sees the old file or the new, never half of one."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def remove_stale_temporaries(path: str | Path) -> list[Path]:
+    """Remove the temporary files that writes of `path` left when their process was killed
+    between creating them and renaming them into place; returns what was removed. Only the
+    owner of `path` (the one process that writes it) may call this."""
+    path = Path(path)
+    stale = sorted(path.parent.glob(path.name + ".tmp-*")) if path.parent.is_dir() else []
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
 
 
 def save(path: str | Path, kind: str, arrays: dict[str, np.ndarray], metadata: dict) -> None:
@@ -62,7 +83,7 @@ def save(path: str | Path, kind: str, arrays: dict[str, np.ndarray], metadata: d
     meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind, **metadata}
     meta["arrays_sha256"] = digest(arrays)
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays, **{_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)})
+    np.savez(buffer, allow_pickle=False, **arrays, **{_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)})
     atomic_write_bytes(path, buffer.getvalue())
 
 

@@ -38,8 +38,8 @@ def trained(small_dataset, tmp_path_factory):
 
 def run_cli(*args, timeout=600):
     """Run the command line in a subprocess; returns the CompletedProcess."""
-    return subprocess.run([sys.executable, "-m", "neuroanimator", *map(str, args)], capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "neuroanimator", *map(str, args)], check=False,
+                          capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture

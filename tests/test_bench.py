@@ -77,7 +77,8 @@ def test_dolphin_rows_join_table2_and_fig12(options):
     assert len(v["curve"]) == 5 and v["shape_error"] > 0 and v["regularised"]["shape_error"] > 0
     assert v["regularised"]["curve"] != v["curve"]
     report = (options.out / "BENCHMARKS.md").read_text()
-    assert "| dolphin | N^50 + regularisation |" in report and "Rows for pendulum-passive: from `test`" in report
+    assert "| dolphin | N^50 + regularisation |" in report
+    assert "Command: `test`  \n" in report and "Command: `test dolphin`  \n" in report  # each run in its own tables
 
 
 def test_fig12_trials_follow_the_protocol():

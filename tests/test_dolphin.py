@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from neuroanimator import NeuroAnimatorError
-from neuroanimator.physics import load_model
-from neuroanimator.physics._dolphin import NODES, DolphinModel
+from neuroanimator.physics import NODES, DolphinModel, load_model
 
 
 def _params(**changes):
@@ -28,7 +27,7 @@ def _vacuum(**changes):
 
 
 def _wave(model, seconds, frequency=0.5, lag=1.2):
-    t = np.arange(int(round(seconds / model.dt))) * model.dt
+    t = np.arange(round(seconds / model.dt)) * model.dt
     u = np.zeros((len(t), 6))
     for half, delay in ((0, 0.0), (1, lag)):
         wave = np.sin(2 * np.pi * frequency * t - delay)
@@ -90,7 +89,7 @@ def test_integrator_converges_at_first_order():
 
     def final(dt):
         model = DolphinModel(_vacuum(dt=dt))
-        steps = int(round(seconds / dt))
+        steps = round(seconds / dt)
         return model.simulate(s0[None], np.full((1, steps, 6), 0.3))[0, -1, : 3 * NODES]
 
     reference = final(0.00002)
@@ -183,7 +182,7 @@ def test_hierarchy_round_trips_the_state(dolphin):
     import jax
     import jax.numpy as jnp
 
-    from neuroanimator.emulator._hierarchical import HierarchicalEmulator
+    from neuroanimator.emulator import HierarchicalEmulator
 
     e = HierarchicalEmulator.create(dolphin.layout, dolphin.segments(), 50, dolphin.dt, key=jax.random.PRNGKey(0))
     rng = np.random.default_rng(3)
@@ -247,7 +246,7 @@ def test_bench_dolphin_tiny(tmp_path):
         assert result["fidelity"][name + "+regularisation"]["shape_error"] < result["fidelity"][name]["shape_error"]
     report = (tmp_path / "B.md").read_text()
     assert "## The dolphin" in report and "nearest both targets" in report
-    from neuroanimator.cli import dolphin_summary
+    from neuroanimator.bench import dolphin_summary
 
     lines = dolphin_summary(result).splitlines()  # what `bench dolphin` prints: every row, untimed ones too
     assert len(lines) == 1 + len(result["fidelity"]) and lines[-1].endswith(" -")
@@ -403,11 +402,14 @@ def test_swim_score_is_zero_for_the_physics_and_grows_with_a_slower_swimmer(dolp
 
 
 def test_a_time_budget_anneals_the_learning_rate():
-    from neuroanimator.train._schedule import annealed_adam, budget_progress, set_progress
+    from neuroanimator.train import Budget, budget_schedule, scale_by_budget
 
-    state = annealed_adam(1e-3).init({"w": np.zeros(2, np.float32)})
-    lr = lambda p: float(set_progress(state, 1e-3, p).hyperparams["learning_rate"])
+    lr = lambda p: float(budget_schedule(1e-3)(p))
     assert lr(0.0) == pytest.approx(1e-3) and lr(1.0) == pytest.approx(2e-5) and lr(0.5) == pytest.approx(5.1e-4)
+    # the transformation scales updates by the rate at the budget spent that the loop passes
+    step = scale_by_budget(budget_schedule(1e-3))
+    updates, _ = step.update({"w": np.ones(2, np.float32)}, step.init(None), budget_progress=1.0)
+    np.testing.assert_allclose(np.asarray(updates["w"]), -2e-5, rtol=1e-5)
     # progress is the share of the budget spent, epochs or seconds, whichever runs out first
-    assert budget_progress(10, 100, 30.0, 60.0) == 0.5 and budget_progress(50, 100, 3.0, 60.0) == 0.5
-    assert budget_progress(50, 100, 1e9, None) == 0.5
+    assert Budget(100, 60.0).progress(10, 30.0) == 0.5 and Budget(100, 60.0).progress(50, 3.0) == 0.5
+    assert Budget(100).progress(50, 1e9) == 0.5

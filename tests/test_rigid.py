@@ -7,10 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from neuroanimator import NeuroAnimatorError
+from neuroanimator import NeuroAnimatorError, rotations
 from neuroanimator.data import generate
-from neuroanimator.emulator import LocalFrame, TDelta
-from neuroanimator.emulator import _rotations as rotations
+from neuroanimator.emulator import TDelta, TZero
 from neuroanimator.physics import load_model
 from neuroanimator.train import TrainConfig, train
 
@@ -34,7 +33,7 @@ def truck():
 
 def _move(layout, state, heading, shift):
     """A state turned by `heading` about the vertical and moved by `shift` (3,)."""
-    p, q, v, _ = layout.root
+    p, q, v, _ = layout.frame.root
     state = jnp.asarray(state)
     state = state.at[p : p + 3].set(rotations.rotate_z(heading, state[p : p + 3]) + shift)
     state = state.at[q : q + 4].set(rotations.multiply(rotations.about_z(heading), state[q : q + 4]))
@@ -58,14 +57,14 @@ def truck_emulator(truck, tmp_path_factory):
 
 
 def test_layouts_are_derived_from_the_models(lander, truck):
-    assert lander.layout.state.size == 13 and lander.layout.root == (0, 3, 7, 10)
+    assert lander.layout.state.size == 13 and lander.layout.frame.root == (0, 3, 7, 10)
     assert lander.layout.quaternion_indices == (3,) and lander.layout.control.size == 4
     # truck: wheel angles left out (round wheels), their spin rates kept; the limited steering
     # hinge is a plain value, not a wrapped angle
     assert truck.layout.state.size == 19 and "wheel_fl" not in truck.layout.state.names
     assert "wheel_fl.vel" in truck.layout.state.names and truck.layout.angle_indices == ()
     assert truck.layout.control.names == ("drive", "steering_rate")
-    assert load_model("pendulum-active").layout.root is None
+    assert isinstance(load_model("pendulum-active").layout.frame, TZero)
 
 
 def test_rotation_vector_compose_and_difference_round_trip():
@@ -83,7 +82,7 @@ def test_tdelta_and_local_frame_round_trip(lander, truck):
     rng = np.random.default_rng(1)
     for model in (lander, truck):
         layout = model.layout
-        delta, frame = TDelta(layout.quaternion_indices), LocalFrame.from_layout(layout)
+        delta, frame = TDelta(layout.quaternion_indices), layout.frame
         s, s1 = (jnp.asarray(x, jnp.float32) for x in model.sample_initial_states(rng, 2))
         change = delta(s, s1)
         assert change.shape == (layout.state.size - 1,)
@@ -110,7 +109,7 @@ def test_emulation_is_equivariant_with_local_frame(lander, lander_emulator):
 def test_simulate_far_away_equals_transformed_original(lander, lander_emulator):
     """Over 300 super steps (150 s), long enough for float32 differences to grow in a
     sensitive emulation, a trajectory started far away and turned is the near one, moved."""
-    frame = LocalFrame.from_layout(lander.layout)
+    frame = lander.layout.frame
     s0 = lander.sample_initial_states(np.random.default_rng(7), 3)
     u = np.random.default_rng(8).uniform(0, 1, (3, 300, 4)) * [1, 0.3, 0.3, 0.3]
     # each start moved to (x, y) and turned to a heading, in float64
@@ -174,7 +173,7 @@ def test_truck_drives_forward_backward_and_turns(truck, truck_emulator, which):
 def test_landing_starts_are_low_and_gentle(lander):
     """The `landing` starts: half the runs low over the ground (standing height to 2 m above),
     nearly upright and slow; the rest the flight starts. An unknown name is a one-line error."""
-    from neuroanimator.physics._registry import LANDER_REST_HEIGHT
+    from neuroanimator.physics import LANDER_REST_HEIGHT
 
     rng = np.random.default_rng(0)
     flight = lander.sample_initial_states(rng, 2000)

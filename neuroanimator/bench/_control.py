@@ -8,13 +8,21 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..cli._control import replay_summary, result_summary, write_outputs
-from ..control import TASKS, get_task
-from ..control._baselines import BASELINES, run_baseline
-from ..control._solve import TaskProblem, solve
+from ..control import (
+    BASELINES,
+    TASKS,
+    TaskProblem,
+    get_task,
+    replay_summary,
+    result_summary,
+    run_baseline,
+    solve,
+    write_outputs,
+)
 from ..physics import load_model
-from ..render._plot import plot_convergence
+from ..render import plot_convergence
 from ._machine import machine_info
+from ._options import earlier_result, write_result
 from ._suite import default_spec, trained_emulator
 
 GOAL_SEED_OFFSET = 7000  # random goals use seed + this: a stream no emulator's data uses
@@ -89,7 +97,6 @@ def fig14(options, emulator, model, *, iterations: int = 60,
 def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
                 baseline_evaluations: int = 20_000, baseline_seconds: float = 120.0, baselines=BASELINES,
                 video: bool = True) -> dict:
-    from ._run import _write, earlier_result
 
     results = {}
     for name in tasks:
@@ -149,5 +156,19 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
     result = {"command": options.command, "machine": machine_info(), **settings,
               "tasks": {name: tasks[name] for name in TASKS if name in tasks},
               "fig14": fig if fig is not None else earlier.get("fig14")}
-    _write(options, "control", result)
+    write_result(options, "control", result)
     return result
+
+
+def control_summary(result: dict) -> str:
+    """`bench control`'s table on the terminal (`run_control`'s result)."""
+    lines = [(f"{'task':<16}{'iterations':>11}{'s':>7}{'compile s':>10}{'open met':>9}{'closed met':>11}"
+              f"{'goals open':>11}{'goals closed':>13}  vs best baseline (open, closed loop)")]
+    for name, t in result["tasks"].items():
+        s, g = t["synthesis"], t["random_goals"]
+        lines.append(f"{name:<16}{s['iterations']:>11}{s['seconds']:>7.2f}{s['compile_seconds']:>10.2f}"
+                     f"{t['open_loop']['met']!s:>9}{(t['closed_loop'] or {}).get('met')!s:>11}"
+                     f"{g['open_loop_met']:>8}/{g['count']:<2}{g['closed_loop_met']:>10}/{g['count']:<2}"
+                     "  " + ", ".join(f"{'>' if v['lower_bound'] else ''}{v['speedup']:.0f}x"
+                                      for v in t["speedups"].values()))
+    return "\n".join(lines)

@@ -30,15 +30,13 @@ from tqdm.auto import tqdm
 
 from ..data import Dataset, sample_windows, typical_controls
 from ..emulate import compare, time_against_physics
-from ..emulator import load_checkpoint
-from ..emulator._hierarchical import HierarchicalEmulator, train_hierarchical
-from ..emulator._transforms import NodeFrame
+from ..emulator import HierarchicalEmulator, load_checkpoint
 from ..physics import hold, load_model
-from ..physics._dolphin import NODES
-from ..train import TrainConfig, train, train_rollout
+from ..train import TrainConfig, train, train_hierarchical, train_rollout
 from . import _paper
 from ._machine import machine_info
-from ._suite import cached_dataset, default_spec, model_key
+from ._options import write_result
+from ._suite import cached_dataset, default_spec
 
 N = 50
 _STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_rng(seed))
@@ -47,15 +45,13 @@ FORWARD_TOLERANCE = _paper.DOLPHIN_FORWARD_TOLERANCE
 
 
 def spring_lengths(model, states):
-    x = states[..., : 3 * NODES].reshape(*states.shape[:-1], NODES, 3)
-    s = model.structure.springs
-    return np.linalg.norm(x[..., s[:, 1], :] - x[..., s[:, 0], :], axis=-1)
+    return model.spring_lengths(states)
 
 
 def shape_error(model, emulated, physical) -> float:
     """Mean |spring length| deviation of the emulated body from the physical one (m), over
     trials, springs and the super steps after the start."""
-    return float(np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))[:, 1:].mean())
+    return model.extra_errors(emulated, physical)["shape_error"]
 
 
 def swum(model, states) -> np.ndarray:
@@ -71,13 +67,13 @@ def swum(model, states) -> np.ndarray:
 
 def forward_axes(model, states) -> np.ndarray:
     """`(..., 3)`: the body's forward (tail-to-nose) axis in each state."""
-    axes = jax.vmap(NodeFrame.from_layout(model.layout).axes)(np.asarray(states, np.float32).reshape(-1, states.shape[-1]))
+    axes = jax.vmap(model.layout.frame.axes)(np.asarray(states, np.float32).reshape(-1, states.shape[-1]))
     return np.asarray(axes, np.float64)[..., 0].reshape(*states.shape[:-1], 3)
 
 
 def trials(model, count: int, seconds: float, seed: int):
     rng = np.random.default_rng([seed, _STREAM])
-    steps = int(round(seconds / (model.dt * N)))
+    steps = round(seconds / (model.dt * N))
     s0 = model.sample_release_states(rng, count)
     u = typical_controls(model, rng, count, steps, model.dt * N)
     return s0, u
@@ -115,7 +111,7 @@ def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
     model = load_model("dolphin")
     spec = default_spec("dolphin", N, seed=options.seed, examples=examples)
     ds, seconds = cached_dataset(spec, options.cache, model, retrain=options.retrain, progress=progress)
-    return ds, {"cached": seconds == 0.0, "seconds": seconds, "key": spec.data_key(model_key(model))}
+    return ds, {"cached": seconds == 0.0, "seconds": seconds, "key": spec.data_key(model.cache_key)}
 
 
 def _monolithic(options, ds, data_record, hidden: int, seconds: float, noise: float):
@@ -138,12 +134,9 @@ def _monolithic(options, ds, data_record, hidden: int, seconds: float, noise: fl
 
 def _hierarchical(options, model, train_split, validation, seconds: float, noise: float, label: str, seed: int):
     hier = HierarchicalEmulator.create(model.layout, model.segments(), N, model.dt, key=jax.random.PRNGKey(seed))
-    bar = tqdm(desc=f"training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     hier, meta = train_hierarchical(hier, train_split, validation, max_seconds=seconds, max_epochs=2000,
-                                    seed=seed, input_noise=noise,
-                                    progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
-    bar.close()
+                                    seed=seed, input_noise=noise, progress=options.progress, desc=f"training {label}")
     return hier, {"validation_loss": meta["validation_loss"], "cached": False,
                   "train_seconds": time.perf_counter() - t, "epochs": meta["epochs"]}
 
@@ -202,13 +195,11 @@ def _rollout_tuned(options, model, emulator, record, windows, label: str, second
     `seconds` (its one-step training took the rest of the equal time), keeping the epoch of
     the best `SCORES[select]` over the validation runs, or of the best validation windows
     where `select` is None."""
-    bar = tqdm(desc=f"rollout training {label}", unit="epoch", disable=not options.progress)
     t = time.perf_counter()
     tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
                                 max_seconds=seconds, max_epochs=200, seed=seed,
                                 select=SCORES[select](model, windows["validation"]) if select else None,
-                                progress=lambda i, v: (bar.update(1), bar.set_postfix(val=f"{v:.3g}")))
-    bar.close()
+                                progress=options.progress, desc=f"rollout training {label}")
     tuned = tuned.with_regulariser(None)
     return tuned, {**record, "one_step_train_seconds": record["train_seconds"],
                    "train_seconds": record["train_seconds"] + time.perf_counter() - t, "rollout": {
@@ -240,7 +231,6 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
     `select` is None the one of the lowest validation window loss. The rollout-trained
     hierarchy is trained with `tuned_seeds` seeds (its rows "(seed k)" beyond the first), to
     show how much its figures depend on training's randomness."""
-    from ._run import _write
 
     if tuned_seeds < 1:
         raise ValueError("tuned_seeds >= 1 is needed")
@@ -294,8 +284,8 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
                                              repeats=repeats)
     files = {}
     if video:
-        from ..cli._emulation import render_animation
         from ..emulate import resample
+        from ..render import render_animation
 
         # the emulator that keeps the shape best over the trials
         shown = min(rows, key=lambda name: rows[name]["shape_error"])
@@ -312,5 +302,16 @@ def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0
               "seconds": seconds, "shape_bound": SHAPE_BOUND,
               "data": data_record, "training": records, "fidelity": rows, "timing": timings, "files": files,
               "physical_us_per_step": timings["monolithic"]["physical_seconds"] / timings["monolithic"]["physical_steps"] * 1e6}
-    _write(options, "dolphin", result)
+    write_result(options, "dolphin", result)
     return result
+
+
+def dolphin_summary(result: dict) -> str:
+    """`bench dolphin`'s table on the terminal (`run_dolphin`'s result)."""
+    lines = [(f"{'dolphin emulator':<60}{'state err':>10}{'shape err m':>12}{'forward':>9}{'start heading':>14}"
+              f"{'speed-up':>10}")]
+    for name, r in result["fidelity"].items():
+        timed = result["timing"].get(name)  # the hierarchy's other training seeds are not timed again
+        lines.append(f"{name:<60}{r['mean_abs_error']:>10.4f}{r['shape_error']:>12.4f}{r['forward_ratio']:>9.2f}"
+                     f"{r['start_heading_ratio']:>14.2f}" + (f"{timed['speedup']:>9.0f}x" if timed else f"{'-':>10}"))
+    return "\n".join(lines)

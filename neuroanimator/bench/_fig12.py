@@ -1,6 +1,6 @@
 """Fig. 12: how far an emulator drifts from the physical model over 60 s.
 
-Protocol (issue 3, pinned so that figures stay comparable): 30 trials of 6,000 physical
+Protocol (pinned, so that figures stay comparable): 30 trials of 6,000 physical
 timesteps. Each joint angle starts uniform in [-pi/2, pi/2], velocities zero (the pendulum
 released from anywhere up to horizontal). Active models get smooth random controls within
 their limits, drawn per trial from a seed stream the training data never uses, and held
@@ -15,26 +15,26 @@ import numpy as np
 
 from ..data import smooth_random_inputs, typical_controls
 from ..emulate import compare
-from ..emulator import Emulator, LocalFrame
-from ..physics import Layout, MujocoModel
+from ..emulator import AbstractEmulator
+from ..physics import AbstractModel, Layout, LocalFrame
 
 # The trials' generator: `default_rng([seed, _STREAM])`; training data uses `default_rng(seed)`.
 _STREAM = 12
 
 
-def release_trials(model: MujocoModel, trials: int, seconds: float, seed: int):
+def release_trials(model: AbstractModel, trials: int, seconds: float, seed: int):
     """Initial states `(trials, S)` and per-simulator-step controls and forces
     `(trials, steps, size)` for the Fig. 12 protocol. A free body (lander, truck) starts
     where its training runs start, from its own sampler."""
     rng = np.random.default_rng([seed, _STREAM])
-    steps = int(round(seconds / model.dt))
+    steps = round(seconds / model.dt)
     s0 = model.sample_release_states(rng, trials)
     u = typical_controls(model, rng, trials, steps, model.dt)
     f = smooth_random_inputs(rng, model.layout.force, trials, steps, model.dt)
     return s0, u, f
 
 
-def drift(model: MujocoModel, emulator: Emulator, s0, u, f) -> dict:
+def drift(model: AbstractModel, emulator: AbstractEmulator, s0, u, f) -> dict:
     """One emulator's Fig. 12 curve on trials from `release_trials`.
 
     The inputs are sampled at the start of each super timestep and held over it. Returns
@@ -51,7 +51,7 @@ def drift(model: MujocoModel, emulator: Emulator, s0, u, f) -> dict:
     return result
 
 
-def summarise(model: MujocoModel, comparison) -> dict:
+def summarise(model: AbstractModel, comparison) -> dict:
     per_time = comparison.error.mean(axis=(0, 2))
     names = model.layout.change_names
     groups = {name: float(comparison.error[:, 1:, idx].mean()) for name, idx in state_groups(model.layout).items()}
@@ -72,8 +72,8 @@ def state_groups(layout: Layout) -> dict[str, list[int]]:
     size = len(names)
     groups = {}
     taken = set()
-    if layout.root is not None:
-        p, q, v, w = layout.root
+    if isinstance(layout.frame, LocalFrame):
+        p, q, v, w = layout.frame.root
         for label, start in (("position (m)", layout.change_index(p)), ("orientation (rad)", layout.change_index(q)),
                              ("velocity (m/s)", layout.change_index(v)),
                              ("angular velocity (rad/s)", layout.change_index(w))):
@@ -100,4 +100,14 @@ def far_away(layout: Layout, states: np.ndarray, distance: float, seed: int) -> 
     count = states.shape[0]
     direction = rng.uniform(-np.pi, np.pi, count)
     moves = np.stack([distance * np.cos(direction), distance * np.sin(direction), rng.uniform(-np.pi, np.pi, count)], 1)
-    return LocalFrame.from_layout(layout).from_start_frame(np.asarray(states)[:, None], moves)[:, 0], moves
+    return layout.frame.from_start_frame(np.asarray(states)[:, None], moves)[:, 0], moves
+
+
+def fig12_summary(result: dict) -> str:
+    """`bench fig12`'s table on the terminal (`run_fig12`'s result)."""
+    lines = [f"{'model':<18}{'N':>5}{'mean |error|':>14}"]
+    for model, by_n in result["models"].items():
+        for n, v in by_n.items():
+            lines.append(f"{model:<18}{n:>5}{v['mean_abs_error']:>14.4f}")
+    lines.append(f"plot: {result['plot']}")
+    return "\n".join(lines)

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..emulate._rollout import median_seconds
+from ..emulate import median_seconds
 
 _LIBRARIES = ("jax", "jaxlib", "equinox", "optax", "mujoco", "numpy")
 
@@ -29,7 +29,7 @@ def _cpu_model() -> str:
 
 def machine_info() -> dict:
     """Cores, CPU model, platform, library versions, JAX device and the date (UTC)."""
-    versions = {}
+    versions: dict[str, str | None] = {}
     for name in _LIBRARIES:
         try:
             versions[name] = importlib.metadata.version(name)

@@ -1,4 +1,4 @@
-"""The paper's own numbers (`../shared/paper/DIGEST.md` section 5), printed beside ours.
+"""The paper's own numbers (its Table 2 and sec. 6), printed beside ours, and our targets.
 
 Table 2: seconds for 20,000 physical timesteps on 1998 hardware, for the physical model and
 for the emulators `N^25`, `N^50`, `N^100` (and `N^50` with regularisation for the dolphin).
@@ -14,22 +14,23 @@ TABLE2_SECONDS = {
     "dolphin": {"physical": 63.00, 50: 0.95, "50+regularisation": 2.48},
 }
 
-# Our targets: at least this multiple of the paper's speed-up (issue 3).
+# Speed target: at least this multiple of the paper's speed-up.
 TARGET_FACTOR = 2.5
 
-# Fig. 12 targets (issue 3): mean |error| over 60 s, and how flat it is across super timesteps.
+# Fig. 12 targets: mean |error| over 60 s, and how flat it is across super timesteps (the
+# paper's errors stay small and nearly the same for N^25, N^50 and N^100).
 FIG12_MAX_MEAN_ERROR = 0.05
 FIG12_MAX_SPREAD = 1.5
 FIG12_TARGET_MODELS = ("pendulum-passive", "pendulum-active")  # the others: reported, no target
 
-# The dolphin's shape bound (issue 5): mean spring-length deviation from the physical model's
+# The dolphin's shape bound: mean spring-length deviation from the physical model's
 # over 60 s. The springs are 0.05-0.4 m long and a muscle shortens its springs by up to 30%,
 # about 0.1 m; 0.02 m is a fifth of a full contraction, a wobble rather than a wrong shape.
 DOLPHIN_SHAPE_BOUND = 0.02
-# Its forward-distance target (issue 5): within 10% of the physical model's over 60 s.
+# Its forward-distance target: within 10% of the physical model's over 60 s.
 DOLPHIN_FORWARD_TOLERANCE = 0.10
 
-# Training target (issue 3): each pendulum emulator within this wall time on 2 cores.
+# Training target: each pendulum emulator within this wall time on 2 cores.
 TRAIN_MAX_SECONDS = 120.0
 
 
@@ -40,7 +41,7 @@ def paper_speedup(model: str, n) -> float | None:
         return None
     return row["physical"] / row[n]
 
-# Controller synthesis (issue 6; paper sec. 6): iterations the paper needed per task, and
+# Controller synthesis (paper sec. 6): iterations the paper needed per task, and
 # our targets.
 CONTROL_PAPER_ITERATIONS = {"pendulum-reach": 20, "truck-park": 15, "lander-land": 15, "dolphin-swim": 20}
 CONTROL_MAX_SECONDS = 2.0  # wall time per controller, compilation included (paper: under 10 s)

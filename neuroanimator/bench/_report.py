@@ -2,13 +2,16 @@
 
 Each `bench` command writes its own `<name>.json` (results, the command, the machine, the
 date); the report is rebuilt from all of them, so running one benchmark keeps the others'
-last results.
+last results. A run over some models or tasks keeps the other rows of the earlier run, each
+row naming the command that produced it: the report puts the rows of each run in tables of
+their own, headed by the run's command and machine, so that no table mixes runs.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -18,19 +21,9 @@ from . import _paper
 
 RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control")
 
-_PHYSICS_NOTE = """\
-The physical model is timed as a user who wants speed would run it: MuJoCo's Euler
-integrator (the cheapest that is stable at the pinned `dt` = 0.01 s; implicit in the joint
-damping), contacts disabled on the pendulums (nothing can touch) and reduced to what must
-touch on the lander (four foot pads and the hull) and the truck (one sphere per wheel
-against the ground, chassis-wheel pairs excluded), no sensors, no rendering, called through
-`mujoco.rollout` (one call for the whole motion; multi-threaded over a batch, one thread per
-core). The emulator is one `jax.jit`-compiled `lax.scan` over the super timesteps (`vmap`
-over a batch), weights compiled in as constants, inputs already in JAX arrays; compile time
-is reported separately. Both are timed in the same run: medians of back-to-back repeats in alternating blocks (each side warm).
-The dolphin's physical model is our own JAX simulator (linearised backward Euler, one jitted
-`lax.scan`, see the dolphin section), timed the same way; there is no batched line for it
-(1,024 trajectories of 2,000 of its steps would take minutes)."""
+# Where the reasoning behind the benchmarks lives, linked from the report.
+DESIGN_DOC = Path(__file__).resolve().parents[2] / "docs" / "design.md"
+FIG14_TASK = "lander-land"  # the task `bench control` draws Fig. 14 on
 
 
 def _fmt(x, digits=3):
@@ -53,160 +46,172 @@ def _table(header: list[str], rows: list[list]) -> str:
     return "\n".join(lines)
 
 
+def _prose(*sentences: str) -> str:
+    """One paragraph, wrapped so that the report reads as plain text too."""
+    return textwrap.fill(" ".join(sentences), width=100, break_long_words=False, break_on_hyphens=False)
+
+
 def _machine_line(machine: dict) -> str:
     libs = ", ".join(f"{k} {v}" for k, v in machine["libraries"].items() if v)
     return (f"{machine['cores']} cores, {machine['cpu']}, {machine['platform']}, Python {machine['python']}, "
             f"JAX device {machine['jax_device']}; {libs}; run {machine['date']}.")
 
 
+def _runs(result: dict, items: list[dict]) -> list[tuple[str, dict | None, list[dict]]]:
+    """`items` (rows of one result file) grouped by the run that produced them, in order of
+    first appearance: `(command, machine, items)`. A row names its command where rows of
+    several runs were merged, and its machine where it was recorded; rows of the file's own
+    command without one ran on the file's machine, those of another command on one that was
+    not recorded (None)."""
+    groups: dict[tuple, tuple[str, dict | None, list[dict]]] = {}
+    for item in items:
+        command = item.get("command") or result["command"]
+        machine = item.get("machine") or (result["machine"] if command == result["command"] else None)
+        key = (command, None if machine is None else machine["date"])
+        groups.setdefault(key, (command, machine, []))[2].append(item)
+    return list(groups.values())
+
+
+def _run_header(command: str, machine: dict | None) -> str:
+    where = (_machine_line(machine) if machine is not None else
+             "not recorded with these rows, which an earlier run wrote.")
+    return f"Command: `{command}`  \nMachine: {where}"
+
+
 def _source(result: dict) -> str:
-    return f"Command: `{result['command']}`  \nMachine: {_machine_line(result['machine'])}"
-
-
-def _other_commands(result: dict, rows) -> list[str]:
-    """Lines naming the earlier commands that produced some of the rows (a run over some
-    models keeps the other models' rows)."""
-    others: dict[str, list[str]] = {}
-    for r in rows:
-        command = r.get("command") or result["command"]
-        if command != result["command"] and r["model"] not in others.setdefault(command, []):
-            others[command].append(r["model"])
-    return [f"Rows for {', '.join(models)}: from `{command}` (an earlier run; see its git history for its machine)."
-            for command, models in others.items()] + ([""] if others else [])
+    return _run_header(result["command"], result["machine"])
 
 
 def _table2_section(result: dict, relative) -> str:
-    rows = []
-    for r in result["rows"]:
-        column = r["n"] if "variant" not in r else f"{r['n']}+{r['variant']}"  # the paper's column
-        paper = _paper.paper_speedup(r["model"], column)
-        target = None if paper is None else _paper.TARGET_FACTOR * paper
-        rows.append([
-            r["model"], f"N^{r['n']}" + (f" + {r['variant']}" if "variant" in r else ""), r["physical_seconds"] * 1e3,
-            r["emulator_seconds"] * 1e3, r["compile_seconds"], r["speedup"],
-            _paper.TABLE2_SECONDS.get(r["model"], {}).get("physical"), _paper.TABLE2_SECONDS.get(r["model"], {}).get(column),
-            paper, target, None if target is None else r["speedup"] >= target,
-        ])
     text = [
         "## Table 2: speed",
         "",
-        _source(result),
+        _prose(
+            "One trajectory of 20,000 physical timesteps on the physical model and on the emulator, ours in "
+            "milliseconds, the paper's (1998 hardware) in seconds; medians of repeats, the two sides timed "
+            "in alternating blocks of back-to-back calls (each warm). Target: a speed-up of "
+            f"{_paper.TARGET_FACTOR:g}x the paper's. The batched table runs many trajectories at once: MuJoCo "
+            "multi-threaded (one thread per core) against the `vmap`ped emulator; its target is a batched "
+            "speed-up of at least 5x the one-trajectory one. Its GFLOP/s count the network's multiply-adds; "
+            "the float32 2048x2048 matrix multiply in JAX shows what this machine can do."),
         "",
-        f"One trajectory, {result['physical_steps']:,} physical timesteps ({result['physical_steps'] * result['dt']:g} s of motion); "
-        f"ours in milliseconds, the paper's (1998 hardware) in seconds. Medians of {result['repeats']} repeats, in alternating blocks.",
+        _prose(
+            "MuJoCo runs as a user who wants speed would run it: its Euler integrator (implicit in the joint "
+            "damping), contacts only where bodies can touch, no sensors or rendering, one `mujoco.rollout` "
+            "call for the whole motion. The emulator is one `jax.jit`-compiled `lax.scan` over the super "
+            "timesteps, compile time reported separately. The dolphin's physical model is our JAX simulator, "
+            "timed the same way, with no batched line (1,024 trajectories would take minutes)."),
         "",
-        _table(["model", "emulator", "physical ms", "emulator ms", "compile s", "speed-up",
-                "paper physical s", "paper emulator s", "paper speed-up", "target (2.5x paper)", "met"], rows),
-        "",
-        *_other_commands(result, result["rows"]),
     ]
-    if result.get("batched"):
-        b_rows = [[b["model"], f"N^{b['n']}", b["trajectories"], b["physical_steps"], b["physical_seconds"] * 1e3,
-                   b["emulator_seconds"] * 1e3, b["compile_seconds"], b["speedup"], b["single_speedup"],
-                   b["speedup"] / b["single_speedup"], b["gflops"], result["matmul_gflops"],
-                   b["speedup"] >= 5 * b["single_speedup"]]
-                  for b in result["batched"]]
-        text += [
-            f"Batched: {result['batched'][0]['trajectories']:,} trajectories at once, MuJoCo multi-threaded "
-            f"({result['machine']['cores']} threads) against the `vmap`ped emulator. The target is a batched speed-up of "
-            "at least 5x the one-trajectory speed-up. The emulator's rate counts the network's multiply-adds; "
-            "beside it, this machine's float32 2048x2048 matrix-multiply rate with JAX, measured in the same run.",
-            "",
-            _table(["model", "emulator", "trajectories", "steps each", "MuJoCo ms", "emulator ms", "compile s",
-                    "speed-up", "one-trajectory speed-up", "ratio", "emulator GFLOP/s", "matmul GFLOP/s",
-                    "met (ratio >= 5)"], b_rows),
-            "",
-        ]
-    text += [_PHYSICS_NOTE, ""]
+    for command, machine, rows in _runs(result, result["rows"] + result.get("batched", [])):
+        single = [r for r in rows if r.get("trajectories", 1) == 1 and "single_speedup" not in r]
+        batched = [r for r in rows if "single_speedup" in r]
+        text += [_run_header(command, machine), ""]
+        if single:
+            steps = single[0].get("physical_steps", result["physical_steps"])
+            repeats = single[0].get("repeats", result["repeats"])
+            caption = f"{steps:,} physical timesteps ({steps * result['dt']:g} s of motion), medians of {repeats} repeats."
+            text += [caption, "", _table(
+                         ["model", "emulator", "physical ms", "emulator ms", "compile s", "speed-up",
+                          "paper physical s", "paper emulator s", "paper speed-up", "target", "met"],
+                         [_table2_row(r) for r in single]), ""]
+        is_latest = command == result["command"] and machine is result["machine"]
+        if batched:
+            first, cores = batched[0], (machine or result["machine"])["cores"]
+            caption = (f"Batched: {first['trajectories']:,} trajectories of {first['physical_steps']:,} physical "
+                       f"steps, MuJoCo on {cores} threads.")
+            text += [caption, "", _table(
+                         ["model", "emulator", "MuJoCo ms", "emulator ms", "compile s", "speed-up",
+                          "one-trajectory speed-up", "ratio", "emulator GFLOP/s", "matmul GFLOP/s",
+                          "met (ratio >= 5)"],
+                         [[b["model"], f"N^{b['n']}", b["physical_seconds"] * 1e3, b["emulator_seconds"] * 1e3,
+                           b["compile_seconds"], b["speedup"], b["single_speedup"], b["speedup"] / b["single_speedup"],
+                           b["gflops"], result.get("matmul_gflops") if is_latest else None,
+                           b["speedup"] >= 5 * b["single_speedup"]] for b in batched]), ""]
+        elif is_latest and result.get("matmul_gflops"):
+            text += [f"Float32 2048x2048 matrix multiply in JAX, this run: {result['matmul_gflops']:.0f} GFLOP/s.", ""]
     return "\n".join(text)
 
 
+def _table2_row(r: dict) -> list:
+    column = r["n"] if "variant" not in r else f"{r['n']}+{r['variant']}"  # the paper's column
+    paper = _paper.paper_speedup(r["model"], column)
+    target = None if paper is None else _paper.TARGET_FACTOR * paper
+    seconds = _paper.TABLE2_SECONDS.get(r["model"], {})
+    return [r["model"], f"N^{r['n']}" + (f" + {r['variant']}" if "variant" in r else ""), r["physical_seconds"] * 1e3,
+            r["emulator_seconds"] * 1e3, r["compile_seconds"], r["speedup"], seconds.get("physical"),
+            seconds.get(column), paper, target, None if target is None else r["speedup"] >= target]
+
+
 def _fig12_section(result: dict, relative) -> str:
-    rows, shape_rows = [], []
-    for model, by_n in result["models"].items():
-        for n, v in by_n.items():
-            if "shape_error" in v:
-                for label, r in ((f"N^{n}", v), (f"N^{n} + regularisation", v.get("regularised"))):
-                    if r is not None:
-                        shape_rows.append([model, label, r["mean_abs_error"], r["curve"][-1], r["shape_error"],
-                                           r["shape_error"] <= _paper.DOLPHIN_SHAPE_BOUND])
-    for model, by_n in result["models"].items():
-        errors = {int(n): v["mean_abs_error"] for n, v in by_n.items()}
-        spread = max(errors.values()) / min(errors.values()) if len(errors) > 1 else None
-        targeted = model in _paper.FIG12_TARGET_MODELS
-        for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
-            rows.append([model, f"N^{n}", v["mean_abs_error"], v["curve"][-1],
-                         v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR if targeted else None, spread,
-                         None if (spread is None or not targeted) else spread <= _paper.FIG12_MAX_SPREAD])
-    frame_rows, group_rows = [], []
-    for model, by_n in result["models"].items():
-        for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
-            if "far" in v:
-                world = v["world_frame"]
-                frame_rows.append([model, f"N^{n}", v["mean_abs_error"], v["far"]["mean_abs_error"],
-                                   v["far"]["emulator_far_vs_near"], v["far"].get("physics_far_vs_near"),
-                                   world["near"]["mean_abs_error"],
-                                   world["far"]["mean_abs_error"], world["far"]["emulator_far_vs_near"]])
-            if "groups" in v and "far" in v:
-                group_rows += [[model, f"N^{n}", g, e] for g, e in v["groups"].items()]
     text = [
         "## Fig. 12: fidelity over 60 s",
         "",
-        _source(result),
+        _prose(
+            f"{result['trials']} trials. Pendulum joints start at rest, each angle uniform in [-pi/2, pi/2]; "
+            "active models get fresh smooth random torques (never the training controls), held over each super "
+            "timestep on both sides. The error is |emulated - physical| (hinge angles wrapped), averaged over "
+            "the trials and all state variables. The paper's errors stay small and nearly flat across super "
+            f"timesteps; the targets are a mean of at most {_paper.FIG12_MAX_MEAN_ERROR} and a largest/smallest "
+            f"ratio across super timesteps of at most {_paper.FIG12_MAX_SPREAD}."),
         "",
-        f"{result['trials']} trials of {result['seconds']:g} s. Each joint angle starts uniform in [-pi/2, pi/2], "
-        "velocities zero; active models get fresh smooth random torques within their limits (never the "
-        "training controls), held over each super timestep on both sides. The error is |emulated - physical| "
-        "(hinge angles wrapped to (-pi, pi]), averaged over trials and all state variables. The paper reports "
-        "errors that stay small and nearly flat across N^25, N^50, N^100; the targets are a mean of at most "
-        f"{_paper.FIG12_MAX_MEAN_ERROR} and a largest/smallest ratio across super timesteps of at most "
-        f"{_paper.FIG12_MAX_SPREAD}.",
+        _prose(
+            "The dolphin swims from rest with fresh typical strokes; its error is in world coordinates (m, m/s, "
+            "so it grows as the bodies drift apart), its shape error the mean |spring length| deviation from the "
+            f"physical model's (bound {_paper.DOLPHIN_SHAPE_BOUND:g} m). The lander and truck trials run again "
+            f"{result.get('far_distance', 100):g} m away, turned by a random heading: with `T_0` the emulator's "
+            "far animation, moved back, is its near one (`far vs near`: the largest difference of any entry), "
+            "and an emulator of the same size trained in world coordinates (without `T_0`) is beside it. "
+            "MuJoCo's own far motion differs from its near one where float64 rounding grows through contacts."),
         "",
         f"![Fig. 12]({relative(result['plot'])})",
         "",
-        _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "<= 0.05",
-                "largest / smallest", "<= 1.5"], rows),
-        "",
-        *_other_commands(result, [{"model": m, **v} for m, by_n in result["models"].items() for v in by_n.values()]),
     ]
-    if shape_rows:
-        text += [
-            "The dolphin starts undeformed at rest at the origin, any heading, and swims with typical strokes "
-            "(fresh ones; `typical_controls` from the trials' own seed stream). Its error is in world "
-            "coordinates (m and m/s over all 138 node positions and velocities, so it grows as the bodies drift "
-            "apart); the shape error is the mean |spring length| deviation from the physical model's (m; bound "
-            f"{_paper.DOLPHIN_SHAPE_BOUND:g} m, see the dolphin section).",
-            "",
-            _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "shape error m",
-                    f"<= {_paper.DOLPHIN_SHAPE_BOUND:g}"], shape_rows),
-            "",
-        ]
-    if frame_rows:
-        text += [
-            "### Free bodies: what the local frame `T_0` buys",
-            "",
-            "The lander and truck trials start where their training runs start (inside the training range), "
-            f"and again from the same states moved {result.get('far_distance', 100):g} m away in a random horizontal "
-            "direction and turned by a random heading (controls unchanged: they act in the body frame). "
-            "With `T_0` the emulator sees the same local states either way: its far-away animation, moved back, "
-            "is its near one to float precision (the `far vs near` columns: the largest difference of any entry "
-            "at any time, in m, rad, m/s or rad/s). An emulator of the same size trained in world coordinates "
-            "(no `T_0`) has never seen the far states. The errors against MuJoCo (mean abs over all state-change "
-            "entries, positions and velocities along and across the physical body's heading, so that they do not "
-            "depend on which way the world's axes point) can still differ near and far: MuJoCo's own float64 "
-            "rounding at 100 m grows over 60 s of bouncing contacts, so the far physical motion is not exactly "
-            "the near one moved.",
-            "",
-            _table(["model", "emulator", "with T_0: error near", "error far", "emulator far vs near",
-                    "MuJoCo far vs near", "without T_0: error near", "error far", "emulator far vs near"],
-                   frame_rows),
-            "",
-            "Per state group, with `T_0`, near, in each group's own unit (orientation: the angle of the rotation "
-            "between emulated and physical; hinge angles wrapped):",
-            "",
-            _table(["model", "emulator", "group", "mean abs error"], group_rows),
-            "",
-        ]
+    items = [{"model": m, "n": n, **v} for m, by_n in result["models"].items() for n, v in by_n.items()]
+    for command, machine, group in _runs(result, items):
+        rows, shape_rows, frame_rows, group_rows = [], [], [], []
+        by_model: dict[str, list[dict]] = {}
+        for v in group:
+            by_model.setdefault(v["model"], []).append(v)
+        for model, vs in by_model.items():
+            vs = sorted(vs, key=lambda v: int(v["n"]))
+            errors = [v["mean_abs_error"] for v in vs]
+            spread = max(errors) / min(errors) if len(errors) > 1 else None
+            targeted = model in _paper.FIG12_TARGET_MODELS
+            for v in vs:
+                rows.append([model, f"N^{v['n']}", v["mean_abs_error"], v["curve"][-1],
+                             v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR if targeted else None, spread,
+                             None if (spread is None or not targeted) else spread <= _paper.FIG12_MAX_SPREAD])
+                if "shape_error" in v:
+                    for label, r in ((f"N^{v['n']}", v), (f"N^{v['n']} + regularisation", v.get("regularised"))):
+                        if r is not None:
+                            shape_rows.append([model, label, r["mean_abs_error"], r["curve"][-1], r["shape_error"],
+                                               r["shape_error"] <= _paper.DOLPHIN_SHAPE_BOUND])
+                if "far" in v:
+                    world = v["world_frame"]
+                    frame_rows.append([model, f"N^{v['n']}", v["mean_abs_error"], v["far"]["mean_abs_error"],
+                                       v["far"]["emulator_far_vs_near"], v["far"].get("physics_far_vs_near"),
+                                       world["near"]["mean_abs_error"], world["far"]["mean_abs_error"],
+                                       world["far"]["emulator_far_vs_near"]])
+                    group_rows += [[model, f"N^{v['n']}", g, e] for g, e in v.get("groups", {}).items()]
+        seconds = group[0]["times"][-1] if group[0].get("times") else result["seconds"]
+        text += [_run_header(command, machine), "", f"Trials of {seconds:g} s.", "",
+                 _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s",
+                         f"<= {_paper.FIG12_MAX_MEAN_ERROR}", "largest / smallest", f"<= {_paper.FIG12_MAX_SPREAD}"],
+                        rows), ""]
+        if shape_rows:
+            text += ["The dolphin's shape:", "",
+                     _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "shape error m",
+                             f"<= {_paper.DOLPHIN_SHAPE_BOUND:g}"], shape_rows), ""]
+        if frame_rows:
+            text += ["### Free bodies: what the local frame `T_0` buys", "",
+                     _table(["model", "emulator", "with T_0: error near", "error far", "emulator far vs near",
+                             "MuJoCo far vs near", "without T_0: error near", "error far", "emulator far vs near"],
+                            frame_rows), ""]
+        if group_rows:
+            text += [("Per state group, with `T_0`, near, in each group's unit (orientation: the angle between "
+                      "emulated and physical):"), "",
+                     _table(["model", "emulator", "group", "mean abs error"], group_rows), ""]
     return "\n".join(text)
 
 
@@ -219,144 +224,139 @@ def _train_section(result: dict, relative) -> str:
     return "\n".join([
         "## Training time",
         "",
+        _prose(
+            "Wall time to sample the data and to train each benchmark emulator, compilation included, as "
+            "measured when it was trained (the `trained` column; `--retrain` measures again). Validation loss: "
+            "the mean squared error of the normalised state change. Target: each pendulum emulator within "
+            f"{_paper.TRAIN_MAX_SECONDS:g} s on 2 cores."),
+        "",
         _source(result),
         "",
-        "Wall time to sample the data and to train each benchmark emulator (the ones the tables above use), "
-        "compilation included, measured when it was trained (on this machine, at the date given; "
-        "`--retrain` measures again). Validation loss is the mean squared error of the normalised state change. "
-        f"Target: each pendulum emulator trained within {_paper.TRAIN_MAX_SECONDS:g} s on 2 cores.",
-        "",
         _table(["model", "emulator", "examples", "hidden", "method", "epochs", "sampling s", "training s",
-                "validation loss", "<= 120 s", "trained"], rows),
+                "validation loss", f"<= {_paper.TRAIN_MAX_SECONDS:g} s", "trained"], rows),
         "",
     ])
 
 
 def _control_section(result: dict, relative) -> str:
     p = _paper
-    rows, goal_rows, base_rows = [], [], []
-    for name, t in result["tasks"].items():
-        s = t["synthesis"]
-        wall = s["seconds"] + s["compile_seconds"]
-        closed = t["closed_loop"] or {}
-        rows.append([name, s["iterations"], p.CONTROL_PAPER_ITERATIONS.get(name), s["iterations"] <= t["paper_iterations"],
-                     s["seconds"], s["compile_seconds"], wall, wall <= p.CONTROL_MAX_SECONDS,
-                     s["objective"], t["open_loop"]["objective"], t["open_loop"]["met"], closed.get("objective"),
-                     closed.get("met"), closed.get("seconds")])
-        g = t["random_goals"]
-        goal_rows.append([name, g["count"], g["open_loop_met"], g["closed_loop_met"],
-                          g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
-                          g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
-                          g["median_closed_loop_seconds"],
-                          ", ".join(f"{k} {v:g}" for k, v in t["tolerances"].items())])
-        for loop, target in t["baseline_targets"].items():
-            sp = t["speedups"][loop]
-            base_rows.append([name, f"BPTT, {loop}", target["objective"], target["seconds"], None, None, None, None,
-                              None, (">" if sp["lower_bound"] else "") + f"{sp['speedup']:,.0f}x "
-                              + ("(met)" if sp["speedup"] >= p.CONTROL_MIN_SPEEDUP else "(**missed**)")
-                              + (f" vs {sp['best_baseline']}" if sp["best_baseline"] else "")])
-        for b, r in t["baselines"].items():
-            cells = []
-            for loop, target in t["baseline_targets"].items():
-                m = r["milestones"][loop]
-                cells += [m["evaluations"], m["seconds"]]
-            cells += [None] * (4 - len(cells))
-            base_rows.append([name, b, r["best"], r["seconds"], r["evaluations"], *cells, None])
-    commands = sorted({t.get("command", result["command"]) for t in result["tasks"].values()})
+    tasks = [{"name": name, **t} for name, t in result["tasks"].items()]
     text = [
         "## Controller synthesis (paper sec. 6)",
         "",
-        _source(result),
+        _prose(
+            "Each task's example goal: synthesis by backpropagation through the emulator (Levenberg-Marquardt "
+            "on the sum-of-squares objectives; `dolphin-swim`, which is not one, by the paper's gradient descent "
+            "with momentum), replayed on the physical model open loop (the paper's protocol) and closed loop "
+            "(re-planned from the physical state, warm-started). Seconds exclude compilation, given beside them; "
+            "the compiled function takes the goal as an argument, so later goals compile nothing. Targets: "
+            f"iterations within the paper's, wall time with compilation <= {p.CONTROL_MAX_SECONDS:g} s, "
+            f"random goals met on physics >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted)."),
         "",
-        *(["Tasks from other runs: " + "; ".join(f"`{c}`" for c in commands if c != result["command"]), ""]
-          if len(commands) > 1 else []),
-        "Each task's example goal (`neuroanimator control TASK`): synthesis by backpropagation through the "
-        "emulator (Levenberg-Marquardt steps on the sum-of-squares objectives; `dolphin-swim`, whose forward "
-        "distance is not a sum of squares, the paper's gradient descent with momentum), the controller "
-        "replayed on the physical model open loop (the paper's protocol) and closed loop (re-planned from the "
-        f"physical state every {result['replan_every']} super step(s), {result['replan_iterations']} iterations "
-        "each, warm-started). Seconds exclude compilation, which is reported beside them (with the first "
-        f"call's set-up). The compiled function takes the goal (and the start state and step) as arguments, "
-        f"so it is compiled once per task and emulator: later goals compile nothing (0 s in the random-goal "
-        f"table). Targets: iterations within the paper's, wall time with compilation <= "
-        f"{p.CONTROL_MAX_SECONDS:g} s.",
-        "",
-        _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s", "<= 2 s",
-                "J emulator", "J physics (open)", "goal met (open)", "J physics (closed)", "goal met (closed)",
-                "closed-loop s"], rows),
-        "",
-        f"Random goals (seeded; each task's goal range in `neuroanimator/control/_tasks.py`): goals met on the "
-        f"physical model, target >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted).",
-        "",
-        _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations", "max iterations",
-                "median s", "median compile s (once per task)", "median closed-loop s", "tolerances"], goal_rows),
-        "",
-        f"Gradient-free baselines on the physical model from the same start (zero variables), same objective "
-        f"and parametrisation, each evaluation one whole physical animation (CMA-ES evaluates its population "
-        f"in one multi-threaded `mujoco.rollout`, the dolphin's in one `vmap`ped JAX simulation). They run until they reach the objective value BPTT's "
-        f"closed-loop controller reached on physics, or the budget ({result['baseline_budget']['evaluations']:,} "
-        f"evaluations or {result['baseline_budget']['seconds']:g} s), and are timed on the way to the open-loop "
-        f"controller's value. BPTT's rows give its objective on physics and its seconds (synthesis; closed loop: "
-        f"with every re-plan and physical step); the ratio is the fastest baseline's seconds to the same value over "
-        f"BPTT's, compilation excluded from both; target >= {p.CONTROL_MIN_SPEEDUP:g}x.",
-        "",
-        _table(["task", "method", "J on physics (best)", "seconds", "evaluations", "evaluations to open-loop J",
-                "seconds to open-loop J", "evaluations to closed-loop J", "seconds to closed-loop J",
-                "BPTT speed-up"], base_rows),
+        _prose(
+            "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
+            "from the same start, each evaluation one whole physical animation, until they reach the value "
+            "BPTT's closed-loop controller reached on physics or their budget ends; they are timed on the way "
+            "to the open-loop value too. The speed-up is the fastest baseline's seconds to BPTT's value over "
+            f"BPTT's seconds (closed loop: every re-plan and physical step), target >= {p.CONTROL_MIN_SPEEDUP:g}x."),
         "",
     ]
+    fig = result.get("fig14")
+    for command, machine, group in _runs(result, tasks):
+        rows, goal_rows, base_rows = [], [], []
+        for t in group:
+            name, s = t["name"], t["synthesis"]
+            wall = s["seconds"] + s["compile_seconds"]
+            closed = t["closed_loop"] or {}
+            rows.append([name, s["iterations"], p.CONTROL_PAPER_ITERATIONS.get(name),
+                         s["iterations"] <= t["paper_iterations"], s["seconds"], s["compile_seconds"], wall,
+                         wall <= p.CONTROL_MAX_SECONDS, s["objective"], t["open_loop"]["objective"],
+                         t["open_loop"]["met"], closed.get("objective"), closed.get("met"), closed.get("seconds")])
+            g = t["random_goals"]
+            goal_rows.append([name, g["count"], g["open_loop_met"], g["closed_loop_met"],
+                              g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
+                              g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
+                              g["median_closed_loop_seconds"],
+                              ", ".join(f"{k} {v:g}" for k, v in t["tolerances"].items())])
+            for loop, target in t["baseline_targets"].items():
+                sp = t["speedups"][loop]
+                base_rows.append([name, f"BPTT, {loop}", target["objective"], target["seconds"], None, None, None,
+                                  None, None, (">" if sp["lower_bound"] else "") + f"{sp['speedup']:,.0f}x "
+                                  + ("(met)" if sp["speedup"] >= p.CONTROL_MIN_SPEEDUP else "(**missed**)")
+                                  + (f" vs {sp['best_baseline']}" if sp["best_baseline"] else "")])
+            for b, r in t["baselines"].items():
+                cells = []
+                for loop in t["baseline_targets"]:
+                    m = r["milestones"][loop]
+                    cells += [m["evaluations"], m["seconds"]]
+                cells += [None] * (4 - len(cells))
+                base_rows.append([name, b, r["best"], r["seconds"], r["evaluations"], *cells, None])
+        settings = group[0].get("settings") or {k: result[k] for k in ("replan_every", "replan_iterations",
+                                                                        "baseline_budget")}
+        budget = settings["baseline_budget"]
+        text += [
+            _run_header(command, machine),
+            "",
+            (f"Closed loop: re-planned every {settings['replan_every']} super step(s), "
+             f"{settings['replan_iterations']} iterations each. Baseline budget: {budget['evaluations']:,} "
+             f"evaluations or {budget['seconds']:g} s."),
+            "",
+            _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s",
+                    f"<= {p.CONTROL_MAX_SECONDS:g} s", "J emulator", "J physics (open)", "goal met (open)",
+                    "J physics (closed)", "goal met (closed)", "closed-loop s"], rows),
+            "",
+            "Random goals (seeded; goal ranges in `neuroanimator/control/_tasks.py`):",
+            "",
+            _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations",
+                    "max iterations", "median s", "median compile s", "median closed-loop s", "tolerances"],
+                   goal_rows),
+            "",
+            "Gradient-free baselines on physics:",
+            "",
+            _table(["task", "method", "J on physics (best)", "seconds", "evaluations", "evaluations to open-loop J",
+                    "seconds to open-loop J", "evaluations to closed-loop J", "seconds to closed-loop J",
+                    "BPTT speed-up"], base_rows),
+            "",
+        ]
+        if fig and any(t["name"] == FIG14_TASK for t in group):
+            text += _fig14(fig, relative)
     for name, t in result["tasks"].items():
         if t.get("files", {}).get("video"):
             text.append(f"- `{name}`: [video]({relative(t['files']['video'])}) (physical replay left, emulated "
                         f"plan right), [convergence]({relative(t['files']['convergence'])})")
-    fig = result.get("fig14")
-    if fig:
-        text += ["", "### Fig. 14: gradient descent with and without momentum (lander-land)", "",
-                 "The paper's rates (eta 1.0 plain, 1.5 with momentum alpha 0.5) fit its objective's scale, not "
-                 "ours: each rule ran at each rate below; shown are the best plain run, momentum at 1.5x its rate "
-                 "(the paper's ratio), the best momentum run, and Levenberg-Marquardt. Lowest objective per run: "
-                 + ", ".join(f"{k}: {_fmt(v)}" for k, v in fig["rates_tried"].items()) + ".", "",
-                 f"![Fig. 14]({relative(fig['plot'])})", ""]
-        text.append(_table(["run", "J at start", "J after 10", "J after 20", "lowest J"],
-                           [[k, v[0], v[min(10, len(v) - 1)], v[min(20, len(v) - 1)], min(v)] for k, v in fig["runs"].items()]))
-        text.append("")
+    text.append("")
     return "\n".join(text)
 
 
-def _short(name: str) -> str:
-    """"hierarchical, noise 0.03, 4-step (seed 1)" -> "hierarchical (seed 1)"."""
-    return name.split(",")[0] + (" " + name[name.index("("):] if "(" in name else "")
+def _fig14(fig: dict, relative) -> list[str]:
+    return [
+        f"### Fig. 14: gradient descent with and without momentum ({FIG14_TASK})",
+        "",
+        _prose(
+            "The paper's rates (eta 1.0 plain, 1.5 with momentum alpha 0.5) fit its objective's scale, not ours, "
+            "so each rule ran at a range of rates; shown are the best plain run, momentum at 1.5x its rate (the "
+            "paper's ratio), the best momentum run, and Levenberg-Marquardt. Lowest objective per rate: "
+            + ", ".join(f"{k}: {_fmt(v)}" for k, v in fig["rates_tried"].items()) + "."),
+        "",
+        f"![Fig. 14]({relative(fig['plot'])})",
+        "",
+        _table(["run", "J at start", "J after 10", "J after 20", "lowest J"],
+               [[k, v[0], v[min(10, len(v) - 1)], v[min(20, len(v) - 1)], min(v)] for k, v in fig["runs"].items()]),
+        "",
+    ]
 
 
-def _rollout_sentence(result: dict) -> str:
-    tuned = {k: v["rollout"] for k, v in result["training"].items() if "rollout" in v}
-    if not tuned:
-        return ""
-    w = result["data"]["windows"]
-    share = result["rollout_share"]
-    return (f" The {next(iter(tuned.values()))['rollout_steps']}-step ones spent {1 - share:.0%} of that time on "
-            f"one-step training with noise injection and {share:.0%} on rollout training, through their "
-            f"regularisation steps, on {w['count']:,} windows of {w['runs']} swimming runs of {w['seconds']:g} s "
-            f"(sampled in {w['sampling_seconds']:.0f} s); their rollout validation loss, before rollout training -> "
-            f"at the epoch kept: "
-            + "; ".join(f"{_short(k)} {_fmt(v['initial_validation_loss'])} -> {_fmt(v['validation_loss'])} "
-                        f"({v['epochs']} epochs)" for k, v in tuned.items()) + "." + _selection_sentence(w, tuned))
-
-
-def _selection_sentence(windows: dict, tuned: dict) -> str:
+def _selection(windows: dict) -> str:
     select = windows.get("select")
-    if select not in ("swim", "targets"):
-        return " Each kept the epoch of its lowest validation loss." if tuned else ""
-    kept = "; ".join(
-        f"{_short(k)} epoch {v['best_epoch']} of {v['epochs']} (score {_fmt(v['scores'][v['best_epoch']])}; "
-        f"the epochs' scores {_fmt(min(v['scores']))}-{_fmt(max(v['scores']))})" for k, v in tuned.items())
-    measure = ("is nearest the physical one, |emulated / physical - 1|" if select == "swim" else
-               "and shape are nearest both targets, the worse as a fraction of its allowance, "
-               f"max(|emulated / physical - 1| / {_paper.DOLPHIN_FORWARD_TOLERANCE:g}, shape error / "
-               f"{_paper.DOLPHIN_SHAPE_BOUND:g} m): below 1, both met")
-    return (f" Each kept the epoch (0: before rollout training) whose distance swum over {windows['validation_runs']} "
-            f"free validation runs of {windows['validation_seconds']:g} s (a stream of their own, not the trials) "
-            f"{measure}: {kept}.")
+    if select == "swim":
+        return ("keeps the epoch (0: before rollout training) whose distance swum over the free validation runs is "
+                "nearest the physical one")
+    if select == "targets":
+        return ("keeps the epoch (0: before rollout training) whose distance swum and shape over the free "
+                "validation runs are nearest both targets: the score is the worse as a fraction of its allowance, "
+                f"max(|emulated / physical - 1| / {_paper.DOLPHIN_FORWARD_TOLERANCE:g}, shape error / "
+                f"{_paper.DOLPHIN_SHAPE_BOUND:g} m), below 1 where both are met")
+    return "keeps the epoch of its lowest validation loss on the windows"
 
 
 def _seeds_sentence(result: dict) -> str:
@@ -365,61 +365,86 @@ def _seeds_sentence(result: dict) -> str:
     if len(seeded) < 2:
         return ""
     f = [result["fidelity"][k] for k in seeded]
-    return (f"The rollout-trained hierarchy with regularisation, trained with {len(seeded)} seeds: forward ratio "
-            + ", ".join(_fmt(x["forward_ratio"]) for x in f) + "; shape error "
-            + ", ".join(_fmt(x["shape_error"]) for x in f) + " m; state error "
-            + ", ".join(_fmt(x["mean_abs_error"]) for x in f) + ".")
+    return _prose(
+        f"The rollout-trained hierarchy with regularisation, trained with {len(seeded)} seeds: forward ratio "
+        + ", ".join(_fmt(x["forward_ratio"]) for x in f) + "; shape error "
+        + ", ".join(_fmt(x["shape_error"]) for x in f) + " m; state error "
+        + ", ".join(_fmt(x["mean_abs_error"]) for x in f) + ".")
 
 
 def _dolphin_section(result: dict, relative) -> str:
     p = _paper
     plain, regularised = p.paper_speedup("dolphin", 50), p.paper_speedup("dolphin", "50+regularisation")
-    paper_ratio = {name: regularised if name.endswith("+regularisation") else plain for name in result["timing"]}
-    time_rows, fid_rows = [], []
+    time_rows, fid_rows, train_rows = [], [], []
     for name, t in result["timing"].items():
-        target = p.TARGET_FACTOR * paper_ratio[name]
+        paper = regularised if name.endswith("+regularisation") else plain
+        assert paper is not None  # the paper has both dolphin rows
+        target = p.TARGET_FACTOR * paper
         time_rows.append([name, t["physical_seconds"] * 1e3, t["emulator_seconds"] * 1e3, t["compile_seconds"],
-                          t["speedup"], paper_ratio[name], target, t["speedup"] >= target])
+                          t["speedup"], paper, target, t["speedup"] >= target])
     for name, f in result["fidelity"].items():
         fid_rows.append([name, f["mean_abs_error"], f["shape_error"], f["shape_error"] <= result["shape_bound"],
                          float(np.mean(f["forward_physical"])), float(np.mean(f["forward_emulated"])),
-                         f["forward_ratio"], abs(f["forward_ratio"] - 1) <= 0.1,
+                         f["forward_ratio"], abs(f["forward_ratio"] - 1) <= p.DOLPHIN_FORWARD_TOLERANCE,
                          *([f["start_heading_ratio"], float(np.median(f["heading_error_degrees"]))]
-                           if "start_heading_ratio" in f else ["-", "-"])])
-    tr = result["training"]
+                           if "start_heading_ratio" in f else [None, None])])
+    for name, t in result["training"].items():
+        r = t.get("rollout")
+        train_rows.append([name, "earlier run" if t.get("cached") else "this run", t["train_seconds"], t["epochs"],
+                           t["validation_loss"],
+                           *([r["epochs"], r["initial_validation_loss"], r["validation_loss"], r["best_epoch"],
+                              r["scores"][r["best_epoch"]] if r.get("scores") else None,
+                              f"{_fmt(min(r['scores']))}-{_fmt(max(r['scores']))}" if r.get("scores") else None]
+                             if r else [None] * 6)])
+    windows = result["data"]["windows"]
+    tuned = [t["rollout"] for t in result["training"].values() if "rollout" in t]
     seeds = _seeds_sentence(result)
     video = result.get("files", {}).get("video")
+    rollout = [] if not tuned else [_prose(
+        f"The {tuned[0]['rollout_steps']}-step emulators spent {1 - result['rollout_share']:.0%} of their time on "
+        f"one-step training with noise injection, then {result['rollout_share']:.0%} on rollout training through "
+        f"their regularisation steps, on {windows['count']:,} windows of {windows['runs']} swimming runs of "
+        f"{windows['seconds']:g} s. Each {_selection(windows)}; {windows.get('validation_runs', '-')} validation "
+        f"runs of {windows.get('validation_seconds', 0):g} s, a stream of their own, not the trials."), ""]
     return "\n".join([
         "## The dolphin (paper sec. 3.3, 5.3)",
         "",
         _source(result),
         "",
-        f"Physical model: our JAX mass-spring dolphin, {result['physical_us_per_step']:.0f} us per step "
-        f"(one trajectory, `lax.scan` of linearised backward Euler steps). The emulators are all `N^{result['n']}`, "
-        f"trained on the same {result['examples']:,} examples for {result['train_seconds']:g} s of wall time each "
-        "(one-step validation loss: " + "; ".join(f"{k} {_fmt(v['validation_loss'])}" for k, v in tr.items())
-        + "; the hierarchical one's is the mean over its 7 networks)." + _rollout_sentence(result),
+        _prose(
+            f"Physical model: our JAX mass-spring dolphin, {result['physical_us_per_step']:.0f} us a step. The "
+            f"emulators are all `N^{result['n']}`, trained on the same {result['examples']:,} examples for "
+            f"{result['train_seconds']:g} s of wall time each; a hierarchical one's validation loss is the mean "
+            "over its 7 networks. Emulators trained in an earlier run of this command come from its cache, "
+            "with the training figures of that run. `+regularisation`: with the regularisation steps after every "
+            "emulation step."),
         "",
-        "Table 2 (20,000 physical steps, one trajectory; ours in ms, medians in alternating blocks; paper: "
-        "63.00 s physical, 0.95 s `N^50`, 2.48 s with regularisation). Target: 2.5x the paper's ratio.",
+        _table(["emulator", "trained in", "training s", "epochs (all)", "one-step validation loss", "rollout epochs",
+                "rollout loss before", "rollout loss kept", "epoch kept", "score kept", "scores"], train_rows),
+        "",
+        *rollout,
+        _prose("Table 2 (20,000 physical steps, one trajectory; paper: 63.00 s physical, 0.95 s `N^50`, 2.48 s "
+               f"with regularisation). Target: {p.TARGET_FACTOR:g}x the paper's speed-up."),
         "",
         _table(["emulator", "physical ms", "emulator ms", "compile s", "speed-up", "paper speed-up", "target",
                 "met"], time_rows),
         "",
-        f"Fidelity over {result['seconds']:g} s of swimming with typical strokes from rest ({result['trials']} trials): "
-        "mean |state error| (m, m/s, world frame), shape error (mean |spring length| deviation from the physical "
-        f"model's, m; bound {result['shape_bound']:g} m: a fifth of a full muscle contraction), and the centre of "
-        "mass's forward distance: its travel along the body's own forward axis, summed over the super steps "
-        "(target: within 10% of the physical model's). The trials turn (their strokes pitch and roll the body), so "
-        "beside it are two measures of turning: the ratio of the displacements along the start heading, and the "
-        "median angle between the emulated and physical forward axes at the end.",
+        _prose(
+            f"Fidelity over {result['seconds']:g} s of swimming with typical strokes from rest ({result['trials']} "
+            "trials): state error (m, m/s, world frame), shape error (bound "
+            f"{result['shape_bound']:g} m), and the forward distance, the centre of mass's travel along the body's "
+            f"own forward axis summed over the super steps (target: within "
+            f"{p.DOLPHIN_FORWARD_TOLERANCE:.0%} of the physical model's). The trials turn, so two measures of "
+            "turning are beside it: the ratio of the displacements along the start heading, and the median "
+            "angle between the emulated and physical forward axes at the end."),
         "",
         _table(["emulator", "state error", "shape error m", f"<= {result['shape_bound']:g}", "forward physical m",
-                "forward emulated m", "ratio", "within 10%", "start-heading ratio", "heading error deg"], fid_rows),
+                "forward emulated m", "ratio", f"within {p.DOLPHIN_FORWARD_TOLERANCE:.0%}", "start-heading ratio",
+                "heading error deg"], fid_rows),
         "",
         *([seeds, ""] if seeds else []),
-        *([f"Video: [physical left, {result['files'].get('video_emulator', 'hierarchical+regularisation')} right "
-           "(the emulator with the smallest shape error)]" f"({relative(video)})", ""] if video else []),
+        *([(f"Video: [physical left, {result['files'].get('video_emulator', 'an emulator')} right]"
+            f"({relative(video)})"), ""] if video else []),
     ])
 
 
@@ -448,9 +473,13 @@ def write_report(folder: str | Path, report_path: str | Path) -> Path:
     parts = [
         "# Benchmarks",
         "",
-        "Generated by `neuroanimator bench` from the result files in "
-        f"`{relative(folder)}/`; rerun a command to refresh its section. The paper's figures "
-        "(NeuroAnimator, SIGGRAPH 1998, Table 2 and Fig. 12) are beside ours.",
+        _prose(
+            f"Generated by `neuroanimator bench` from the result files in `{relative(folder)}/`; rerun a command "
+            "to refresh its section. Every table comes from one run on one machine, named above it: a run over "
+            "some models or tasks keeps the other rows of an earlier run, in tables of their own. The paper's "
+            "figures (NeuroAnimator, SIGGRAPH 1998) are beside ours."
+            + (f" What the results mean, and the choices they led to: [docs/design.md]({relative(DESIGN_DOC)})."
+               if DESIGN_DOC.exists() else "")),
         "",
     ]
     if not results:
@@ -458,8 +487,5 @@ def write_report(folder: str | Path, report_path: str | Path) -> Path:
     for name in RESULT_NAMES:
         if name in results:
             parts.append(_SECTIONS[name](results[name], relative))
-    notes = Path(folder) / "NOTES.md"
-    if notes.exists():
-        parts.append(notes.read_text())
     atomic_write_bytes(report_path, "\n".join(parts).encode())
     return report_path

@@ -1,100 +1,42 @@
-"""The `bench` commands: run a benchmark over models and super timesteps, write
-`<out>/<name>.json`, and rebuild the report."""
+"""`bench table2`, `bench fig12` and `bench train`: run a benchmark over models and super
+timesteps, write `<out>/<name>.json`, and rebuild the report."""
 
 from __future__ import annotations
 
-import dataclasses
-import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
-from .._errors import NeuroAnimatorError
-from .._io import atomic_write_bytes
-from ..emulate._rollout import state_error
-from ..emulator import LocalFrame
-from ..physics import load_model, model_names
-from ..render._plot import save_figure
+from ..emulate import state_error
+from ..physics import LocalFrame, load_model
+from ..render import save_figure
 from . import _fig12, _table2
-from ._dolphin import shape_error
 from ._machine import machine_info, matmul_gflops
-from ._report import write_report
-from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, trained_emulator
-
-
-@dataclasses.dataclass
-class BenchOptions:
-    """What every `bench` command shares: which emulators, where results and the cache go."""
-
-    models: tuple[str, ...] = MODELS
-    super_steps: tuple[int, ...] | None = None  # default: the paper's for each model
-    out: Path = Path("benchmarks")
-    report: Path | None = Path("BENCHMARKS.md")
-    cache: Path | None = None  # default: <out>/cache
-    retrain: bool = False
-    seed: int = 0
-    overrides: dict = dataclasses.field(default_factory=dict)  # examples, hidden, max_epochs, ...
-    command: str = "neuroanimator bench"
-    progress: bool = True
-
-    def __post_init__(self):
-        self.out = Path(self.out)
-        self.cache = Path(self.cache) if self.cache else self.out / "cache"
-        known = set(model_names())
-        for m in self.models:
-            if m not in known:
-                raise NeuroAnimatorError(f"unknown model {m!r} for bench: use one of {', '.join(sorted(known))}")
-        for n in self.super_steps or ():
-            if n < 1:
-                raise NeuroAnimatorError(f"super timesteps must be positive, got {n}")
-
-    def steps_for(self, model: str) -> tuple[int, ...]:
-        return tuple(self.super_steps or PAPER_SUPER_STEPS.get(model, SUPER_STEPS))
-
-    def tasks(self):
-        return [(m, n) for m in self.models for n in self.steps_for(m)]
-
-    def emulator(self, model: str, n: int, *, retrain: bool | None = None, **settings):
-        spec = default_spec(model, n, seed=self.seed, **{**self.overrides, **settings})
-        return trained_emulator(spec, self.cache, retrain=self.retrain if retrain is None else retrain,
-                                progress=self.progress)
-
-
-def _write(options: BenchOptions, name: str, result: dict) -> Path:
-    path = options.out / f"{name}.json"
-    atomic_write_bytes(path, json.dumps(result, indent=1).encode())
-    if options.report is not None:
-        write_report(options.out, options.report)
-    return path
+from ._options import BenchOptions, earlier_result, variants, write_result
+from ._suite import MODELS
 
 
 def _bar(options: BenchOptions, total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="emulator", disable=not options.progress, position=0)
 
 
-def _variants(model, emulator) -> dict[str, object]:
-    """The emulator, and for a deformable model the same with its regularisation steps
-    (paper sec. 5.3; Table 2 has both for the dolphin)."""
-    if not hasattr(model, "regulariser"):
-        return {"": emulator}
-    return {"": emulator, "regularisation": emulator.with_regulariser(model.regulariser())}
-
-
-def earlier_result(options: BenchOptions, name: str) -> dict:
-    """The result an earlier run wrote to `<out>/<name>.json` ({} if none), for a run over
-    some models or tasks that keeps the others'."""
-    path = options.out / f"{name}.json"
-    return json.loads(path.read_text()) if path.exists() else {}
+def _with_origin(row: dict, earlier: dict) -> dict:
+    """A row kept from an earlier result, with the command and machine that produced it
+    (the earlier result's, unless the row names its own command)."""
+    if "command" not in row:
+        row = {"command": earlier.get("command"), **row}
+    if "machine" not in row and row["command"] == earlier.get("command"):
+        row = {"machine": earlier.get("machine"), **row}
+    return row
 
 
 def _merged_rows(options: BenchOptions, name: str, rows: list[dict], key: str = "rows") -> list[dict]:
     """This run's rows after the earlier result's rows of the models not run now (each row
     keeps the command that produced it)."""
     earlier = earlier_result(options, name)
-    kept = [{"command": earlier.get("command"), **r} if "command" not in r else r
-            for r in earlier.get(key, []) if r["model"] not in options.models]
+    kept = [_with_origin(r, earlier) for r in earlier.get(key, []) if r["model"] not in options.models]
     return kept + [{"command": options.command, **r} for r in rows]
 
 
@@ -111,7 +53,7 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
             bar.set_postfix_str(f"{model_name} N^{n}")
             model = load_model(model_name)
             emulator, _ = options.emulator(model_name, n)
-            for variant, e in _variants(model, emulator).items():
+            for variant, e in variants(model, emulator).items():
                 timing = _table2.time_model_and_emulator(model, e, physical_steps=physical_steps,
                                                          repeats=repeats, seed=options.seed)
                 rows.append({"model": model_name, "n": n, **({"variant": variant} if variant else {}), **timing})
@@ -134,7 +76,7 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
         "dt": load_model(options.models[0]).dt, "repeats": repeats, "rows": _merged_rows(options, "table2", rows),
         "batched": _merged_rows(options, "table2", batched, "batched"), "matmul_gflops": matmul_gflops(),
     }
-    _write(options, "table2", result)
+    write_result(options, "table2", result)
     return result
 
 
@@ -175,7 +117,7 @@ def _near_and_far(model, emulator, s0, u, f, seed: int) -> tuple[dict, dict]:
     near = _fig12.drift(model, emulator, s0, u, f)
     far_states, moves = _fig12.far_away(model.layout, s0, FAR_DISTANCE, seed)
     far = _fig12.drift(model, emulator, far_states, u, f)
-    frame = LocalFrame.from_layout(model.layout)
+    frame = model.layout.frame
     deviation = {
         f"{side}_far_vs_near": float(np.max(state_error(emulator, near[side], frame.into_frames(far[side], moves))))
         for side in ("emulated", "physical")
@@ -199,15 +141,14 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
             for n in options.steps_for(model_name):
                 bar.set_postfix_str(f"{model_name} N^{n}")
                 emulator, _ = options.emulator(model_name, n)
-                if model.layout.root is None:
-                    variants = {k: _fig12.drift(model, e, s0, u, f) for k, e in _variants(model, emulator).items()}
-                    for r in variants.values():
+                if not isinstance(model.layout.frame, LocalFrame):
+                    drifts = {k: _fig12.drift(model, e, s0, u, f) for k, e in variants(model, emulator).items()}
+                    for r in drifts.values():
                         emulated, physical = r.pop("emulated"), r.pop("physical")
-                        if hasattr(model, "structure"):  # the dolphin: how well it keeps its shape
-                            r["shape_error"] = shape_error(model, emulated, physical)
-                    result = variants.pop("")
-                    if variants:
-                        result["regularised"] = variants["regularisation"]
+                        r.update(model.extra_errors(emulated, physical))  # the dolphin: its shape error
+                    result = drifts.pop("")
+                    if drifts:
+                        result["regularised"] = drifts["regularisation"]
                 else:
                     result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed)
                     bar.set_postfix_str(f"{model_name} N^{n} without T_0")
@@ -219,13 +160,13 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
                 bar.update(1)
     earlier = earlier_result(options, "fig12")
     # The models not run now keep their earlier curves (each with the command that made it).
-    kept = {m: {n: {"command": earlier.get("command"), **v} if "command" not in v else v for n, v in by_n.items()}
+    kept = {m: {n: _with_origin(v, earlier) for n, v in by_n.items()}
             for m, by_n in earlier.get("models", {}).items() if m not in models}
     models = {**kept, **{m: {n: {"command": options.command, **v} for n, v in by_n.items()} for m, by_n in models.items()}}
     plot = plot_fig12(models, options.out / "fig12.png")
     result = {"command": options.command, "machine": machine_info(), "trials": trials, "seconds": seconds,
               "far_distance": FAR_DISTANCE, "models": models, "plot": str(plot)}
-    _write(options, "fig12", result)
+    write_result(options, "fig12", result)
     return result
 
 
@@ -248,5 +189,5 @@ def run_train(options: BenchOptions) -> dict:
             })
             bar.update(1)
     result = {"command": options.command, "machine": machine_info(), "rows": rows}
-    _write(options, "train", result)
+    write_result(options, "train", result)
     return result

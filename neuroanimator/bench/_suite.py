@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .._errors import NeuroAnimatorError
 from ..data import Dataset, generate
-from ..emulator import Emulator, load_checkpoint, save_checkpoint
+from ..emulator import AbstractEmulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
 from ..train import TrainConfig, train
 from ._machine import machine_info
@@ -39,9 +39,9 @@ _DEFAULTS = {
     # Noise injection keeps the truck's emulation stable: without it the N^50 truck (40 units,
     # T_0) ran away to 170 m/s within 60 s (Fig. 12 error 27.7); with 0.1 it stayed at 0.70.
     "truck": {"examples": 60_000, "hidden": 40, "input_noise": 0.1},
-    # The dolphin (issue 5, `bench dolphin`): the monolithic N^50 over the full state with
-    # noise injection, the one that kept its shape (0.007 m with regularisation; the
-    # hierarchical one lost at equal training time). 10 s runs of typical strokes.
+    # The dolphin (`bench dolphin`): the monolithic N^50 over the full state with noise
+    # injection, the one that kept its shape (the hierarchical one lost at equal training
+    # time). 10 s runs of typical strokes.
     "dolphin": {"examples": 40_000, "hidden": 128, "input_noise": 0.03, "run_seconds": 10.0, "max_epochs": 400,
                 "patience": 400},
 }
@@ -127,18 +127,11 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
                         **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
-def model_key(model) -> str:
-    """What identifies the model for the caches: its file's hash, and the version of its own
-    typical controls where it has them (the dolphin's strokes)."""
-    version = getattr(model, "strokes_version", None)
-    return model.content_hash + ("" if version is None else f"-strokes{version}")
-
-
 def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool = False,
                    progress: bool = True) -> tuple[Dataset, float]:
     """The training data of `spec`, from the cache (`<model>-N<n>-data-<key>.npz`) or sampled
     now and cached; returns it and the seconds its sampling took (0 when cached)."""
-    path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(model_key(model))}.npz"
+    path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(model.cache_key)}.npz"
     if path.exists() and not retrain:
         try:
             return Dataset.load(path), 0.0
@@ -155,7 +148,7 @@ def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool 
 
 
 def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool = False,
-                     progress: bool = True) -> tuple[Emulator, dict]:
+                     progress: bool = True) -> tuple[AbstractEmulator, dict]:
     """The emulator for `spec`, from the cache or trained now (and then cached).
 
     Returns the emulator and its record: `path`, `cached`, `data_seconds` (sampling),
@@ -163,7 +156,7 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     """
     model = load_model(spec.model)
     cache_dir = Path(cache_dir)
-    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(model_key(model))}.npz"
+    path = cache_dir / f"{model.name}-N{spec.n}-{spec.cache_key(model.cache_key)}.npz"
     if path.exists() and not retrain:
         try:
             emulator, meta, _ = load_checkpoint(path)

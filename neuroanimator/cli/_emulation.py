@@ -13,7 +13,7 @@ from ..data import smooth_random_inputs, typical_controls
 from ..emulate import compare, resample, time_against_physics
 from ..emulator import Emulator
 from ..physics import MujocoModel
-from ..render import plot_state_error, render_side_by_side
+from ..render import plot_state_error, render_animation, unit_quaternions
 
 
 def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: np.random.Generator):
@@ -24,28 +24,6 @@ def fresh_inputs(model: MujocoModel, emulator: Emulator, super_steps: int, rng: 
     u = typical_controls(model, rng, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     f = smooth_random_inputs(rng, layout.force, 1, super_steps, emulator.dt, knot_seconds=(1.0, 3.0))
     return s0, u, f
-
-
-def render_animation(model, physical_frames, emulated_frames, path, *, fps: float, progress: bool,
-                     controls=None) -> str:
-    """The side-by-side mp4 of two animations (frames of states): MuJoCo's renderer for a
-    MuJoCo model (`controls`, per frame, light its flames), a shaded surface for the dolphin."""
-    if hasattr(model, "structure"):  # the dolphin
-        from ..render._dolphin import render_dolphin
-
-        nodes = lambda frames: np.asarray(frames)[:, : model.layout.position_size].reshape(len(frames), -1, 3)
-        return str(render_dolphin(model.structure, nodes(physical_frames), nodes(emulated_frames), path, fps=fps,
-                                  progress=progress))
-    return str(render_side_by_side(model.mjmodel, model.qpos(physical_frames), model.qpos(emulated_frames), path,
-                                   fps=fps, progress=progress, controls=controls))
-
-
-def unit_quaternions(layout, frames: np.ndarray) -> np.ndarray:
-    """Linearly interpolated frames with their quaternions renormalised."""
-    frames = np.array(frames, copy=True)
-    for q in layout.quaternion_indices:
-        frames[:, q : q + 4] /= np.linalg.norm(frames[:, q : q + 4], axis=1, keepdims=True)
-    return frames
 
 
 def read_array(path: str, what: str) -> np.ndarray:
@@ -87,7 +65,7 @@ def run_emulation(
     extra_summary: dict | None = None,
 ) -> dict:
     """Emulate `seconds` next to the physical model; write the video, the plot and summary.json."""
-    super_steps = int(round(seconds / emulator.dt))
+    super_steps = round(seconds / emulator.dt)
     if super_steps < 1:
         raise NeuroAnimatorError(f"--seconds must cover at least one super timestep ({emulator.dt} s)")
     rng = np.random.default_rng(seed)
@@ -141,3 +119,17 @@ def run_emulation(
     }
     _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
     return summary
+
+
+def print_summary(summary: dict, out: Path) -> None:
+    """An emulation's summary on the terminal."""
+    print(f"\n{summary['model']} N^{summary['n']}, {summary['seconds']:.1f} s of motion")
+    print(f"  mean |state error| vs physics: {summary['mean_abs_error']:.4f}")
+    t = summary["timing"]
+    print(f"  physics {t['physical_seconds'] * 1e3:.3f} ms, emulator {t['emulator_seconds'] * 1e3:.3f} ms "
+          f"-> speed-up {summary['speedup']:.0f}x (medians of {t['repeats']})")
+    if "train_seconds" in summary:
+        print(f"  training time                : {summary['train_seconds']:.1f} s")
+    for k, v in summary["files"].items():
+        print(f"  {k:<12} {v}")
+    print(f"  summary      {out / 'summary.json'}")

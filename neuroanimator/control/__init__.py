@@ -1,5 +1,7 @@
 """Controller synthesis by backpropagation through time through an emulator (paper sec. 4, 6)."""
 
+from ._baselines import BASELINES as BASELINES
+from ._baselines import run_baseline as run_baseline
 from ._controller import Controller as Controller
 from ._objective import Objective as Objective
 from ._objective import Squares as Squares
@@ -9,9 +11,15 @@ from ._objective import final_state as final_state
 from ._objective import forward_distance as forward_distance
 from ._objective import goal_distance as goal_distance
 from ._objective import speed_deviation as speed_deviation
+from ._outputs import replay_summary as replay_summary
+from ._outputs import result_summary as result_summary
+from ._outputs import write_outputs as write_outputs
 from ._replay import load_controller as load_controller
 from ._replay import replay as replay
 from ._replay import save_controller as save_controller
+from ._solve import TaskProblem as TaskProblem
+from ._solve import TaskResult as TaskResult
+from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
 from ._synthesis import Synthesis as Synthesis
 from ._synthesis import animation_function as animation_function

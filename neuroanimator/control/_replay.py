@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import _io
 from .._errors import NeuroAnimatorError
-from ..physics import MujocoModel, hold
+from ..physics import AbstractModel, every_super_step, hold
 
 KIND = "controller"
 
@@ -30,9 +30,8 @@ def load_controller(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, meta
 
 
-def replay(model: MujocoModel, initial_state: np.ndarray, controls: np.ndarray, n: int) -> np.ndarray:
+def replay(model: AbstractModel, initial_state: np.ndarray, controls: np.ndarray, n: int) -> np.ndarray:
     """The physical animation of super-step controls `(steps, U)`, each held for `n`
     simulator steps: states at the super steps, `(steps + 1, S)`, the first the initial state."""
     s0 = np.asarray(initial_state, np.float64)[None]
-    states = model.simulate(s0, hold(np.asarray(controls)[None], n))[0, n - 1 :: n]
-    return np.concatenate([s0, states])
+    return every_super_step(model.simulate(s0, hold(np.asarray(controls)[None], n)), n, s0)[0]

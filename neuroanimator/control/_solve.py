@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
-from ..emulator import Emulator
-from ..physics import MujocoModel, hold
+from ..emulator import AbstractEmulator
+from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
 from ._synthesis import Synthesis, compile_synthesis, synthesise
 from ._tasks import Task
@@ -54,7 +54,7 @@ class TaskProblem:
     emulator and method: `like`, a problem of the same task, emulator and method, lends its
     compiled functions (this problem's `compile_seconds` is then 0)."""
 
-    def __init__(self, task: Task, model: MujocoModel, emulator: Emulator, goal, method: str,
+    def __init__(self, task: Task, model: AbstractModel, emulator: AbstractEmulator, goal, method: str,
                  like: TaskProblem | None = None):
         self.task, self.model, self.emulator = task, model, emulator
         if abs(model.dt - task.dt) > 1e-12 or emulator.n != task.n:
@@ -87,14 +87,14 @@ class TaskProblem:
         s0 = self.initial_state if initial_state is None else initial_state
         n = self.task.n
         fine = self.model.simulate(s0[None], hold(np.asarray(controls)[None], n))[0]
-        return np.concatenate([s0[None], fine[n - 1 :: n]]), fine
+        return every_super_step(fine, n, s0), fine
 
     def physics_batch(self, controls) -> np.ndarray:
         """Super-step states of a batch of controls `(batch, steps, U)` (multi-threaded)."""
         n, batch = self.task.n, len(controls)
         s0 = np.repeat(self.initial_state[None], batch, axis=0)
         fine = self.model.simulate(s0, hold(np.asarray(controls), n))
-        return np.concatenate([s0[:, None], fine[:, n - 1 :: n]], axis=1)
+        return every_super_step(fine, n, s0)
 
     def score(self, states, controls) -> float:
         return float(self._score(np.asarray(states, np.float32), np.asarray(controls, np.float32),

@@ -27,11 +27,36 @@ import optax
 from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
-from ..emulator import Emulator
+from ..emulator import AbstractEmulator
 from ._controller import Controller
 from ._objective import Objective
 
 METHODS = ("gradient-descent", "momentum", "adam", "levenberg-marquardt")
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthesisSettings:
+    """How synthesis optimises the control variables.
+
+    `method`: the update rule, one of `METHODS`; `learning_rate`: eta of gradient-descent,
+    momentum and adam; `momentum`: alpha of the momentum rule (paper eq. 14); `iterations`:
+    the budget. Stopping early: a task's synthesis stops when the emulated animation meets the
+    goal within `emulator_margin` of the tolerances (leaving room for the emulator's own error
+    on the physical model; `TaskProblem` builds that test, `synthesise`'s `success`); a task
+    without a goal state sets `converged_below` instead, and stops once the best objective
+    improved by less than that fraction of its magnitude over the last 3 iterations.
+    """
+
+    method: str = "levenberg-marquardt"
+    learning_rate: float = 1.0
+    momentum: float = 0.5
+    iterations: int = 30
+    emulator_margin: float = 0.5
+    converged_below: float | None = None
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise NeuroAnimatorError(f"unknown synthesis method {self.method!r}: use one of {', '.join(METHODS)}")
 
 
 @dataclasses.dataclass
@@ -55,7 +80,7 @@ def _objective_of(objective) -> Callable[[jnp.ndarray], Objective]:
     return (lambda goal: objective) if isinstance(objective, Objective) else objective
 
 
-def _emulate(emulator: Emulator, controller: Controller, variables, s0, start):
+def _emulate(emulator: AbstractEmulator, controller: Controller, variables, s0, start):
     """The controls from super step `start` on, shifted to the front, and the emulated
     animation from `s0` through the full-length rollout."""
     steps = controller.matrix.shape[0]
@@ -65,7 +90,7 @@ def _emulate(emulator: Emulator, controller: Controller, variables, s0, start):
     return controls, jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces)])
 
 
-def animation_function(emulator: Emulator, controller: Controller, objective, initial_state=None):
+def animation_function(emulator: AbstractEmulator, controller: Controller, objective, initial_state=None):
     """`(variables, initial_state, start, goal) -> (J, states)`: emulate the animation of the
     controls from super step `start` on (from `initial_state` there) and score it.
 
@@ -88,7 +113,7 @@ def animation_function(emulator: Emulator, controller: Controller, objective, in
     return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0, no_goal)
 
 
-def _residual_function(emulator: Emulator, controller: Controller, objective):
+def _residual_function(emulator: AbstractEmulator, controller: Controller, objective):
     """`(variables, initial_state, start, goal) -> ((J, states), (r, dr/dvariables))`, the
     Jacobian flattened to `(residuals, variables)`."""
     steps = controller.matrix.shape[0]
@@ -106,7 +131,7 @@ def _residual_function(emulator: Emulator, controller: Controller, objective):
     return evaluate
 
 
-def compile_synthesis(emulator: Emulator, controller: Controller, objective, method: str = "momentum",
+def compile_synthesis(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
                       goal_size: int = 0):
     """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
     (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
@@ -154,22 +179,24 @@ class _LevenbergMarquardt:
         return v + step.reshape(v.shape).astype(v.dtype)
 
 
-def synthesise(emulator: Emulator, controller: Controller, objective: Objective, initial_state, *,
-               method: str = "momentum", learning_rate: float = 1.0, momentum: float = 0.5,
-               iterations: int = 100, initial_variables=None, success=None, converged_below: float | None = None,
-               start: int = 0, goal=None, compiled=None, progress: bool = True) -> Synthesis:
-    """Find control variables minimising `objective` over the emulated animation.
+def synthesise(emulator: AbstractEmulator, controller: Controller,
+               objective: Objective | Callable[[jnp.ndarray], Objective], initial_state,
+               settings: SynthesisSettings, *, success: Callable[[np.ndarray], bool] | None = None,
+               initial_variables=None, start: int = 0, goal=None, compiled=None, progress: bool = True) -> Synthesis:
+    """Find control variables minimising `objective` over the emulated animation from
+    `initial_state`, by the update rule, rates and budget of `settings`.
 
     `success(states) -> bool` stops the run as soon as the emulated animation meets the goal;
-    `converged_below` (for objectives without a goal state) stops it once the best objective
-    improved by less than that fraction of its magnitude over the last 3 iterations.
-    A NaN or infinite objective stops the run with a message and keeps the best so far.
-    `start` re-plans the remainder from super step `start` (`initial_state` is the state
-    there); `compiled` reuses a `compile_synthesis` result. `objective` may be a task's
-    `goal -> Objective`, with `goal` given.
+    `settings.converged_below` (for objectives without a goal state) stops it once the best
+    objective improved by less than that fraction of its magnitude over the last 3
+    iterations. A NaN or infinite objective stops the run with a message and keeps the best
+    so far. `initial_variables` warm-starts the run (default: zeros); `start` re-plans the
+    remainder from super step `start` (`initial_state` is the state there); `compiled` reuses
+    a `compile_synthesis` result. `objective` is an `Objective`, or a task's
+    `goal -> Objective` with `goal` given.
     """
-    if method not in METHODS:
-        raise NeuroAnimatorError(f"unknown synthesis method {method!r}: use one of {', '.join(METHODS)}")
+    method, learning_rate, momentum = settings.method, settings.learning_rate, settings.momentum
+    iterations, converged_below = settings.iterations, settings.converged_below
     goal = np.zeros(0, np.float32) if goal is None else np.asarray(goal, np.float32)
     if compiled is None:
         value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method, goal.size)

@@ -32,9 +32,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
-from ..emulator._rotations import yaw_numpy
-from ..physics import Group, MujocoModel
-from ..physics._registry import TRUCK_REST_HEIGHT
+from ..physics import TRUCK_REST_HEIGHT, AbstractModel, Group
+from ..rotations import yaw_numpy
 from ._objective import Objective, Squares, _active, effort, final_state, goal_distance
 
 
@@ -53,10 +52,10 @@ class Task:
     goal_low: tuple[float, ...]
     goal_high: tuple[float, ...]
     goal_sampler: Callable[[np.random.Generator], np.ndarray]
-    initial_state: Callable[[MujocoModel], np.ndarray]
+    initial_state: Callable[[AbstractModel], np.ndarray]
     # (model, goal) -> Objective; written with jnp so that the goal may be traced: synthesis
     # compiles once per task and emulator, the goal an argument.
-    objective: Callable[[MujocoModel, jnp.ndarray], Objective]
+    objective: Callable[[AbstractModel, jnp.ndarray], Objective]
     # (model, goal, states, fine, planned) -> errors; `planned` is the emulated animation the
     # controller was synthesised on (None on the emulator itself).
     errors: Callable[..., dict[str, float]]
@@ -95,7 +94,7 @@ class Task:
             return self.emulated_errors(model, emulator)
         return lambda goal, states: self.errors(model, goal, states, states)
 
-    def control_group(self, model: MujocoModel) -> Group:
+    def control_group(self, model: AbstractModel) -> Group:
         group = model.layout.control
         if self.control_fraction is None:
             return group
@@ -199,17 +198,17 @@ def _truck_goal(rng):
 
 def _truck_objective(model, goal):
     layout = model.layout
-    p, q, v, w = layout.root
+    p, q, v, w = layout.frame.root
     return Objective.of(
         effort=(1e-3, effort(layout.control.low, layout.control.high)),
         position=(1.0, goal_distance([p, p + 1], goal[:2], 0.05)),
-        heading=(1.0, _heading_term(layout.root, goal[2], 0.03)),
+        heading=(1.0, _heading_term(layout.frame.root, goal[2], 0.03)),
         rest=(1.0, _at_rest_term([v, v + 1, w + 2], 0.03)),
     )
 
 
 def _truck_errors(model, goal, states, fine, planned=None):
-    p, q, v, w = model.layout.root
+    p, q, v, w = model.layout.frame.root
     end = states[-1]
     return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
             "heading": _angle_error(yaw_numpy(end[q:q + 4]), goal[2]),
@@ -261,7 +260,7 @@ def _soft_touchdown(model, rest_height, descent, sideways):
     `sideways` (feet that catch while sliding tip the lander). The emulator sees only the
     super steps, 0.5 s apart, so a touchdown inside one is invisible to a term on the
     states alone: plans cut the engine 0.4 m up and hit the ground at 1.2 m/s."""
-    p, _, v, _ = model.layout.root
+    p, _, v, _ = model.layout.frame.root
     gravity, full_thrust = _lander_thrust_physics(model)
 
     def residuals(states, controls, end):
@@ -309,13 +308,13 @@ def _landed(residuals):
 
 def _lander_objective(model, goal):
     layout = model.layout
-    p, q, v, w = layout.root
+    p, q, v, w = layout.frame.root
     rest = _lander_rest_height(model)
     target = jnp.stack([goal[0], goal[1], jnp.asarray(rest, goal.dtype)])
     return Objective.of(
         effort=(1e-3, effort(layout.control.low, layout.control.high)),
         position=(1.0, _landed(lambda s: (s[:, p:p + 3] - target) / 0.1)),
-        heading=(1.0, _heading_term(layout.root, goal[2], 0.05)),
+        heading=(1.0, _heading_term(layout.frame.root, goal[2], 0.05)),
         upright=(1.0, _landed(lambda s: _up_tilt(s[:, q:q + 4]) / 0.05)),
         rest=(1.0, _landed(lambda s: s[:, v:v + 6] / 0.1)),
         touchdown=(1.0, _soft_touchdown(model, rest, 0.3, 0.2)),
@@ -324,7 +323,7 @@ def _lander_objective(model, goal):
 
 
 def _lander_errors(model, goal, states, fine, planned=None, *, rest=None):
-    p, q, v, w = model.layout.root
+    p, q, v, w = model.layout.frame.root
     rest = _lander_rest_height(model) if rest is None else rest
     near = fine[:, p + 2] <= rest + _TOUCHDOWN_BAND
     touchdown = float(np.max(-fine[near, v + 2])) if near.any() else float("inf")

@@ -1,7 +1,7 @@
 """Training data sampled from physical models (paper sec. 3.4)."""
 
+from ..physics import smooth_random_inputs as smooth_random_inputs
 from ._dataset import Dataset as Dataset
 from ._sampling import generate as generate
 from ._sampling import sample_windows as sample_windows
-from ._sampling import smooth_random_inputs as smooth_random_inputs
 from ._sampling import typical_controls as typical_controls

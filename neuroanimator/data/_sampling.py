@@ -13,54 +13,18 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..physics import Group, MujocoModel, hold
+from ..physics import AbstractModel, every_super_step, hold, smooth_random_inputs
 from ._dataset import Dataset
 
 # Lags between examples of one run, in super timesteps (paper: uniform in [DT, 5 DT]).
 LAG_RANGE = (1, 5)
 
 
-def smooth_random_inputs(
-    rng: np.random.Generator,
-    group: Group,
-    batch: int,
-    steps: int,
-    dt: float,
-    knot_seconds: tuple[float, float] = (0.25, 2.0),
-    amplitude_range: tuple[float, float] = (1.0, 1.0),
-) -> np.ndarray:
-    """Piecewise-linear random signals through knots uniform in the group's range.
-
-    Each trajectory draws its own knot spacing from `knot_seconds`, so the data holds slow
-    and fast inputs alike, and its own amplitude from `amplitude_range`: the knots are
-    scaled towards the middle of the range by it (1: the whole range), so that gentle inputs
-    are in the data too. Returns shape `(batch, steps, group.size)`.
-    """
-    if group.size == 0:
-        return np.zeros((batch, steps, 0))
-    low, high = np.asarray(group.low), np.asarray(group.high)
-    spacing = rng.uniform(*knot_seconds, size=(batch, 1)) / dt  # in steps
-    knots = int(np.ceil(steps / spacing.min())) + 2
-    values = rng.uniform(low, high, size=(batch, knots, group.size))
-    if tuple(amplitude_range) != (1.0, 1.0):
-        middle = 0.5 * (low + high)
-        values = middle + rng.uniform(*amplitude_range, size=(batch, 1, 1)) * (values - middle)
-    position = (np.arange(steps)[None, :] + rng.uniform(0, 1, (batch, 1)) * spacing) / spacing
-    left = np.floor(position).astype(np.int64)
-    frac = (position - left)[..., None]
-    v0 = np.take_along_axis(values, left[..., None], axis=1)
-    v1 = np.take_along_axis(values, left[..., None] + 1, axis=1)
-    return v0 * (1 - frac) + v1 * frac
-
-
-def typical_controls(model, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
+def typical_controls(model: AbstractModel, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
     """Controls where animations and data come from: the model's own typical inputs where it
     has them (the dolphin's swimming strokes, sampled every `dt`), else smooth random
     signals within the actuator limits (`smooth_random_inputs`, `kwargs` passed on)."""
-    if hasattr(model, "typical_controls"):
-        every = max(1, int(round(dt / model.dt)))
-        return model.typical_controls(rng, batch, steps * every)[:, ::every]
-    return smooth_random_inputs(rng, model.layout.control, batch, steps, dt, **kwargs)
+    return model.typical_controls(rng, batch, steps, dt, **kwargs)
 
 
 def _sample_times(rng: np.random.Generator, runs: int, run_steps: int, n: int) -> np.ndarray:
@@ -85,7 +49,7 @@ def _hold_windows(inputs: np.ndarray, times: np.ndarray, n: int) -> np.ndarray:
 
 
 def generate(
-    model: MujocoModel,
+    model: AbstractModel,
     n: int,
     examples: int,
     *,
@@ -109,17 +73,18 @@ def generate(
     `control_amplitude` (see `smooth_random_inputs`). `starts` names one of the model's own
     start distributions (`model.samplers`) to draw the runs' starts from instead.
     """
-    angle_range = tuple(angle_range or model.initial_angle_range)
-    velocity_range = tuple(velocity_range or model.initial_velocity_range)
+    a_low, a_high = angle_range or model.initial_angle_range
+    v_low, v_high = velocity_range or model.initial_velocity_range
+    angle_range, velocity_range = (a_low, a_high), (v_low, v_high)
     if n < 1 or examples < 10:
         raise ValueError("need n >= 1 and at least 10 examples")
     rng = np.random.default_rng(seed)
     layout = model.layout
-    run_steps = int(round(run_seconds / model.dt))
+    run_steps = round(run_seconds / model.dt)
     if run_steps < 2 * n:
         raise ValueError(f"runs of {run_seconds} s are too short for a super timestep of {n} steps")
-    per_run = max(1.0, run_steps / (np.mean(LAG_RANGE) * n))
-    parts = {k: [] for k in ("states", "controls", "forces", "next_states")}
+    per_run = max(1.0, run_steps / (float(np.mean(LAG_RANGE)) * n))
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("states", "controls", "forces", "next_states")}
     collected = 0
     with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
         while collected < examples:
@@ -144,8 +109,8 @@ def generate(
             bar.update(min(len(t), examples - bar.n))
     order = rng.permutation(collected)[:examples]  # shuffle before training
     arrays = {k: np.concatenate(v)[order].astype(np.float32) for k, v in parts.items()}
-    n_train = int(round(fractions[0] * examples))
-    n_val = int(round(fractions[1] * examples))
+    n_train = round(fractions[0] * examples)
+    n_val = round(fractions[1] * examples)
     return Dataset(
         arrays=arrays,
         metadata={
@@ -170,7 +135,7 @@ def generate(
     )
 
 
-def sample_windows(model, n: int, runs: int, seconds: float, steps: int, *, seed: int = 0,
+def sample_windows(model: AbstractModel, n: int, runs: int, seconds: float, steps: int, *, seed: int = 0,
                    progress: bool = True) -> dict[str, np.ndarray]:
     """Windows of physical trajectories for multi-step training (`train.train_rollout`):
     `runs` runs of `seconds` from where animations start (the model's release states where it
@@ -180,17 +145,14 @@ def sample_windows(model, n: int, runs: int, seconds: float, steps: int, *, seed
     float32, with `W = runs * (super steps per run - steps + 1)`, and the whole runs they
     were cut from: `run_states` `(runs, T + 1, S)` and `run_controls` `(runs, T, U)`."""
     rng = np.random.default_rng([seed, 77])  # a stream of its own: not the one-step data's
-    super_steps = int(round(seconds / (model.dt * n)))
+    super_steps = round(seconds / (model.dt * n))
     if super_steps < steps or steps < 1:
         raise ValueError(f"runs of {seconds} s hold fewer than {steps} super steps of {model.dt * n} s")
-    if hasattr(model, "sample_release_states"):
-        s0 = model.sample_release_states(rng, runs)
-    else:
-        s0 = model.sample_initial_states(rng, runs)
+    s0 = model.sample_release_states(rng, runs)
     u = typical_controls(model, rng, runs, super_steps, model.dt * n)
     states, chunk = [], 64
     for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
-        states.append(model.simulate(s0[i : i + chunk], hold(u[i : i + chunk], n))[:, n - 1 :: n])
+        states.append(every_super_step(model.simulate(s0[i : i + chunk], hold(u[i : i + chunk], n)), n))
     trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
     starts = np.arange(super_steps - steps + 1)
     take = starts[:, None] + np.arange(steps + 1)[None, :]

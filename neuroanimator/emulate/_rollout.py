@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..emulator import Emulator, LocalFrame
-from ..physics import MujocoModel, check_inputs, hold, wrap_angle_differences
+from ..emulator import AbstractEmulator, TDelta
+from ..physics import AbstractModel, check_inputs, every_super_step, hold, wrap_angle_differences
 
 
 def resample(states: np.ndarray, step_seconds: float, fps: float) -> np.ndarray:
@@ -47,7 +48,7 @@ class Comparison:
     super_step_seconds: float
 
 
-def compare(model: MujocoModel, emulator: Emulator, initial_states, controls=None, forces=None, *, steps=None) -> Comparison:
+def compare(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls=None, forces=None, *, steps=None) -> Comparison:
     """Drive the physical model and the emulator with the same super-step inputs.
 
     - `controls`: `(batch, super_steps, control_size)`, each held for `n` simulator steps on
@@ -55,14 +56,12 @@ def compare(model: MujocoModel, emulator: Emulator, initial_states, controls=Non
     """
     s0, u, f = check_inputs(emulator.layout, initial_states, controls, forces, steps)
     n = emulator.n
-    physical = model.simulate(s0, hold(u, n), hold(f, n))[:, n - 1 :: n]
-    emulated = emulator.simulate(s0, u, f)
-    physical = np.concatenate([s0[:, None], physical], axis=1)
-    emulated = np.concatenate([s0[:, None], emulated], axis=1)
+    physical = every_super_step(model.simulate(s0, hold(u, n), hold(f, n)), n, s0)
+    emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u, f)], axis=1)
     return Comparison(physical, emulated, state_error(emulator, physical, emulated), emulator.dt)
 
 
-def state_error(emulator: Emulator, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
+def state_error(emulator: AbstractEmulator, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
     """|other - reference| per state-change entry (angles wrapped, orientations as rotation
     vectors), for arrays `(..., state_size)`.
 
@@ -72,9 +71,8 @@ def state_error(emulator: Emulator, reference: np.ndarray, other: np.ndarray) ->
     layout = emulator.layout
     if layout.quaternion_indices:
         ref, oth = (jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32) for a in (reference, other))
-        difference = jax.vmap(emulator.delta)(ref, oth)
-        if layout.root is not None:
-            difference = jax.vmap(LocalFrame.from_layout(layout).change_to_local)(ref, difference)
+        difference = jax.vmap(TDelta(layout.quaternion_indices))(ref, oth)
+        difference = jax.vmap(layout.frame.change_to_local)(ref, difference)
         difference = np.asarray(difference, np.float64).reshape(reference.shape[:-1] + (-1,))
     else:
         difference = other - reference
@@ -98,7 +96,7 @@ def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[f
     (its threads and caches are cold), which is not the emulator's speed. Alternating blocks
     spreads machine noise over both sides."""
     per_block = max(1, -(-repeats // blocks))
-    times = {physical: [], emulated: []}
+    times: dict[Callable[[], object], list[float]] = {physical: [], emulated: []}
     for _ in range(blocks):
         for fn in (physical, emulated):
             for _ in range(per_block):
@@ -108,7 +106,7 @@ def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[f
     return float(np.median(times[physical])), float(np.median(times[emulated])), per_block * blocks
 
 
-def time_against_physics(model: MujocoModel, emulator: Emulator, initial_states, controls, forces, *,
+def time_against_physics(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls, forces, *,
                          repeats: int = 7) -> dict:
     """Wall time of the same motion on MuJoCo and on the emulator, measured in one run.
 

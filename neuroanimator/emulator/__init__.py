@@ -1,14 +1,25 @@
-"""Emulators: a network wrapped in the paper's operators (sec. 3.1-3.2, Fig. 6, Fig. 9)."""
+"""Emulators: networks wrapped in the paper's operators (sec. 3.1-3.3, Fig. 6, Fig. 7, Fig. 9).
 
+Every emulator answers `AbstractEmulator`: the monolithic `Emulator` and the
+`HierarchicalEmulator`. Their `T_0` is the physical model's frame (`physics.AbstractFrame`).
+"""
+
+from ..physics import LocalFrame as LocalFrame
+from ..physics import NodeFrame as NodeFrame
+from ..physics import SpringRegulariser as SpringRegulariser
+from ..physics import TZero as TZero
+from ._base import AbstractEmulator as AbstractEmulator
+from ._base import batched_rollout as batched_rollout
+from ._checkpoint import EMULATOR_KINDS as EMULATOR_KINDS
 from ._checkpoint import check_checkpoint_matches as check_checkpoint_matches
+from ._checkpoint import emulator_metadata as emulator_metadata
 from ._checkpoint import load_checkpoint as load_checkpoint
 from ._checkpoint import save_checkpoint as save_checkpoint
+from ._checkpoint import tree_from_arrays as tree_from_arrays
+from ._checkpoint import tree_to_arrays as tree_to_arrays
 from ._emulator import ACTIVATIONS as ACTIVATIONS
 from ._emulator import Emulator as Emulator
-from ._emulator import batched_rollout as batched_rollout
+from ._hierarchical import HierarchicalEmulator as HierarchicalEmulator
 from ._transforms import AngleEmbedding as AngleEmbedding
-from ._transforms import LocalFrame as LocalFrame
-from ._transforms import NodeFrame as NodeFrame
 from ._transforms import TDelta as TDelta
 from ._transforms import TSigma as TSigma
-from ._transforms import TZero as TZero

@@ -1,7 +1,8 @@
-"""Checkpoints: an emulator's weights and fitted operators as named arrays plus metadata.
+"""Checkpoints of any emulator kind: weights and fitted operators as named arrays plus metadata
+(Equinox's manner: a skeleton rebuilt from recorded hyperparameters, its array leaves filled).
 
-The metadata says how to rebuild the emulator's skeleton (layout, `n`, `dt`, network shape)
-and what produced it (model name and hash, dataset, seed, training settings); the arrays are
+The metadata says how to rebuild the emulator's skeleton (its kind, layout, `n`, `dt`, its
+hyperparameters) and what produced it (model name and hash, dataset, seed, training settings); the arrays are
 the pytree's leaves in order. Optional extra pytrees (the optimiser state, for `--resume`)
 are stored under their own prefix.
 """
@@ -18,10 +19,13 @@ import numpy as np
 from .. import _io
 from .._errors import NeuroAnimatorError
 from ..physics import Layout
+from ._base import AbstractEmulator
 from ._emulator import Emulator
-from ._transforms import LocalFrame, NodeFrame
+from ._hierarchical import HierarchicalEmulator
 
 KIND = "checkpoint"
+# Every emulator kind a checkpoint can hold, by `AbstractEmulator.kind`.
+EMULATOR_KINDS: dict[str, type[AbstractEmulator]] = {cls.kind: cls for cls in (Emulator, HierarchicalEmulator)}
 
 
 def tree_to_arrays(tree, prefix: str) -> dict[str, np.ndarray]:
@@ -45,39 +49,33 @@ def tree_from_arrays(skeleton, arrays: dict[str, np.ndarray], prefix: str, *, pa
     return eqx.combine(jax.tree_util.tree_unflatten(treedef, new), static)
 
 
-def emulator_metadata(emulator: Emulator, *, hidden: int, depth: int, activation: str) -> dict:
+def emulator_metadata(emulator: AbstractEmulator) -> dict:
+    """What rebuilds `emulator`'s skeleton: kind, layout, `n`, `dt` and its hyperparameters."""
     return {
+        "emulator": emulator.kind,
         "layout": emulator.layout.to_json(),
         "n": emulator.n,
         "dt": emulator.simulator_dt,
-        "network": {"hidden": hidden, "depth": depth, "activation": activation,
-                    "local_frame": isinstance(emulator.frame, (LocalFrame, NodeFrame))},
+        "network": emulator.hyperparameters(),
     }
 
 
-def skeleton_from_metadata(meta: dict) -> Emulator:
-    net = meta["network"]
-    return Emulator.create(
-        Layout.from_json(meta["layout"]),
-        meta["n"],
-        meta["dt"],
-        hidden=net["hidden"],
-        depth=net["depth"],
-        activation=net["activation"],
-        local_frame=net.get("local_frame", True),
-        key=jax.random.PRNGKey(0),
-    )
+def skeleton_from_metadata(meta: dict) -> AbstractEmulator:
+    kind = meta.get("emulator", Emulator.kind)  # files from before other kinds hold the monolithic one
+    if kind not in EMULATOR_KINDS:
+        raise NeuroAnimatorError(f"unknown emulator kind {kind!r}: this neuroanimator knows {', '.join(EMULATOR_KINDS)}")
+    return EMULATOR_KINDS[kind].skeleton(Layout.from_json(meta["layout"]), meta["n"], meta["dt"], **meta["network"])
 
 
-def save_checkpoint(path: str | Path, emulator: Emulator, metadata: dict, extra: dict | None = None) -> None:
+def save_checkpoint(path: str | Path, emulator: AbstractEmulator, metadata: dict, extra: dict | None = None) -> None:
     """Write `emulator` (and any `extra` pytrees, by prefix) atomically to `path`."""
-    arrays = tree_to_arrays(emulator, "emulator")
+    arrays = tree_to_arrays(emulator.with_regulariser(None), "emulator")
     for prefix, tree in (extra or {}).items():
         arrays.update(tree_to_arrays(tree, prefix))
-    _io.save(path, KIND, arrays, metadata)
+    _io.save(path, KIND, arrays, {**metadata, **emulator_metadata(emulator)})
 
 
-def load_checkpoint(path: str | Path) -> tuple[Emulator, dict, dict[str, np.ndarray]]:
+def load_checkpoint(path: str | Path) -> tuple[AbstractEmulator, dict, dict[str, np.ndarray]]:
     """Load an emulator; returns it, the metadata, and all arrays (for resuming)."""
     arrays, meta = _io.load(path, KIND)
     for key in ("layout", "n", "dt", "network", "model", "model_hash"):
@@ -85,6 +83,8 @@ def load_checkpoint(path: str | Path) -> tuple[Emulator, dict, dict[str, np.ndar
             raise NeuroAnimatorError(f"{path} is not a complete checkpoint (no {key!r} in its metadata)")
     try:
         skeleton = skeleton_from_metadata(meta)
+    except NeuroAnimatorError as e:
+        raise NeuroAnimatorError(f"{path}: {e}") from e
     except (KeyError, TypeError, ValueError) as e:
         raise NeuroAnimatorError(f"{path} has malformed metadata: {e}") from e
     return tree_from_arrays(skeleton, arrays, "emulator", path=path), meta, arrays

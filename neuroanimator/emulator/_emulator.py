@@ -12,14 +12,16 @@ operators (`training_pair`), so only the network is trained.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..physics import Layout, check_inputs
-from ._regularise import SpringRegulariser
-from ._transforms import AngleEmbedding, LocalFrame, NodeFrame, TDelta, TSigma, TZero
+from ..physics import AbstractFrame, Layout, SpringRegulariser, TZero
+from ._base import AbstractEmulator
+from ._transforms import AngleEmbedding, TDelta, TSigma
 
 ACTIVATIONS = {
     "sigmoid": jax.nn.sigmoid,  # the paper's logistic hidden units
@@ -29,15 +31,13 @@ ACTIVATIONS = {
 }
 
 
-class Emulator(eqx.Module):
-    """A trained NeuroAnimator `N^n`: one call advances the state by `n` simulator steps.
+class Emulator(AbstractEmulator):
+    """A trained NeuroAnimator `N^n` (paper Fig. 6c): one network wrapped in the paper's
+    operators, `T_0` (`frame`), the angle embedding, `T_sigma` and `T_Delta`."""
 
-    Also a stepper (`physics.Stepper`): `simulate` takes and returns the same shapes as the
-    physical model's, one step being a super timestep `DT = n * dt`.
-    """
-
+    kind: ClassVar[str] = "monolithic"
     network: eqx.nn.MLP
-    frame: TZero | LocalFrame | NodeFrame
+    frame: AbstractFrame
     embed: AngleEmbedding
     sigma_state: TSigma
     sigma_force: TSigma
@@ -47,10 +47,9 @@ class Emulator(eqx.Module):
     layout: Layout = eqx.field(static=True)
     n: int = eqx.field(static=True)
     simulator_dt: float = eqx.field(static=True)
-    # Applied after every step where set (deformable models, paper sec. 5.3); not saved in
-    # checkpoints: an emulation option (`with_regulariser`).
-    regulariser: SpringRegulariser | None = None
-
+    # Keyword-only: a field with a default among `AbstractEmulator`'s, which type checkers
+    # order first; its place among the pytree's leaves is unchanged.
+    regulariser: SpringRegulariser | None = eqx.field(default=None, kw_only=True)
     @classmethod
     def create(
         cls,
@@ -68,8 +67,8 @@ class Emulator(eqx.Module):
 
         The default network is the paper's: one hidden layer of `hidden` logistic units,
         linear input and output. Weights start uniformly at random (Equinox's default).
-        `T_0` is the model's local frame where it has a free root (`local_frame=False` keeps
-        world coordinates, for comparison), the identity otherwise.
+        `T_0` is the model's local frame (`layout.frame`; `local_frame=False` keeps world
+        coordinates, for comparison).
         """
         embed = AngleEmbedding(layout.state.size, layout.angle_indices, layout.quaternion_indices)
         delta = TDelta(tuple(layout.quaternion_indices))
@@ -80,8 +79,7 @@ class Emulator(eqx.Module):
         )
         return cls(
             network=network,
-            frame=(LocalFrame.from_layout(layout) if (layout.root is not None and local_frame)
-                   else NodeFrame.from_layout(layout) if (layout.body_frame is not None and local_frame) else TZero()),
+            frame=layout.frame if local_frame else TZero(),
             embed=embed,
             sigma_state=TSigma.identity(embed.size),
             sigma_force=TSigma.identity(layout.force.size),
@@ -93,10 +91,17 @@ class Emulator(eqx.Module):
             simulator_dt=float(simulator_dt),
         )
 
-    @property
-    def dt(self) -> float:
-        """The super timestep `DT = n * dt`."""
-        return self.n * self.simulator_dt
+    @classmethod
+    def skeleton(cls, layout: Layout, n: int, simulator_dt: float, **hyperparameters) -> Emulator:
+        return cls.create(layout, n, simulator_dt, key=jax.random.PRNGKey(0), **hyperparameters)
+
+    def hyperparameters(self) -> dict:
+        activation = next(k for k, f in ACTIVATIONS.items() if f is self.network.activation)
+        return {"hidden": self.network.width_size, "depth": self.network.depth, "activation": activation,
+                "local_frame": not isinstance(self.frame, TZero)}
+
+    def trainable(self):
+        return self.network
 
     # -- Fig. 6c and Fig. 9, one sample each ----------------------------------------------
     def _embedded_state(self, state):
@@ -112,12 +117,7 @@ class Emulator(eqx.Module):
         """`s[t+DT] = N(s[t], u[t], f[t])`: shapes `(state_size,)`, `(control_size,)`, `(force_size,)`."""
         y = self.network(self.network_input(state, control, force))
         change = self.frame.change_to_world(state, self.sigma_output.inverse(y))
-        next_state = self.delta.inverse(state, change)
-        return next_state if self.regulariser is None else self.regulariser(next_state, control)
-
-    def with_regulariser(self, regulariser: SpringRegulariser | None) -> Emulator:
-        """This emulator with regularisation steps after each step (None: without)."""
-        return eqx.tree_at(lambda e: e.regulariser, self, regulariser, is_leaf=lambda x: x is None)
+        return self.regularised(self.delta.inverse(state, change), control)
 
     def training_target(self, state, next_state):
         """The network's target for one transition: the normalised local state change."""
@@ -143,36 +143,3 @@ class Emulator(eqx.Module):
                 TSigma.fit(changes, pooled=pooled, robust=robust_output),
             ),
         )
-
-    # -- emulation ------------------------------------------------------------------------
-    def rollout(self, state, controls, forces):
-        """Emulate `steps` super timesteps from one state with `jax.lax.scan`.
-
-        - `state`: `(state_size,)`; `controls`: `(steps, control_size)`;
-          `forces`: `(steps, force_size)`. Returns `(steps, state_size)`.
-        """
-
-        def body(s, inputs):
-            u, f = inputs
-            s_next = self.step(s, u, f)
-            return s_next, s_next
-
-        _, states = jax.lax.scan(body, state, (controls, forces))
-        return states
-
-    def simulate(self, initial_states, controls=None, forces=None, *, steps: int | None = None) -> np.ndarray:
-        """The stepper interface, batched with `vmap`: `(batch, state_size)` and
-        `(batch, steps, size)` inputs in, `(batch, steps, state_size)` states out (numpy)."""
-        s0, u, f = check_inputs(self.layout, initial_states, controls, forces, steps)
-        frames = None
-        if isinstance(self.frame, LocalFrame):
-            s0, frames = self.frame.to_start_frame(s0)  # see there: the same numbers anywhere
-        out = batched_rollout(self, jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32), jnp.asarray(f, jnp.float32))
-        out = np.asarray(out, dtype=np.float64)
-        return out if frames is None else self.frame.from_start_frame(out, frames)
-
-
-@eqx.filter_jit
-def batched_rollout(emulator: Emulator, initial_states, controls, forces):
-    """`Emulator.rollout` over a batch, compiled once per shape."""
-    return jax.vmap(emulator.rollout)(initial_states, controls, forces)

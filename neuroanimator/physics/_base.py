@@ -1,4 +1,5 @@
-"""One interface for "a thing that steps": physical models and emulators alike.
+"""What a physical model's or an emulator's state and inputs are (`Layout`), and the checks
+and helpers that every stepper shares.
 
 A stepper advances many trajectories at once:
 
@@ -11,18 +12,18 @@ A stepper advances many trajectories at once:
 
 A physical model's step is its simulator timestep `dt`; an emulator's step is the super
 timestep `DT = n * dt`. `hold` repeats super-step inputs so that the two can be driven by the
-same controls and compared.
+same controls, and `every_super_step` picks a physical run's states at the super steps.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import Protocol
 
 import numpy as np
 
 from .._errors import NeuroAnimatorError
+from ._frames import AbstractFrame, LocalFrame, NodeFrame, TZero, frame_from_json
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,9 +47,14 @@ class Group:
         return cls(d["name"], tuple(d["names"]), tuple(d["low"]), tuple(d["high"]))
 
 
+# The frame of a model fixed in the world; a frame is an immutable module, so one serves every layout.
+_WORLD = TZero()
+
+
 @dataclasses.dataclass(frozen=True)
 class Layout:
-    """What a stepper's state and inputs are: the groups, which state entries are angles."""
+    """What a stepper's state and inputs are: the groups, which state entries are angles and
+    quaternions, and the model's local frame `T_0`."""
 
     state: Group
     control: Group
@@ -58,18 +64,10 @@ class Layout:
     angle_indices: tuple[int, ...]
     # Start indices into the state of unit quaternions (w, x, y, z): free and ball joints.
     quaternion_indices: tuple[int, ...] = ()
-    # A free-moving root body under gravity along -z: the state indices of its position (3),
-    # quaternion (4), linear velocity (3, world frame) and angular velocity (3, body frame).
-    # Horizontal translation and rotation about the vertical do not change its dynamics,
-    # which is what `T_0` uses. `None` for a model fixed in the world.
-    root: tuple[int, int, int, int] | None = None
     # How many leading state entries are positions (the rest are velocities); None: half.
     position_size: int | None = None
-    # A body of point masses free in space (the dolphin): the state is every node's position,
-    # then every node's velocity, and its frame is carried by its nodes: the forward axis
-    # from the mean of `back` nodes to the mean of `front` nodes, the up axis from the mean
-    # of `below` to the mean of `above` (made orthogonal). `(front, back, below, above)`.
-    body_frame: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...], tuple[int, ...]] | None = None
+    # `T_0`: what leaves the model's dynamics unchanged (see `physics.AbstractFrame`).
+    frame: AbstractFrame = _WORLD
 
     def to_json(self) -> dict:
         return {
@@ -78,23 +76,35 @@ class Layout:
             "force": self.force.to_json(),
             "angle_indices": list(self.angle_indices),
             "quaternion_indices": list(self.quaternion_indices),
-            "root": None if self.root is None else list(self.root),
             "position_size": self.position_size,
-            "body_frame": None if self.body_frame is None else [list(g) for g in self.body_frame],
+            "frame": self.frame.to_json(),
         }
 
     @classmethod
     def from_json(cls, d: dict) -> Layout:
-        return cls(
+        quaternions = tuple(d.get("quaternion_indices", ()))
+        layout = cls(
             Group.from_json(d["state"]),
             Group.from_json(d["control"]),
             Group.from_json(d["force"]),
             tuple(d["angle_indices"]),
-            tuple(d.get("quaternion_indices", ())),
-            None if d.get("root") is None else tuple(d["root"]),
+            quaternions,
             d.get("position_size"),
-            None if d.get("body_frame") is None else tuple(tuple(g) for g in d["body_frame"]),
         )
+        if "frame" in d:
+            return dataclasses.replace(layout, frame=frame_from_json(d["frame"]))
+        # Files written before frames were stored name the free root or the node frame.
+        if d.get("root") is not None:
+            return dataclasses.replace(layout, frame=layout.free_body_frame(*d["root"]))
+        if d.get("body_frame") is not None:
+            front, back, below, above = (tuple(g) for g in d["body_frame"])
+            return dataclasses.replace(layout, frame=NodeFrame(layout.state.size // 6, front, back, below, above))
+        return layout
+
+    def free_body_frame(self, position: int, quaternion: int, velocity: int, angular_velocity: int) -> LocalFrame:
+        """The `LocalFrame` of a free root body at these state indices."""
+        return LocalFrame(position, quaternion, velocity, angular_velocity,
+                          self.change_index(position), self.change_index(velocity))
 
     def change_index(self, state_index: int) -> int:
         """Where a state entry (not inside a quaternion) sits in a state change, in which each
@@ -113,23 +123,26 @@ class Layout:
         return tuple(names + list(self.state.names[i:]))
 
 
-class Stepper(Protocol):
-    """The shared interface of physical models and emulators."""
-
-    layout: Layout
-
-    @property
-    def dt(self) -> float: ...
-
-    def simulate(self, initial_states, controls, forces): ...
-
-
 def hold(inputs: np.ndarray, n: int) -> np.ndarray:
     """Hold each super-step input constant over `n` simulator steps.
 
     - `inputs`: shape `(batch, super_steps, size)`; returns `(batch, super_steps * n, size)`.
     """
     return np.repeat(np.asarray(inputs), n, axis=1)
+
+
+def every_super_step(states: np.ndarray, n: int, initial_states: np.ndarray | None = None) -> np.ndarray:
+    """The states at the end of each super timestep of a physical run.
+
+    - `states`: `(..., steps, S)`, the state after each simulator step (as `simulate` returns
+      them); returns `(..., steps // n, S)`, or with `initial_states` `(..., S)` put first,
+      `(..., steps // n + 1, S)`: the super-step states from time 0.
+    """
+    states = np.asarray(states)
+    picked = states[..., n - 1 :: n, :]
+    if initial_states is None:
+        return picked
+    return np.concatenate([np.asarray(initial_states, picked.dtype)[..., None, :], picked], axis=-2)
 
 
 def check_inputs(layout: Layout, initial_states, controls, forces, steps: int | None = None):

@@ -34,7 +34,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
+from ..render import render_dolphin
+from ..rotations import about_z_matrix_numpy
 from ._base import Group, Layout, check_inputs
+from ._frames import NodeFrame
+from ._model import AbstractModel
+from ._segments import Segments
+from ._springs import SpringRegulariser, spring_network_forces
 
 NODES = 23
 RINGS = 6
@@ -104,16 +110,16 @@ def _build(p: dict) -> DolphinStructure:
         for side in range(3):
             for r0, r1 in pairs:
                 muscle_of[(ring(r0)[side], ring(r1)[side])] = 3 * half + side
-    springs = structural + cross
+    pairs = structural + cross
     s = p["springs"]
     stiffness, damping, muscle = [], [], []
-    for k, pair in enumerate(springs):
+    for k, pair in enumerate(pairs):
         index = muscle_of.get(pair, -1)
         kind = "muscle" if index >= 0 else ("structural" if k < len(structural) else "cross")
         stiffness.append(s[f"{kind}_stiffness"])
         damping.append(s[f"{kind}_damping"])
         muscle.append(index)
-    springs = np.asarray(springs, np.int64)
+    springs = np.asarray(pairs, np.int64)
     lengths = np.linalg.norm(x[springs[:, 1]] - x[springs[:, 0]], axis=1)
 
     # Surface triangles, oriented so that their normals point out of the body.
@@ -143,18 +149,6 @@ def _build(p: dict) -> DolphinStructure:
         body_faces=np.asarray(oriented, np.int64), fluke_faces=np.asarray([(rl, tl, rr), (rr, tl, tr)], np.int64),
         segments=segments, muscle_names=tuple(m["names"]),
     )
-
-
-def spring_network_forces(incidence, rest, stiffness, damping, muscle, is_muscle, contraction, x, v, u):
-    """Forces `(nodes, 3)` of springs with dampers between nodes; `incidence` `(springs,
-    nodes)` is +1 at each spring's end and -1 at its start; a muscle spring's rest length
-    shortens by `contraction * u[muscle]`. Each spring pulls its two ends alike, oppositely."""
-    d = incidence @ x
-    length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
-    e = d / length[:, None]
-    rest = rest * jnp.where(is_muscle, 1 - contraction * u[muscle], 1.0)
-    tension = stiffness * (length - rest) + damping * jnp.sum((incidence @ v) * e, -1)
-    return -incidence.T @ (tension[:, None] * e)
 
 
 class DolphinPhysics:
@@ -261,13 +255,7 @@ def _blocks(rows, cols, blocks):
 _ASSET = "dolphin.json"
 
 
-def _rotation_z(angle: np.ndarray) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
-
-
-class DolphinModel:
+class DolphinModel(AbstractModel):
     """The dolphin as a stepper (`simulate`), like `MujocoModel`: state 138 (23 node
     positions, then their velocities, world frame), control 6 muscle activations in [0, 1],
     no external forces."""
@@ -294,7 +282,7 @@ class DolphinModel:
             force=Group("force", (), (), ()),
             angle_indices=(), position_size=3 * NODES,
             # T_0: forward from ring 5 to ring 2, up from ring 3's bottom to its top node
-            body_frame=(ring(2), ring(5), ring(3)[1:], ring(3)[:1]),
+            frame=NodeFrame(NODES, ring(2), ring(5), ring(3)[1:], ring(3)[:1]),
         )
         self._simulate = jax.jit(jax.vmap(self._rollout))
 
@@ -312,8 +300,6 @@ class DolphinModel:
     def segments(self):
         """The hierarchy (paper Fig. 7): each body segment's nodes and the ring (top,
         bottom-left, bottom-right) that carries its axes."""
-        from ..emulator._hierarchical import Segments
-
         return Segments(self.structure.segments, tuple(ring(r) for r in range(1, RINGS + 1)), SEGMENTS)
 
     def regulariser(self, **settings):
@@ -321,8 +307,6 @@ class DolphinModel:
         `emulator.SpringRegulariser`: 5 explicit Euler steps of 0.01 s with springs 20x softer
         and dampers 2x softer, a damping ratio 2.2x the simulator's; explicit Euler needs
         `h c / m` well under 2 at the light fluke nodes, unless `settings` say otherwise)."""
-        from ..emulator._regularise import SpringRegulariser
-
         return SpringRegulariser.for_structure(self.structure, self.physics.contraction, **settings)
 
     def _rollout(self, s0, u):
@@ -337,13 +321,22 @@ class DolphinModel:
         out = self._simulate(jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32))
         return np.asarray(out, np.float64)
 
-    # Bumped whenever `typical_controls` changes, so that cached training data and emulators
-    # made with other strokes are not reused (2: waveforms from sine to square).
+    # Bumped whenever `strokes` changes, so that cached training data and emulators made with
+    # other strokes are not reused (2: waveforms from sine to square).
     strokes_version = 2
     initial_angle_range = (0.0, 0.0)  # no hinges; kept for the data pipeline's records
     initial_velocity_range = (0.0, 0.5)
 
-    def typical_controls(self, rng: np.random.Generator, batch: int, steps: int) -> np.ndarray:
+    @property
+    def cache_key(self) -> str:
+        return f"{self.content_hash}-strokes{self.strokes_version}"
+
+    def typical_controls(self, rng: np.random.Generator, batch: int, steps: int, dt: float, **_ignored) -> np.ndarray:
+        """Swimming strokes (`strokes`) sampled every `dt` seconds, `(batch, steps, 6)`."""
+        every = max(1, round(dt / self.dt))
+        return self.strokes(rng, batch, steps * every)[:, ::every]
+
+    def strokes(self, rng: np.random.Generator, batch: int, steps: int) -> np.ndarray:
         """Swimming strokes (paper sec. 3.4, "typical control inputs"): per run, a travelling
         wave of muscle contraction, dorsal against ventral, the rear half lagging the
         front, with its own frequency (0.2-1 Hz), amplitude (0.2-1), lag (0-2.5 rad),
@@ -375,7 +368,7 @@ class DolphinModel:
 
     def rest_state(self, position=(0.0, 0.0, 0.0), heading: float = 0.0) -> np.ndarray:
         """The undeformed dolphin at rest, its nose-to-tail axis turned by `heading` about z."""
-        x = self.structure.rest_positions @ _rotation_z(np.asarray(heading)).T + np.asarray(position)
+        x = self.structure.rest_positions @ about_z_matrix_numpy(np.asarray(heading)).T + np.asarray(position)
         return np.concatenate([x.reshape(-1), np.zeros(3 * NODES)])
 
     def sample_initial_states(self, rng: np.random.Generator, count: int, **_ignored) -> np.ndarray:
@@ -393,5 +386,21 @@ class DolphinModel:
         """Where animations start: undeformed and at rest at the origin, any heading."""
         return np.stack([self.rest_state(heading=rng.uniform(-np.pi, np.pi)) for _ in range(count)])
 
-    def close(self) -> None:
-        pass
+    def spring_lengths(self, states: np.ndarray) -> np.ndarray:
+        """Every spring's length `(..., springs)` in states `(..., S)` (numpy)."""
+        x = np.asarray(states)[..., : 3 * NODES].reshape(*np.shape(states)[:-1], NODES, 3)
+        s = self.structure.springs
+        return np.linalg.norm(x[..., s[:, 1], :] - x[..., s[:, 0], :], axis=-1)
+
+    def extra_errors(self, emulated, physical) -> dict[str, float]:
+        """`shape_error`: the mean |spring length| deviation of the emulated body from the
+        physical one (m), over trajectories, springs and the super steps after the start."""
+        deviation = np.abs(self.spring_lengths(emulated) - self.spring_lengths(physical))
+        return {"shape_error": float(deviation[:, 1:].mean())}
+
+    def render_animation(self, physical_frames, emulated_frames, path, *, fps: float, progress: bool = True,
+                         controls=None) -> str:
+        """A shaded surface of the body, the physical model left and the emulator right."""
+        nodes = lambda frames: np.asarray(frames)[:, : 3 * NODES].reshape(len(frames), NODES, 3)
+        return str(render_dolphin(self.structure, nodes(physical_frames), nodes(emulated_frames), path, fps=fps,
+                                  progress=progress))

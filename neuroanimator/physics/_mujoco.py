@@ -35,7 +35,10 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from .._errors import NeuroAnimatorError
+from ..render import render_side_by_side
 from ._base import Group, Layout, check_inputs
+from ._frames import LocalFrame
+from ._model import AbstractModel
 
 FORCE_PREFIX = "neuroanimator:force:"
 STATE_TEXT = "neuroanimator:state"
@@ -179,7 +182,7 @@ def _structure(m: mujoco.MjModel) -> _Structure:
     )
 
 
-class MujocoModel:
+class MujocoModel(AbstractModel):
     """A physical model from an MJCF file or string.
 
     `initial_angle_range` and `initial_velocity_range` describe where the long runs of the
@@ -208,8 +211,10 @@ class MujocoModel:
         self.name = name
         self.xml = xml
         self.content_hash = hashlib.sha256(xml.encode()).hexdigest()
-        self.initial_angle_range = tuple(initial_angle_range)
-        self.initial_velocity_range = tuple(initial_velocity_range)
+        low, high = initial_angle_range
+        self.initial_angle_range = (low, high)
+        low, high = initial_velocity_range
+        self.initial_velocity_range = (low, high)
         self._sampler = initial_state_sampler
         self.samplers = dict(samplers or {})
         m = self.mjmodel
@@ -242,9 +247,10 @@ class MujocoModel:
             ),
             angle_indices=tuple(structure.angles),
             quaternion_indices=tuple(structure.quaternions),
-            root=structure.root,
             position_size=len(structure.qpos_kept),
         )
+        if structure.root is not None:
+            self.layout = dataclasses.replace(self.layout, frame=self.layout.free_body_frame(*structure.root))
         self._data = mujoco.MjData(m)
         self._full_template = np.zeros(mujoco.mj_stateSize(m, _FULL))
         mujoco.mj_getState(m, self._data, self._full_template, _FULL)
@@ -253,10 +259,10 @@ class MujocoModel:
         self._control_spec = _CTRL | (_XFRC if self.forces else 0)
         self._xfrc_at = _offset(m, self._control_spec, _XFRC)
         self._nthread = nthread or os.cpu_count() or 1
-        self._pool = None
-        self._thread_data = None
+        self._pool: mj_rollout.Rollout | None = None
+        self._thread_data: list[mujoco.MjData] | None = None
 
-    # -- the Stepper interface -------------------------------------------------------------
+    # -- the AbstractModel interface -------------------------------------------------------
     @property
     def dt(self) -> float:
         return float(self.mjmodel.opt.timestep)
@@ -340,7 +346,7 @@ class MujocoModel:
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and the Fig. 12 trials start: a hinge model released at rest
         with each joint anywhere up to horizontal; a free body from its own sampler."""
-        if self.layout.root is not None:
+        if isinstance(self.layout.frame, LocalFrame):
             return self.sample_initial_states(rng, count)
         return self.sample_initial_states(rng, count, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
 
@@ -350,3 +356,10 @@ class MujocoModel:
         full = np.broadcast_to(self.mjmodel.qpos0, state.shape[:-1] + (self.mjmodel.nq,)).copy()
         full[..., self._qpos_kept] = state[..., : len(self._qpos_kept)]
         return full
+
+    def render_animation(self, physical_frames, emulated_frames, path, *, fps: float, progress: bool = True,
+                         controls=None) -> str:
+        """MuJoCo's renderer, the physical model left and the emulator right (`controls`,
+        per frame, light the lander's flames)."""
+        return str(render_side_by_side(self.mjmodel, self.qpos(physical_frames), self.qpos(emulated_frames), path,
+                                       fps=fps, progress=progress, controls=controls))

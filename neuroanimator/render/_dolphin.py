@@ -4,11 +4,13 @@ emulator (or a second animation) right, written with imageio-ffmpeg like the MuJ
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 import numpy as np
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from tqdm.auto import tqdm
@@ -63,7 +65,8 @@ def render_dolphin(structure, physical: np.ndarray, emulated: np.ndarray | None,
             ax.set_axis_off()
             ax.set_title(kind, fontsize=8, y=0.92)
         figure.canvas.draw()
-        return np.array(figure.canvas.buffer_rgba())[..., :3]
+        # The Agg backend (chosen above) draws on a `FigureCanvasAgg`, which holds the pixels.
+        return np.array(cast(FigureCanvasAgg, figure.canvas).buffer_rgba())[..., :3]
 
     try:
         return write_mp4(path, (frame(i) for i in tqdm(range(len(physical)), desc="rendering", unit="frame",

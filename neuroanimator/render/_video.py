@@ -4,8 +4,6 @@ emulator on the right with its moving parts tinted blue, rendered from the same 
 from __future__ import annotations
 
 import copy
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -13,6 +11,8 @@ import imageio.v2 as imageio
 import mujoco
 import numpy as np
 from tqdm.auto import tqdm
+
+from .._io import atomic_path
 
 EMULATOR_RGBA = (0.25, 0.55, 1.0, 1.0)
 # A geom named `flame:ACTUATOR` is a firing indicator: drawn with the strength of that
@@ -47,24 +47,16 @@ def write_mp4(path: str | Path, frames, *, fps: float) -> Path:
     """Write the images of the iterable `frames` (each `(height, width, 3)`) to an mp4 at
     `path`, through a temporary file renamed at the end, so a killed run leaves no half video."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=".mp4")
-    os.close(fd)
-    try:
-        with warnings.catch_warnings():
-            # ffmpeg starts (fork + exec) on the first frame; that is safe beside JAX's threads.
-            warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
-            writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=8,
-                                        ffmpeg_log_level="error")
-            try:
-                for image in frames:
-                    writer.append_data(image)
-            finally:
-                writer.close()
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_path(path, suffix=".mp4") as tmp, warnings.catch_warnings():
+        # ffmpeg starts (fork + exec) on the first frame; that is safe beside JAX's threads.
+        warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
+        writer = imageio.get_writer(str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=8,
+                                    ffmpeg_log_level="error")
+        try:
+            for image in frames:
+                writer.append_data(image)
+        finally:
+            writer.close()
     return path
 
 
@@ -94,7 +86,10 @@ def render_side_by_side(
             if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
                 camera = name
                 break
-    indicators = _indicators(mjmodel) if controls is not None else []
+    if controls is None:  # nothing to drive firing indicators with: draw none
+        indicators, controls = [], np.zeros((len(physical_qpos), 0))
+    else:
+        indicators = _indicators(mjmodel)
     base_alpha = {g: float(mjmodel.geom_rgba[g, 3]) for g, _, _ in indicators}
     views = [(mjmodel, physical_qpos)]
     if emulated_qpos is not None:

@@ -1,23 +1,24 @@
-"""Training an emulator's network on one-step transitions (paper sec. 3.5).
+"""Training an emulator's network on one-step transitions (paper sec. 3.5), on the one
+training loop (`train._loop`).
 
 The paper's methods are here as they were: mini-batch (~30 examples) gradient descent with
-momentum (`sgd-momentum`) and a full-batch second-order method (`lbfgs`, standing in for the
-paper's conjugate gradient). The default `adam` (with a cosine learning-rate decay over
-`max_epochs`, or over `max_seconds` when a time budget is set, so that a run stopped by the
-clock ends annealed) is a modern option. All stop early when the validation loss stops falling.
+momentum (`sgd-momentum`: `optax.sgd(eta, momentum=alpha)` is the paper's eq. 14-15) and a
+full-batch second-order method (`lbfgs`, standing in for the paper's conjugate gradient).
+The default `adam` (its rate along a cosine over the epochs, or over the time budget when
+one is set, so that a run stopped by the clock ends annealed) is a modern option. All stop
+early when the validation loss stops falling.
 
 Only the inner network is trained: the data pass once through the emulator's input operators
 and the inverses of its output operators (Fig. 9), giving normalised inputs `X` and targets
 `Y`; the loss is the mean squared error between `network(X)` and `Y`.
 
-A checkpoint (weights, fitted operators, optimiser state, progress) is written atomically at
-most every `checkpoint_seconds` and at the end, so a killed run resumes where it was.
+With a checkpoint path, the run is written atomically after every epoch (weights, fitted
+operators, optimiser state, progress), so a killed run resumes where it was.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import equinox as eqx
@@ -25,21 +26,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from tqdm.auto import tqdm
 
 from .. import _io
 from .._errors import NeuroAnimatorError
 from ..data import Dataset
-from ..emulator import Emulator, load_checkpoint, save_checkpoint
-from ..emulator._checkpoint import emulator_metadata, tree_from_arrays
-from ._schedule import annealed_adam, budget_progress, set_progress
+from ..emulator import Emulator, emulator_metadata
+from ._loop import Budget, Checkpointer, Problem, adam_over_budget, run
 
 METHODS = ("adam", "sgd-momentum", "lbfgs")
 NORMALISATIONS = ("per-variable", "pooled", "robust")
 LOSSES = ("mse", "huber")
 _DEFAULT_LR = {"adam": 3e-3, "sgd-momentum": 0.02, "lbfgs": 1.0}
 _DEFAULT_BATCH = {"adam": 64, "sgd-momentum": 30, "lbfgs": 0}
-_LBFGS_ITERATIONS_PER_EPOCH = 25
 
 
 @dataclasses.dataclass
@@ -72,7 +70,6 @@ class TrainConfig:
     # coordinates, to measure what the frame buys. No effect on models fixed in the world.
     local_frame: bool = True
     seed: int = 0
-    checkpoint_seconds: float = 2.0
 
     def resolved(self) -> TrainConfig:
         if self.method not in METHODS:
@@ -91,19 +88,13 @@ class TrainConfig:
         return c
 
 
-def _anneals_over_budget(config: TrainConfig) -> bool:
-    """Adam under a time budget: its cosine runs over the budget spent (set each epoch)."""
-    return config.method == "adam" and config.max_seconds is not None
-
-
-def _optimizer(config: TrainConfig, steps_per_epoch: int) -> optax.GradientTransformation:
-    if _anneals_over_budget(config):
-        return annealed_adam(config.learning_rate)
+def optimizer(config: TrainConfig) -> optax.GradientTransformation:
+    """The update rule of a resolved config."""
+    assert config.learning_rate is not None, "optimizer() takes a resolved config (TrainConfig.resolved)"
     if config.method == "adam":
-        schedule = optax.cosine_decay_schedule(config.learning_rate, config.max_epochs * steps_per_epoch, alpha=0.02)
-        return optax.adam(schedule)
+        return adam_over_budget(config.learning_rate)
     if config.method == "sgd-momentum":
-        return optax.sgd(config.learning_rate, momentum=config.momentum)
+        return optax.sgd(config.learning_rate, momentum=config.momentum)  # the paper's eq. 14-15
     return optax.lbfgs(learning_rate=config.learning_rate)
 
 
@@ -113,42 +104,6 @@ def _loss(params, static, x, y, kind: str = "mse"):
     if kind == "huber":
         return jnp.mean(optax.huber_loss(residual, delta=1.0))
     return jnp.mean(residual ** 2)
-
-
-def _make_epoch(optimizer, static, batch_size: int, method: str, loss: str = "mse"):
-    """One epoch as one compiled function (a `lax.scan` over mini-batches)."""
-
-    if method == "lbfgs":
-
-        def epoch(params, opt_state, key, x, y):
-            value_fn = lambda p: _loss(p, static, x, y, loss)
-            value_and_grad = optax.value_and_grad_from_state(value_fn)
-
-            def body(carry, _):
-                p, s = carry
-                value, grad = value_and_grad(p, state=s)
-                updates, s = optimizer.update(grad, s, p, value=value, grad=grad, value_fn=value_fn)
-                return (optax.apply_updates(p, updates), s), value
-
-            (params, opt_state), values = jax.lax.scan(body, (params, opt_state), None, _LBFGS_ITERATIONS_PER_EPOCH)
-            return params, opt_state, values[-1]
-
-        return eqx.filter_jit(epoch)
-
-    def epoch(params, opt_state, key, x, y):
-        count = x.shape[0] // batch_size
-        batches = jax.random.permutation(key, x.shape[0])[: count * batch_size].reshape(count, batch_size)
-
-        def body(carry, idx):
-            p, s = carry
-            value, grad = jax.value_and_grad(_loss)(p, static, x[idx], y[idx], loss)
-            updates, s = optimizer.update(grad, s, p)
-            return (optax.apply_updates(p, updates), s), value
-
-        (params, opt_state), values = jax.lax.scan(body, (params, opt_state), batches)
-        return params, opt_state, jnp.mean(values)
-
-    return eqx.filter_jit(epoch)
 
 
 def prepare(emulator: Emulator, split: dict[str, np.ndarray]) -> tuple[jax.Array, jax.Array]:
@@ -178,19 +133,21 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
 
 def train(
     dataset: Dataset,
-    checkpoint_path: str | Path,
+    checkpoint_path: str | Path | None = None,
     config: TrainConfig | None = None,
     *,
     resume: bool = False,
     progress: bool = True,
 ) -> tuple[Emulator, dict]:
-    """Train an emulator on `dataset`, checkpointing to `checkpoint_path`.
+    """Train an emulator on `dataset`, checkpointing to `checkpoint_path` after every epoch
+    when one is given (None: in memory only).
 
-    Returns the emulator with the lowest validation loss and the checkpoint metadata.
-    With `resume=True`, continues the run recorded in `checkpoint_path`.
+    Returns the emulator with the lowest validation loss and its metadata (what produced it,
+    and the training `progress`). With `resume=True`, continues the run recorded in
+    `checkpoint_path`.
     """
-    checkpoint_path = Path(checkpoint_path)
     config = (config or TrainConfig()).resolved()
+    assert config.batch_size is not None  # resolved() fills it in
     dataset_hash = dataset.metadata.get("arrays_sha256") or _io.digest(dataset.arrays)
     key = jax.random.PRNGKey(config.seed)
     train_split, val_split = dataset.split("train"), dataset.split("validation")
@@ -206,87 +163,28 @@ def train(
         *(train_split[k] for k in ("states", "controls", "forces", "next_states")),
         pooled=config.normalisation == "pooled", robust_output=config.normalisation == "robust",
     )
-    x_train, y_train = prepare(emulator, train_split)
-    x_val, y_val = prepare(emulator, val_split)
-    steps_per_epoch = max(1, x_train.shape[0] // max(config.batch_size, 1))
-    optimizer = _optimizer(config, steps_per_epoch)
     params, static = eqx.partition(emulator.network, eqx.is_inexact_array)
-    opt_state = optimizer.init(params)
-    best_params = params
-    state = {"epoch": 0, "best_validation": float("inf"), "best_epoch": 0, "history": [], "elapsed": 0.0,
-             "finished": False}
-
-    meta_base = {
+    refresh = None
+    if config.input_noise > 0:
+        change = jax.vmap(emulator.delta)(jnp.asarray(train_split["states"]), jnp.asarray(train_split["next_states"]))
+        noise_scale = config.input_noise * np.asarray(jnp.std(change, axis=0))
+        refresh = lambda key: _noisy_training_pairs(emulator, train_split, noise_scale, jax.random.fold_in(key, 1))
+    problem = Problem(loss=lambda p, batch: _loss(p, static, batch[0], batch[1], config.loss),
+                      data=prepare(emulator, train_split),
+                      validation=prepare(emulator, val_split), batch_size=config.batch_size, refresh=refresh)
+    budget = Budget(config.max_epochs, config.max_seconds, config.patience, config.min_improvement)
+    emulator_with = lambda p: eqx.tree_at(lambda e: e.network, emulator, eqx.combine(p, static))
+    metadata = {
         "model": dataset.metadata["model"],
         "model_hash": dataset.metadata["model_hash"],
-        **emulator_metadata(emulator, hidden=config.hidden, depth=config.depth, activation=config.activation),
         "seed": config.seed,
         "dataset": {"sha256": dataset_hash, "seed": dataset.metadata["seed"], "examples": dataset.metadata["examples"]},
         "training": dataclasses.asdict(config),
     }
-    if resume:
-        if not checkpoint_path.exists():
-            raise NeuroAnimatorError(f"nothing to resume: {checkpoint_path} does not exist")
-        _, meta, arrays = load_checkpoint(checkpoint_path)
-        if meta.get("dataset", {}).get("sha256") != dataset_hash:
-            raise NeuroAnimatorError(f"{checkpoint_path} was trained on another dataset; resume with the same --data")
-        if meta.get("training") != meta_base["training"]:
-            raise NeuroAnimatorError(f"{checkpoint_path} was trained with other settings; resume with the same options")
-        if "progress" not in meta:
-            raise NeuroAnimatorError(f"{checkpoint_path} holds no training state to resume")
-        params = tree_from_arrays(params, arrays, "current", path=checkpoint_path)
-        best_params = tree_from_arrays(params, arrays, "best", path=checkpoint_path)
-        opt_state = tree_from_arrays(opt_state, arrays, "optimizer", path=checkpoint_path)
-        state = meta["progress"]
-    elif checkpoint_path.exists():
-        raise NeuroAnimatorError(f"{checkpoint_path} exists; pass --resume to continue it or choose another --out")
-
-    def emulator_with(p):
-        return eqx.tree_at(lambda e: e.network, emulator, eqx.combine(p, static))
-
-    def write_checkpoint():
-        save_checkpoint(
-            checkpoint_path,
-            emulator_with(best_params),
-            {**meta_base, "progress": state, "validation_loss": state["best_validation"]},
-            extra={"current": params, "best": best_params, "optimizer": opt_state},
-        )
-
-    run_epoch = _make_epoch(optimizer, static, config.batch_size, config.method, config.loss)
-    if config.input_noise > 0:
-        change = jax.vmap(emulator.delta)(jnp.asarray(train_split["states"]), jnp.asarray(train_split["next_states"]))
-        noise_scale = config.input_noise * np.asarray(jnp.std(change, axis=0))
-    val_fn = eqx.filter_jit(lambda p, st, x, y: _loss(p, st, x, y, config.loss))
-    started = time.perf_counter() - state["elapsed"]
-    last_write = 0.0
-    bar = tqdm(total=config.max_epochs, initial=state["epoch"], desc="training", unit="epoch", disable=not progress)
-    while not state["finished"]:
-        epoch = state["epoch"]
-        epoch_key = jax.random.fold_in(key, epoch)
-        if _anneals_over_budget(config):
-            opt_state = set_progress(opt_state, config.learning_rate, budget_progress(
-                epoch, config.max_epochs, time.perf_counter() - started, config.max_seconds))
-        if config.input_noise > 0:
-            x_train, y_train = _noisy_training_pairs(emulator, train_split, noise_scale, jax.random.fold_in(epoch_key, 1))
-        params, opt_state, train_loss = run_epoch(params, opt_state, epoch_key, x_train, y_train)
-        val = float(val_fn(params, static, x_val, y_val))
-        train_loss = float(train_loss)
-        if not np.isfinite(train_loss) or not np.isfinite(val):
-            bar.close()
-            raise NeuroAnimatorError(f"training diverged at epoch {epoch} (loss {train_loss}); lower the learning rate")
-        if val < state["best_validation"] * (1 - config.min_improvement):
-            state["best_validation"], state["best_epoch"] = val, epoch
-            best_params = params
-        state["epoch"] = epoch + 1
-        state["history"].append([train_loss, val])
-        state["elapsed"] = time.perf_counter() - started
-        stalled = state["epoch"] - state["best_epoch"] > config.patience
-        out_of_time = config.max_seconds is not None and state["elapsed"] >= config.max_seconds
-        state["finished"] = bool(stalled or out_of_time or state["epoch"] >= config.max_epochs)
-        bar.update(1)
-        bar.set_postfix(train=f"{train_loss:.2e}", val=f"{val:.2e}", best=f"{state['best_validation']:.2e}")
-        if state["finished"] or time.perf_counter() - last_write >= config.checkpoint_seconds:
-            write_checkpoint()
-            last_write = time.perf_counter()
-    bar.close()
-    return emulator_with(best_params), {**meta_base, "progress": state, "validation_loss": state["best_validation"]}
+    checkpoint = None if checkpoint_path is None else Checkpointer(checkpoint_path, emulator_with, metadata,
+                                                                   match=("dataset", "training"))
+    state = run(problem, params, optimizer(config), budget, key=key, checkpoint=checkpoint, resume=resume,
+                progress=progress)
+    p = state.progress
+    best = emulator_with(state.best_params)
+    return best, {**metadata, **emulator_metadata(best), "progress": p, "validation_loss": p["best_validation"]}

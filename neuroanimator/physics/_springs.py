@@ -1,4 +1,5 @@
-"""Regularisation of deformable emulators (paper sec. 5.3): after each emulation step, a few
+"""Spring networks with dampers: their forces (the dolphin's physics uses them) and the
+regularisation of deformable emulators (paper sec. 5.3): after each emulation step, a few
 cheap explicit Euler steps of the true spring forces, with softer springs and a larger
 damping ratio than the simulator's (explicit Euler is unstable at its stiffness), remove the deformation
 error an emulator accumulates over hundreds of steps.
@@ -23,7 +24,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..physics._dolphin import spring_network_forces
+
+def spring_network_forces(incidence, rest, stiffness, damping, muscle, is_muscle, contraction, x, v, u):
+    """Forces `(nodes, 3)` of springs with dampers between nodes; `incidence` `(springs,
+    nodes)` is +1 at each spring's end and -1 at its start; a muscle spring's rest length
+    shortens by `contraction * u[muscle]`. Each spring pulls its two ends alike, oppositely."""
+    d = incidence @ x
+    length = jnp.sqrt(jnp.sum(d**2, -1) + 1e-20)
+    e = d / length[:, None]
+    rest = rest * jnp.where(is_muscle, 1 - contraction * u[muscle], 1.0)
+    tension = stiffness * (length - rest) + damping * jnp.sum((incidence @ v) * e, -1)
+    return -incidence.T @ (tension[:, None] * e)
 
 
 class SpringRegulariser(eqx.Module):

@@ -1,4 +1,8 @@
-"""Unit quaternions `(w, x, y, z)` (MuJoCo's order) for one sample, in JAX.
+"""Rotation maths shared by every package: unit quaternions `(w, x, y, z)` (MuJoCo's
+order), rotation vectors and matrices.
+
+The JAX functions take one sample (vmap them); the `*_numpy` functions work on float64
+numpy arrays with any leading axes, outside JAX (start frames, sampling, errors).
 
 An orientation is never updated by adding to a quaternion: a rotation change is a rotation
 vector composed onto it (`compose`), the inverse being `difference`. Both work in the body
@@ -107,3 +111,53 @@ def rotate_z(angle, v):
     """Vector `v` `(3,)` rotated by `angle` about the z axis."""
     c, s = jnp.cos(angle), jnp.sin(angle)
     return jnp.stack([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+
+
+def matrix_exp(r):
+    """Rotation matrix `(3, 3)` of a rotation vector `r` `(3,)` (Rodrigues), smooth at 0."""
+    theta2 = jnp.sum(r * r)
+    theta = jnp.sqrt(theta2 + 1e-24)
+    k = jnp.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    a = jnp.where(theta2 < 1e-8, 1 - theta2 / 6, jnp.sin(theta) / theta)
+    b = jnp.where(theta2 < 1e-8, 0.5 - theta2 / 24, (1 - jnp.cos(theta)) / (theta2 + 1e-24))
+    return jnp.eye(3) + a * k + b * (k @ k)
+
+
+def matrix_log(m):
+    """Rotation vector `(3,)` of a rotation matrix `m` `(3, 3)` (angles below pi)."""
+    cos = jnp.clip((jnp.trace(m) - 1) / 2, -1.0, 1.0)
+    theta = jnp.arccos(cos)
+    axis = jnp.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    scale = jnp.where(theta < 1e-4, 0.5 + theta**2 / 12, theta / (2 * jnp.sin(theta) + 1e-12))
+    return scale * axis
+
+
+def euler_quaternions_numpy(heading: np.ndarray, roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """Unit quaternions `(..., 4)` of `heading` about z after `roll` about x and `pitch`
+    about y (arrays of one shape)."""
+    half = 0.5 * np.stack([roll, pitch, heading], axis=-1)
+    c, s = np.cos(half), np.sin(half)
+    cr, cp, cy, sr, sp, sy = c[..., 0], c[..., 1], c[..., 2], s[..., 0], s[..., 1], s[..., 2]
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
+
+
+def about_z_matrix_numpy(angle) -> np.ndarray:
+    """Rotation matrices `(..., 3, 3)` by `angle` `(...)` about the z axis."""
+    c, s = np.cos(angle), np.sin(angle)
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def turn_about_z_numpy(quaternions: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Quaternions `(..., 4)` turned by `angle` `(...)` about the world z axis:
+    `(cos a/2, 0, 0, sin a/2) * q`."""
+    hc, hs = np.cos(0.5 * angle), np.sin(0.5 * angle)
+    w, x, y, z = np.moveaxis(np.asarray(quaternions, np.float64), -1, 0)
+    return np.stack([hc * w - hs * z, hc * x - hs * y, hc * y + hs * x, hc * z + hs * w], axis=-1)
+
+
+def normalise_numpy(quaternions: np.ndarray) -> np.ndarray:
+    """Quaternions `(..., 4)` scaled to unit length."""
+    q = np.asarray(quaternions, np.float64)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -1,5 +1,5 @@
-"""The `neuroanimator control TASK` job: synthesise, replay on the physical model, write the
-controller, the convergence plot, the side-by-side video and summary.json."""
+"""What a solved task leaves on disk: the controller, the convergence plot, the side-by-side
+video and summary.json (`neuroanimator control TASK` and `bench control`)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
-from ..control import save_controller
-from ..control._solve import TaskResult
 from ..emulate import resample
-from ..render._plot import plot_convergence
-from ._emulation import render_animation, unit_quaternions
+from ..render import plot_convergence, render_animation, unit_quaternions
+from ._replay import save_controller
+from ._solve import TaskResult
 
 
 def replay_summary(replay) -> dict:

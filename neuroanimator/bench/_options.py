@@ -1,0 +1,79 @@
+"""What every `bench` command shares: the options (which emulators, where results and the
+cache go), the emulator variants timed and measured, and writing a result."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from .._errors import NeuroAnimatorError
+from .._io import atomic_write_bytes
+from ..physics import model_names
+from ._report import write_report
+from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, trained_emulator
+
+
+@dataclasses.dataclass
+class BenchOptions:
+    """What every `bench` command shares: which emulators, where results and the cache go."""
+
+    models: tuple[str, ...] = MODELS
+    super_steps: tuple[int, ...] | None = None  # default: the paper's for each model
+    out: Path = Path("benchmarks")
+    report: Path | None = Path("BENCHMARKS.md")
+    cache: Path | None = None  # default: <out>/cache
+    retrain: bool = False
+    seed: int = 0
+    overrides: dict = dataclasses.field(default_factory=dict)  # examples, hidden, max_epochs, ...
+    command: str = "neuroanimator bench"
+    progress: bool = True
+
+    def __post_init__(self):
+        self.out = Path(self.out)
+        self.cache = Path(self.cache) if self.cache else self.out / "cache"
+        known = set(model_names())
+        for m in self.models:
+            if m not in known:
+                raise NeuroAnimatorError(f"unknown model {m!r} for bench: use one of {', '.join(sorted(known))}")
+        for n in self.super_steps or ():
+            if n < 1:
+                raise NeuroAnimatorError(f"super timesteps must be positive, got {n}")
+
+    def steps_for(self, model: str) -> tuple[int, ...]:
+        return tuple(self.super_steps or PAPER_SUPER_STEPS.get(model, SUPER_STEPS))
+
+    def tasks(self):
+        return [(m, n) for m in self.models for n in self.steps_for(m)]
+
+    def emulator(self, model: str, n: int, *, retrain: bool | None = None, **settings):
+        spec = default_spec(model, n, seed=self.seed, **{**self.overrides, **settings})
+        return trained_emulator(spec, self.cache, retrain=self.retrain if retrain is None else retrain,
+                                progress=self.progress)
+
+
+def write_result(options: BenchOptions, name: str, result: dict) -> Path:
+    """Write `<out>/<name>.json` atomically and rebuild the report."""
+    path = options.out / f"{name}.json"
+    atomic_write_bytes(path, json.dumps(result, indent=1).encode())
+    if options.report is not None:
+        write_report(options.out, options.report)
+    return path
+
+
+def variants(model, emulator) -> dict[str, object]:
+    """The emulator, and where the model has regularisation steps (a deformable model, paper
+    sec. 5.3; Table 2 has both for the dolphin) the same with them."""
+    regulariser = model.regulariser()
+    if regulariser is None:
+        return {"": emulator}
+    return {"": emulator, "regularisation": emulator.with_regulariser(regulariser)}
+
+
+def earlier_result(options: BenchOptions, name: str) -> dict:
+    """The result an earlier run wrote to `<out>/<name>.json` ({} if none), for a run over
+    some models or tasks that keeps the others'."""
+    path = options.out / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else {}
+
+

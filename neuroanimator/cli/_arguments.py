@@ -1,0 +1,84 @@
+"""Argument helpers shared by the commands."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .._errors import NeuroAnimatorError
+
+
+def model_argument(parser, default="pendulum-active", required=False):
+    """`--model`: a registered name or an MJCF file."""
+    parser.add_argument(
+        "--model", default=None if required else default, required=required,
+        help="a registered model name (see `neuroanimator models`) or a path to an MJCF .xml file"
+        + ("" if required else f" (default: {default})"),
+    )
+
+
+def train_arguments(p, **defaults):
+    """The network and training options, with `TrainConfig`'s defaults (or `defaults`)."""
+    from ..train import METHODS, TrainConfig
+
+    d = TrainConfig(**defaults)
+    g = p.add_argument_group("network and training")
+    g.add_argument("--hidden", type=int, default=d.hidden, help=f"hidden units (paper: 20 for the pendulum; default {d.hidden})")
+    g.add_argument("--depth", type=int, default=d.depth, help=f"hidden layers (paper: 1; default {d.depth})")
+    g.add_argument("--activation", default=d.activation, choices=["sigmoid", "tanh", "relu", "silu"],
+                   help="hidden-unit activation (paper: logistic sigmoid)")
+    g.add_argument("--method", default=d.method, choices=METHODS,
+                   help="adam (default, cosine-decayed), sgd-momentum (paper: mini-batch ~30 with momentum), "
+                        "lbfgs (full batch, second order; the paper used conjugate gradient)")
+    g.add_argument("--lr", type=float, default=None, help="learning rate (default: 3e-3 adam, 0.02 sgd-momentum, 1.0 lbfgs)")
+    g.add_argument("--momentum", type=float, default=d.momentum, help=f"momentum for sgd-momentum (default {d.momentum})")
+    g.add_argument("--batch-size", type=int, default=None, help="mini-batch size (default: 64 adam, 30 sgd-momentum)")
+    g.add_argument("--max-epochs", type=int, default=d.max_epochs, help=f"epoch budget (default {d.max_epochs})")
+    g.add_argument("--patience", type=int, default=d.patience,
+                   help=f"stop after this many epochs without validation improvement (default {d.patience})")
+    g.add_argument("--max-seconds", type=float, default=None,
+                   help="stop training after this wall time (adam then anneals its learning rate over this budget)")
+    g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled", "robust"],
+                   help="T_sigma per variable (default), pooled per group (paper Appendix A), or robust: outputs "
+                        "centred on their median and scaled by their median absolute deviation, so that rare large "
+                        "changes (contacts) do not set the unit of the common small ones (beyond the paper)")
+    g.add_argument("--loss", default=d.loss, choices=["mse", "huber"],
+                   help="training loss on the normalised state change: mse (paper) or huber (squared within one "
+                        "normalised unit, linear beyond: unfittable outliers pull less; beyond the paper)")
+    g.add_argument("--input-noise", type=float, default=d.input_noise,
+                   help="train on input states perturbed by this many standard deviations of each variable's "
+                        "one-step change, targets to the true next state (beyond the paper; default 0: off)")
+    g.add_argument("--train-seed", type=int, default=d.seed, help="seed for weights and mini-batch order")
+
+
+def train_config(args):
+    """The `TrainConfig` of `train_arguments`' options."""
+    from ..train import TrainConfig
+
+    return TrainConfig(
+        method=args.method, hidden=args.hidden, depth=args.depth, activation=args.activation,
+        learning_rate=args.lr, momentum=args.momentum, batch_size=args.batch_size, max_epochs=args.max_epochs,
+        patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation,
+        input_noise=args.input_noise, loss=args.loss, seed=args.train_seed,
+    )
+
+
+def refuse_existing(path: Path, flag="--overwrite"):
+    """A one-line error if `path` exists."""
+    if path.exists():
+        raise NeuroAnimatorError(f"{path} exists; remove it or pass {flag}")
+
+
+def csv(kind, cast=str):
+    """An argparse type: comma-separated `kind`, each converted by `cast`."""
+
+    def parse(text):
+        try:
+            items = tuple(cast(x.strip()) for x in text.split(",") if x.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {text!r}") from None
+        if not items:
+            raise argparse.ArgumentTypeError(f"expected at least one {kind}")
+        return items
+
+    return parse

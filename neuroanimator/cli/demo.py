@@ -1,0 +1,64 @@
+"""`neuroanimator demo`: the whole pipeline, data to training to emulation and video."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from ._arguments import model_argument, train_arguments, train_config
+
+
+def add_parser(sub):
+    p = sub.add_parser("demo", help="the whole pipeline on pendulum-active: data, training, emulation, video",
+                       description="Generate data, train an N^50 emulator from scratch, emulate 20 s next to "
+                                   "MuJoCo, and write the video, the error plot and summary.json.")
+    model_argument(p)
+    p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps (default 50)")
+    p.add_argument("--examples", type=int, default=100000, help="training examples (default 100000)")
+    p.add_argument("--seconds", type=float, default=20.0, help="emulated duration (default 20)")
+    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="seed for data (the emulation uses seed + 1000)")
+    p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    # The paper's network shape (one sigmoid hidden layer), wider than its 20 units: on this
+    # energetic pendulum 64 units cut the 60 s error about 4x (0.28 -> 0.067, 30k examples) for
+    # the same training time.
+    train_arguments(p, hidden=64)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from .. import _io
+    from ..data import generate
+    from ..physics import load_model
+    from ..train import train
+    from ._emulation import print_summary, run_emulation
+
+    out = Path(args.out)
+    model = load_model(args.model)
+    started = time.perf_counter()
+    print(f"[1/3] sampling {args.examples} transitions of {model.name} for N^{args.n}")
+    ds = generate(model, args.n, args.examples, seed=args.seed)
+    out.mkdir(parents=True, exist_ok=True)
+    ds.save(out / "dataset.npz")
+    checkpoint = out / "emulator.npz"
+    if checkpoint.exists():
+        checkpoint.unlink()  # the demo trains from scratch; this file is its own earlier output
+    print(f"[2/3] training the N^{args.n} emulator from scratch")
+    t = time.perf_counter()
+    emulator, meta = train(ds, checkpoint, train_config(args))
+    train_seconds = time.perf_counter() - t
+    print(f"[3/3] emulating {args.seconds:g} s next to MuJoCo and rendering")
+    summary = run_emulation(
+        model, emulator, out, seconds=args.seconds, seed=args.seed + 1000, fps=args.fps, video=True,
+        extra_summary={
+            "train_seconds": train_seconds,
+            "validation_loss": meta["validation_loss"],
+            "epochs": meta["progress"]["epoch"],
+            "examples": args.examples,
+        },
+    )
+    summary["total_seconds"] = time.perf_counter() - started
+    _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
+    print_summary(summary, out)
+    print(f"  total wall time              : {summary['total_seconds']:.1f} s")

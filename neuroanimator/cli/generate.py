@@ -1,0 +1,38 @@
+"""`neuroanimator generate`: training transitions sampled from a physical model (paper sec. 3.4)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ._arguments import model_argument, refuse_existing
+
+
+def add_parser(sub):
+    p = sub.add_parser("generate", help="sample training transitions from a physical model (paper sec. 3.4)",
+                       description="Simulate long runs under smooth random controls and record examples "
+                                   "([s, f, u] at t, s at t + DT) at lags uniform in [DT, 5 DT].")
+    model_argument(p)
+    p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps, DT = n dt (default 50)")
+    p.add_argument("--examples", type=int, default=30000, help="number of examples (default 30000)")
+    p.add_argument("--run-seconds", type=float, default=5.0, help="length of each run before a restart from a fresh state (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", required=True, help="dataset file to write (.npz)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from ..data import generate
+    from ..physics import load_model
+
+    out = Path(args.out)
+    if not args.overwrite:
+        refuse_existing(out)
+    model = load_model(args.model)
+    t = time.perf_counter()
+    ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds)
+    ds.save(out)
+    s = ds.metadata["splits"]
+    print(f"wrote {out}: {args.examples} examples of {model.name} N^{args.n} "
+          f"(train {s['train']}, validation {s['validation']}, test {s['test']}) in {time.perf_counter() - t:.1f} s")

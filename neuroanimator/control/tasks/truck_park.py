@@ -1,0 +1,51 @@
+"""`truck-park`: the truck, at rest at the origin facing +x, must end at a goal position and
+heading, at rest."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...physics import TRUCK_REST_HEIGHT
+from ...rotations import yaw_numpy
+from .._objective import Objective, effort, goal_distance
+from .._task import Task
+from ._rigid import angle_error, at_rest_term, heading_term
+
+
+def _start(model):
+    s = np.zeros(model.layout.state.size)
+    s[2], s[3] = TRUCK_REST_HEIGHT, 1.0
+    return s
+
+
+def _goal(rng):
+    return np.array([rng.uniform(4.0, 9.0), rng.uniform(-3.0, 3.0), rng.uniform(-0.6, 0.6)])
+
+
+def _objective(model, goal):
+    layout = model.layout
+    p, q, v, w = layout.frame.root
+    return Objective.of(
+        effort=(1e-3, effort(layout.control.low, layout.control.high)),
+        position=(1.0, goal_distance([p, p + 1], goal[:2], 0.05)),
+        heading=(1.0, heading_term(layout.frame.root, goal[2], 0.03)),
+        rest=(1.0, at_rest_term([v, v + 1, w + 2], 0.03)),
+    )
+
+
+def _errors(model, goal, states, fine, planned=None):
+    p, q, v, w = model.layout.frame.root
+    end = states[-1]
+    return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
+            "heading": angle_error(yaw_numpy(end[q:q + 4]), goal[2]),
+            "speed": float(np.linalg.norm(end[v:v + 3]))}
+
+
+TRUCK_PARK = Task(
+    name="truck-park", model="truck",
+    description="drive the truck from rest at the origin to a goal position and heading, ending at rest",
+    goal_names=("x", "y", "heading"), default_goal=(6.0, 2.0, 0.3),
+    goal_low=(-12.0, -12.0, -np.pi), goal_high=(12.0, 12.0, np.pi),
+    goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
+    tolerances={"position": 0.25, "heading": 0.1, "speed": 0.1}, paper_iterations=15,
+)

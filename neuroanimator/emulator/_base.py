@@ -1,0 +1,104 @@
+"""One interface for every emulator: `AbstractEmulator` (Equinox's abstract-module manner).
+
+A trained NeuroAnimator `N^n` advances the state by `n` simulator steps per call. The
+monolithic `Emulator` (one network, paper Fig. 6) and the `HierarchicalEmulator` (a global
+network and one per body segment, paper Fig. 7) share everything but their `step`: the super
+timestep, the regularisation steps, rollouts, batched simulation, and checkpoints (each kind
+records the hyperparameters that rebuild its skeleton).
+
+An emulator is also a stepper: `simulate` takes and returns the same shapes as the physical
+model's, one step being a super timestep `DT = n * dt`.
+"""
+
+
+import abc
+from typing import Any, ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from equinox import AbstractVar
+
+from ..physics import AbstractFrame, Layout, check_inputs
+
+
+class AbstractEmulator(eqx.Module):
+    """What every emulator has and does.
+
+    - `layout`: the physical model's state and inputs; `n`: simulator steps per super step;
+      `simulator_dt`: the simulator timestep; `frame`: the `T_0` the networks work in.
+    - `regulariser`: applied after every step where set (deformable models, paper sec.
+      5.3); not saved in checkpoints: an emulation option (`with_regulariser`).
+    """
+
+    kind: ClassVar[str]
+    layout: AbstractVar[Layout]
+    n: AbstractVar[int]
+    simulator_dt: AbstractVar[float]
+    frame: AbstractVar[AbstractFrame]
+    regulariser: AbstractVar[Any]
+
+    @abc.abstractmethod
+    def step(self, state, control, force):
+        """`s[t+DT] = N(s[t], u[t], f[t])` for one sample: `(S,)`, `(U,)`, `(F,)` -> `(S,)`."""
+
+    @abc.abstractmethod
+    def trainable(self):
+        """The networks that training changes (a sub-pytree of `self`, for `eqx.tree_at`);
+        the normalisations and frames stay as fitted."""
+
+    @abc.abstractmethod
+    def hyperparameters(self) -> dict:
+        """JSON settings that, with the layout, `n` and `dt`, rebuild this emulator's skeleton
+        (`skeleton`)."""
+
+    @classmethod
+    @abc.abstractmethod
+    def skeleton(cls, layout: Layout, n: int, simulator_dt: float, **hyperparameters) -> "AbstractEmulator":
+        """An untrained emulator of the same shapes, whose array leaves a checkpoint fills."""
+
+    @property
+    def dt(self) -> float:
+        """The super timestep `DT = n * dt`."""
+        return self.n * self.simulator_dt
+
+    def with_regulariser(self, regulariser):
+        """This emulator with regularisation steps after each step (None: without)."""
+        return eqx.tree_at(lambda e: e.regulariser, self, regulariser, is_leaf=lambda x: x is None)
+
+    def regularised(self, next_state, control):
+        """`next_state` after the regularisation steps, where the emulator has them."""
+        return next_state if self.regulariser is None else self.regulariser(next_state, control)
+
+    def rollout(self, state, controls, forces=None):
+        """Emulate `steps` super timesteps from one state with `jax.lax.scan`.
+
+        - `state`: `(S,)`; `controls`: `(steps, U)`; `forces`: `(steps, F)` (None: zeros).
+          Returns `(steps, S)`.
+        """
+        if forces is None:
+            forces = jnp.zeros((controls.shape[0], self.layout.force.size), controls.dtype)
+
+        def body(s, inputs):
+            u, f = inputs
+            s_next = self.step(s, u, f)
+            return s_next, s_next
+
+        _, states = jax.lax.scan(body, state, (controls, forces))
+        return states
+
+    def simulate(self, initial_states, controls=None, forces=None, *, steps: int | None = None) -> np.ndarray:
+        """The stepper interface, batched with `vmap`: `(batch, S)` and `(batch, steps, size)`
+        inputs in, `(batch, steps, S)` float64 states out (numpy)."""
+        s0, u, f = check_inputs(self.layout, initial_states, controls, forces, steps)
+        s0, frames = self.frame.to_start_frame(s0)  # see LocalFrame: the same numbers anywhere
+        out = batched_rollout(self, jnp.asarray(s0, jnp.float32), jnp.asarray(u, jnp.float32),
+                              jnp.asarray(f, jnp.float32))
+        return self.frame.from_start_frame(np.asarray(out, dtype=np.float64), frames)
+
+
+@eqx.filter_jit
+def batched_rollout(emulator: AbstractEmulator, initial_states, controls, forces):
+    """`rollout` over a batch, compiled once per shape."""
+    return jax.vmap(emulator.rollout)(initial_states, controls, forces)
