@@ -161,3 +161,8 @@ def normalise_numpy(quaternions: np.ndarray) -> np.ndarray:
     """Quaternions `(..., 4)` scaled to unit length."""
     q = np.asarray(quaternions, np.float64)
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def wrap_angle_numpy(angle) -> np.ndarray:
+    """Angles (any shape) wrapped into (-pi, pi], in float64: the same turn, the short way round."""
+    return np.pi - np.mod(np.pi - np.asarray(angle, np.float64), 2 * np.pi)

@@ -188,3 +188,23 @@ def test_resume_refuses_other_settings(dataset_file, tmp_path):
     assert run_cli("train", "--data", dataset_file, "--out", ckpt, "--max-epochs", 2).returncode == 0
     assert_one_line_error(run_cli("train", "--data", dataset_file, "--out", ckpt, "--max-epochs", 2,
                                   "--hidden", 7, "--resume"), "other settings")
+
+
+def test_a_plugin_registers_a_model_that_every_command_knows(tmp_path):
+    """A module named in NEUROANIMATOR_PLUGINS is imported before the parser is built: the
+    model it registers is listed and can be sampled; a plugin that fails is a one-line error."""
+    (tmp_path / "my_models.py").write_text(
+        "from pathlib import Path\n"
+        "import neuroanimator.physics as physics\n"
+        "physics.register_mjcf('my-pendulum', Path(physics.__file__).parent / 'assets' / 'pendulum-passive.xml')\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path), "NEUROANIMATOR_PLUGINS": "my_models"}
+    run = lambda *args, **kw: subprocess.run([sys.executable, "-m", "neuroanimator", *args], env={**env, **kw},
+                                             check=False, capture_output=True, text=True, timeout=300)
+    listed = run("models")
+    assert listed.returncode == 0 and "my-pendulum" in listed.stdout
+    made = run("generate", "--model", "my-pendulum", "--examples", "20", "--out", str(tmp_path / "d.npz"))
+    assert made.returncode == 0 and Dataset.load(tmp_path / "d.npz").metadata["model"] == "my-pendulum"
+    broken = run("models", NEUROANIMATOR_PLUGINS="no_such_module")
+    assert broken.returncode == 2 and "Traceback" not in broken.stderr
+    assert broken.stderr.strip() == ("neuroanimator: error: cannot load plugin 'no_such_module' (from "
+                                     "NEUROANIMATOR_PLUGINS): ModuleNotFoundError: No module named 'no_such_module'")

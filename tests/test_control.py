@@ -1,5 +1,6 @@
 """Controller synthesis by backpropagation through time (paper sec. 4)."""
 
+import dataclasses
 import json
 
 import jax
@@ -10,21 +11,26 @@ from conftest import run_cli
 
 from neuroanimator import NeuroAnimatorError
 from neuroanimator.control import (
+    BASELINES,
     TASKS,
     Controller,
     Objective,
+    SynthesisSettings,
+    TaskProblem,
     actuator_work,
     animation_function,
     effort,
     final_state,
     get_task,
     load_controller,
+    register_task,
     replay,
+    run_baseline,
     save_controller,
+    solve,
     synthesise,
+    task_names,
 )
-from neuroanimator.control._baselines import BASELINES, run_baseline
-from neuroanimator.control._solve import TaskProblem, solve
 from neuroanimator.physics import load_model
 
 # Central differences in float32 with h = 1e-2 on an O(1) objective: ~1e-3 rounding and
@@ -83,8 +89,9 @@ def test_synthesis_reaches_an_easy_goal_on_the_emulator(trained):
 
     met = _at_goal(goal)
 
-    result = synthesise(emulator, controller, objective, np.zeros(6), method="momentum", learning_rate=0.3,
-                        iterations=300, success=met, progress=False)
+    result = synthesise(emulator, controller, objective, np.zeros(6),
+                        SynthesisSettings(method="momentum", learning_rate=0.3, iterations=300), success=met,
+                        progress=False)
     assert result.succeeded, result.message
     assert result.history[-1] < result.history[0]
     assert result.controls.shape == (10, 3) and np.all(np.abs(result.controls) <= 1.0)
@@ -93,12 +100,14 @@ def test_synthesis_reaches_an_easy_goal_on_the_emulator(trained):
 def test_diverging_synthesis_stops_and_keeps_the_best(trained):
     emulator = trained[0]
     controller, objective = _task(emulator, [0.3, 0.0, 0.0])
-    result = synthesise(emulator, controller, objective, np.zeros(6), method="gradient-descent",
-                        learning_rate=float("nan"), iterations=5, progress=False)
+    result = synthesise(emulator, controller, objective, np.zeros(6),
+                        SynthesisSettings(method="gradient-descent", learning_rate=float("nan"), iterations=5),
+                        progress=False)
     assert "diverged" in result.message and result.iterations == 1
     assert np.all(np.isfinite(result.controls))
     with pytest.raises(NeuroAnimatorError, match="unknown synthesis method"):
-        synthesise(emulator, controller, objective, np.zeros(6), method="annealing", progress=False)
+        synthesise(emulator, controller, objective, np.zeros(6), SynthesisSettings(method="annealing"),
+                   progress=False)
 
 
 def test_controller_file_round_trips_and_replays(active_model, tmp_path):
@@ -117,7 +126,7 @@ def test_controller_file_round_trips_and_replays(active_model, tmp_path):
 
 def test_objective_residuals_are_the_objective(trained):
     emulator = trained[0]
-    controller, objective = _task(emulator, [0.4, -0.2, 0.1])
+    _, objective = _task(emulator, [0.4, -0.2, 0.1])
     assert objective.least_squares
     states = jnp.asarray(np.random.default_rng(4).normal(size=(11, 6)), jnp.float32)
     controls = jnp.asarray(np.random.default_rng(5).uniform(-1, 1, (10, 3)), jnp.float32)
@@ -136,11 +145,12 @@ def test_levenberg_marquardt_reaches_an_easy_goal_in_few_iterations(trained):
 
     met = _at_goal(goal)
 
-    result = synthesise(emulator, controller, objective, np.zeros(6), method="levenberg-marquardt",
-                        iterations=30, success=met, progress=False)
+    result = synthesise(emulator, controller, objective, np.zeros(6),
+                        SynthesisSettings(method="levenberg-marquardt", iterations=30), success=met, progress=False)
     assert result.succeeded, result.message
-    momentum = synthesise(emulator, controller, objective, np.zeros(6), method="momentum", learning_rate=0.3,
-                          iterations=300, success=met, progress=False)
+    momentum = synthesise(emulator, controller, objective, np.zeros(6),
+                          SynthesisSettings(method="momentum", learning_rate=0.3, iterations=300), success=met,
+                          progress=False)
     assert result.iterations < momentum.iterations  # what the option is for
 
 
@@ -168,6 +178,63 @@ def test_tasks_are_well_formed(active_model):
         assert task.knots * controls == {"pendulum-reach": 60, "truck-park": 40, "lander-land": 80,
                                          "dolphin-swim": 60}[task.name]
         assert (task.steps, task.knots) == ((20, 10) if task.name == "dolphin-swim" else (40, 20))
+
+
+def test_task_settings_are_the_shipped_values():
+    """Each task's synthesis and emulator settings, as the benchmark's figures were made with."""
+    default = SynthesisSettings("levenberg-marquardt", 1.0, 0.5, 30, 0.5, None)
+    assert task_names() == ("pendulum-reach", "truck-park", "lander-land", "dolphin-swim")
+    for name in ("pendulum-reach", "truck-park", "lander-land"):
+        assert get_task(name).synthesis == default and not get_task(name).emulator.regularise
+    dolphin = get_task("dolphin-swim")
+    assert dolphin.synthesis == SynthesisSettings("momentum", 10.0, 0.3, 20, 0.5, 0.01)
+    assert dolphin.emulator.regularise and dolphin.emulator.training == {}
+    assert get_task("lander-land").emulator.training == {
+        "examples": 200_000, "hidden": 96, "rest_fraction": 0.3, "control_amplitude": (0.05, 1.0),
+        "starts": "landing", "normalisation": "robust", "loss": "huber"}
+    assert [get_task(n).paper_iterations for n in task_names()] == [20, 15, 15, 20]
+    with pytest.raises(NeuroAnimatorError, match="unknown synthesis method 'annealing'"):
+        SynthesisSettings(method="annealing")
+
+
+@pytest.fixture
+def own_task():
+    """A copy of pendulum-reach registered under a name of its own (unregistered afterwards)."""
+    from neuroanimator.control import _task  # the registry itself, to unregister
+
+    task = dataclasses.replace(get_task("pendulum-reach"), name="pendulum-reach-copy",
+                               synthesis=SynthesisSettings(iterations=7))
+    yield register_task(task)
+    _task._REGISTRY.pop(task.name, None)
+
+
+def test_a_registered_task_is_found_by_name_and_by_the_command_line(own_task, tmp_path, capsys):
+    from neuroanimator.cli import main
+
+    assert get_task("pendulum-reach-copy") is own_task and TASKS["pendulum-reach-copy"] is own_task
+    assert task_names()[-1] == "pendulum-reach-copy"
+    with pytest.raises(TypeError):
+        TASKS["other"] = own_task  # a read-only view of the registry
+    with pytest.raises(NeuroAnimatorError, match="already registered"):
+        register_task(own_task)
+    assert register_task(own_task, replace=True) is own_task
+    with pytest.raises(NeuroAnimatorError) as unknown:
+        get_task("no-such-task")
+    assert str(unknown.value).startswith("unknown task 'no-such-task': use one of pendulum-reach, ")
+    assert "pendulum-reach-copy" in str(unknown.value) and "\n" not in str(unknown.value)
+    with pytest.raises(NeuroAnimatorError, match="task name"):
+        dataclasses.replace(own_task, name="two,tasks")
+    # The command line takes it (its goal is checked before any emulator is needed) and names it
+    # among the known tasks.
+    out = tmp_path / "c"
+    assert main(["control", "pendulum-reach-copy", "--goal", "3,0,0", "--out", str(out)]) == 2
+    assert "pendulum-reach-copy: goal angle1 = 3 is outside" in capsys.readouterr().err
+    assert main(["control", "no-such-task", "--out", str(out)]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "unknown task 'no-such-task'" in error and "pendulum-reach-copy" in error
+    assert main(["bench", "control", "--tasks", "pendulum-reach,no-such-task", "--out", str(out)]) == 2
+    assert "unknown task 'no-such-task'" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_task_errors_measure_the_goal(active_model):

@@ -1,4 +1,4 @@
-"""The deformable dolphin's physics (issue 5): structure, integrator, conservation, swimming."""
+"""The deformable dolphin's physics: structure, integrator, conservation, swimming."""
 
 import json
 from importlib import resources
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from neuroanimator import NeuroAnimatorError
-from neuroanimator.physics import NODES, DolphinModel, load_model
+from neuroanimator.physics import NODES, DolphinModel, every_super_step, load_model
 
 
 def _params(**changes):
@@ -217,12 +217,12 @@ def test_regulariser_keeps_momentum_and_pulls_towards_rest_shape(dolphin):
 
 
 def test_bench_dolphin_tiny(tmp_path):
-    from neuroanimator.bench import BenchOptions, run_dolphin
+    from neuroanimator.bench import BenchOptions, DolphinSettings, run_dolphin
 
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False)
-    result = run_dolphin(options, examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1,
-                         monolithic_hidden=16, video=False, physical_steps=200, window_runs=4, window_seconds=4.0,
-                         validation_runs=3, tuned_seeds=2)
+    result = run_dolphin(options, DolphinSettings(
+        examples=300, train_seconds=2.0, trial_count=2, seconds=5.0, repeats=1, monolithic_hidden=16, video=False,
+        physical_steps=200, window_runs=4, window_seconds=4.0, validation_runs=3, tuned_seeds=2))
     names = {"monolithic", "monolithic, noise 0.03", "hierarchical", "hierarchical, noise 0.03",
              "monolithic, noise 0.03, 4-step", "hierarchical, noise 0.03, 4-step",
              "hierarchical, noise 0.03, 4-step (seed 1)"}
@@ -264,13 +264,13 @@ def tiny_emulator(dolphin, tmp_path_factory):
 
 
 def test_muscle_work_is_paid_only_for_moving_muscles(dolphin):
-    from neuroanimator.control._tasks import _muscle_work
+    from neuroanimator.control.tasks.dolphin_swim import _muscle_work
 
     work = _muscle_work(dolphin)
     still = np.tile(dolphin.rest_state(), (21, 1)).astype(np.float32)
     u = np.full((20, 6), 0.8, np.float32)
     s = dolphin.simulate(dolphin.rest_state()[None], np.repeat(_wave(dolphin, 10.0)[0, ::50], 50, axis=0)[None])
-    moving = np.concatenate([dolphin.rest_state()[None], s[0, 49::50]]).astype(np.float32)
+    moving = every_super_step(s[0], 50, dolphin.rest_state()).astype(np.float32)
     assert float(work(moving, u, 20)) > 0.5
     # a body that does not deform costs (almost: the smoothing of |dl| at 0) nothing
     assert float(work(still, u, 20)) < 0.01 * float(work(moving, u, 20))
@@ -279,11 +279,10 @@ def test_muscle_work_is_paid_only_for_moving_muscles(dolphin):
 
 
 def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, tiny_emulator, tmp_path):
-    from neuroanimator.control import get_task
-    from neuroanimator.control._solve import TaskProblem, solve
+    from neuroanimator.control import TaskProblem, get_task, solve
 
     task = get_task("dolphin-swim")
-    problem = TaskProblem(task, dolphin, tiny_emulator, [0.2], task.method)
+    problem = TaskProblem(task, dolphin, tiny_emulator, [0.2], task.synthesis.method)
     assert problem.emulator.regulariser is not None  # the task runs with regularisation steps
     result = solve(problem, iterations=6, progress=False)
     s = result.synthesis
@@ -321,7 +320,7 @@ def test_windows_are_consecutive_physical_super_steps(dolphin):
     # every run starts where animations start: undeformed at rest
     assert np.abs(w["states"][0, 0, 69:]).max() == 0
     # the window's states are the physics driven by its controls, held over each super step
-    again = dolphin.simulate(w["states"][2, :1].astype(np.float64), hold(w["controls"][2:3], 50))[0, 49::50]
+    again = every_super_step(dolphin.simulate(w["states"][2, :1].astype(np.float64), hold(w["controls"][2:3], 50)), 50)[0]
     np.testing.assert_allclose(again, w["states"][2, 1:], atol=1e-4)
 
 
@@ -385,7 +384,7 @@ def test_swim_score_is_zero_for_the_physics_and_grows_with_a_slower_swimmer(dolp
             self.slowdown = slowdown
 
         def simulate(self, s0, u):
-            states = dolphin.simulate(s0.astype(np.float64), hold(u, 50))[:, 49::50]
+            states = every_super_step(dolphin.simulate(s0.astype(np.float64), hold(u, 50)), 50)
             x = states[..., : 3 * NODES].reshape(*states.shape[:2], NODES, 3)
             start = s0[:, None, : 3 * NODES].reshape(len(s0), 1, NODES, 3)
             x = start + self.slowdown * (x - start)  # every node's path shrunk about its start

@@ -193,7 +193,8 @@ def test_lander_objective_prices_a_touchdown_between_super_steps(lander):
     ground at ~1.2 m/s before the next state: the touchdown term prices it from that state
     and its thrust; hovering thrust (0.5 s of deceleration-free descent at 0.4 m/s) costs
     far less, standing still on the ground and flying high cost nothing."""
-    from neuroanimator.control._tasks import _lander_rest_height, _soft_touchdown
+    from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
+    from neuroanimator.control.tasks.lander_land import _soft_touchdown
 
     rest = _lander_rest_height(lander)
     term = _soft_touchdown(lander, rest, 0.3, 0.2)
@@ -212,7 +213,7 @@ def test_lander_objective_wants_it_landed_before_the_end(lander):
     """Arriving at the goal only on the last super step costs more than being there, still,
     for the last 2 s."""
     from neuroanimator.control import get_task
-    from neuroanimator.control._tasks import _lander_rest_height
+    from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
 
     task = get_task("lander-land")
     goal = np.array([2.0, 1.0, 0.0], np.float32)
@@ -233,7 +234,7 @@ def test_lander_landings_on_an_emulator_count_against_its_own_ground(lander, lan
     """Synthesis judges an emulated landing against where that emulator stands (its ground
     sits off the real one), the physical replay against the real standing height."""
     from neuroanimator.control import get_task
-    from neuroanimator.control._tasks import _lander_rest_height
+    from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
 
     task = get_task("lander-land")
     goal = np.array([1.0, 2.0, 0.0])

@@ -2,6 +2,7 @@
 
 from ._control import control_summary as control_summary
 from ._control import run_control as run_control
+from ._dolphin import DolphinSettings as DolphinSettings
 from ._dolphin import dolphin_summary as dolphin_summary
 from ._dolphin import run_dolphin as run_dolphin
 from ._fig12 import fig12_summary as fig12_summary

@@ -10,13 +10,13 @@ from tqdm.auto import tqdm
 
 from ..control import (
     BASELINES,
-    TASKS,
     TaskProblem,
     get_task,
     replay_summary,
     result_summary,
     run_baseline,
     solve,
+    task_names,
     write_outputs,
 )
 from ..physics import load_model
@@ -31,7 +31,7 @@ FIG14_TASK = "lander-land"
 
 def _emulator(options, task):
     given = {k: v for k, v in options.overrides.items() if v is not None}
-    spec = default_spec(task.model, task.n, seed=options.seed, **{**task.emulator, **given})
+    spec = default_spec(task.model, task.n, seed=options.seed, **{**task.emulator.training, **given})
     return trained_emulator(spec, options.cache, retrain=options.retrain, progress=options.progress)
 
 
@@ -94,20 +94,21 @@ def fig14(options, emulator, model, *, iterations: int = 60,
             "best_momentum_rate": best_momentum, "runs": runs, "plot": str(path)}
 
 
-def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
+def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
                 baseline_evaluations: int = 20_000, baseline_seconds: float = 120.0, baselines=BASELINES,
                 video: bool = True) -> dict:
-
+    """`bench control` over `tasks` (default: every registered task)."""
+    chosen = [get_task(name) for name in (task_names() if tasks is None else tasks)]  # all known, or stop now
     results = {}
-    for name in tasks:
-        task = get_task(name)
+    for task in chosen:
+        name = task.name
         emulator, record = _emulator(options, task)
         model = load_model(task.model)
 
-        problem = TaskProblem(task, model, emulator, task.default_goal, task.method)
+        problem = TaskProblem(task, model, emulator, task.default_goal, task.synthesis.method)
 
         def factory(goal, task=task, model=model, emulator=emulator, problem=problem):
-            return TaskProblem(task, model, emulator, goal, task.method, like=problem)  # compiled once per task
+            return TaskProblem(task, model, emulator, goal, task.synthesis.method, like=problem)  # compiled once per task
 
         main = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations,
                      progress=options.progress)
@@ -152,9 +153,9 @@ def run_control(options, *, tasks=tuple(TASKS), goals: int = 20, replan_every: i
         entry.update(command=options.command, machine=machine_info(), settings=settings)
     # A run over some tasks keeps the other tasks' last results (each records its own run).
     earlier = earlier_result(options, "control")
-    tasks = {**earlier.get("tasks", {}), **results}
+    kept = {**earlier.get("tasks", {}), **results}
     result = {"command": options.command, "machine": machine_info(), **settings,
-              "tasks": {name: tasks[name] for name in TASKS if name in tasks},
+              "tasks": {name: kept[name] for name in task_names() if name in kept},
               "fig14": fig if fig is not None else earlier.get("fig14")}
     write_result(options, "control", result)
     return result

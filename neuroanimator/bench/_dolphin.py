@@ -1,4 +1,4 @@
-"""`bench dolphin`: the deformable dolphin (issue 5; paper sec. 3.3, 5.3, Table 1-2).
+"""`bench dolphin`: the deformable dolphin (paper sec. 3.3, 5.3, Table 1-2).
 
 Trains a monolithic `N^50` (one network over the 138-value state, `T_0` the body's frame)
 and the hierarchical one (a global network over the 6 segments' frames, a local network per
@@ -22,6 +22,7 @@ regularisation steps:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import jax
@@ -217,21 +218,51 @@ def rollout_windows(model, steps: int, runs: int, seconds: float, validation_run
     return {"train": train_w, "validation": val_w}, time.perf_counter() - t
 
 
-def run_dolphin(options, *, examples: int = 40_000, train_seconds: float = 240.0, trial_count: int = 30,
-                seconds: float = 60.0, repeats: int = 5, monolithic_hidden: int = 128, video: bool = True,
-                physical_steps: int = 20_000, input_noise: float = 0.03, rollout_steps: int = 4,
-                rollout_share: float = 0.6, window_runs: int = 200, window_seconds: float = 40.0,
-                validation_runs: int = 60, select: str | None = "targets", tuned_seeds: int = 3) -> dict:
-    """Every emulator gets `train_seconds` of training. The rollout-trained ones ("4-step")
-    spend `rollout_share` of it on `rollout_steps`-step windows of `window_runs` runs of
-    `window_seconds`, through their regularisation steps, after one-step training (with noise
-    injection) for the rest; they keep the epoch of the best `SCORES[select]` over
-    `validation_runs` validation runs as long as the trials ("targets": nearest both the
-    distance and the shape targets; "swim": nearest the physical distance swum), or where
-    `select` is None the one of the lowest validation window loss. The rollout-trained
-    hierarchy is trained with `tuned_seeds` seeds (its rows "(seed k)" beyond the first), to
-    show how much its figures depend on training's randomness."""
+@dataclasses.dataclass(frozen=True)
+class DolphinSettings:
+    """What `bench dolphin` trains and measures.
 
+    - Data and training: `examples` one-step examples; every emulator gets `train_seconds`;
+      the monolithic network has `monolithic_hidden` units; noise injection `input_noise`.
+    - Rollout training ("4-step"): `rollout_share` of the time on `rollout_steps`-step
+      windows of `window_runs` runs of `window_seconds`, after one-step training with noise
+      injection for the rest, keeping the epoch of the best `SCORES[select]` over
+      `validation_runs` validation runs as long as the trials (`select` None: the lowest
+      validation window loss); the rollout-trained hierarchy with `tuned_seeds` seeds.
+    - Measures: `trial_count` trials of `seconds` for fidelity; `physical_steps` steps timed,
+      median of `repeats`; `video` renders the swim.
+    """
+
+    examples: int = 40_000
+    train_seconds: float = 240.0
+    trial_count: int = 30
+    seconds: float = 60.0
+    repeats: int = 5
+    monolithic_hidden: int = 128
+    video: bool = True
+    physical_steps: int = 20_000
+    input_noise: float = 0.03
+    rollout_steps: int = 4
+    rollout_share: float = 0.6
+    window_runs: int = 200
+    window_seconds: float = 40.0
+    validation_runs: int = 60
+    select: str | None = "targets"
+    tuned_seeds: int = 3
+
+
+def run_dolphin(options, settings: DolphinSettings = DolphinSettings()) -> dict:
+    """Train every dolphin emulator for the same wall time, then measure each with and
+    without its regularisation steps (see `DolphinSettings`). "targets" selection keeps the
+    epoch nearest both the distance and the shape targets; "swim" the one nearest the
+    physical distance swum. The rollout-trained hierarchy's rows "(seed k)" beyond the first
+    show how much its figures depend on training's randomness."""
+    c = settings
+    examples, train_seconds, trial_count, seconds = c.examples, c.train_seconds, c.trial_count, c.seconds
+    repeats, monolithic_hidden, video, physical_steps = c.repeats, c.monolithic_hidden, c.video, c.physical_steps
+    input_noise, rollout_steps, rollout_share = c.input_noise, c.rollout_steps, c.rollout_share
+    window_runs, window_seconds, validation_runs = c.window_runs, c.window_seconds, c.validation_runs
+    select, tuned_seeds = c.select, c.tuned_seeds
     if tuned_seeds < 1:
         raise ValueError("tuned_seeds >= 1 is needed")
     if select is not None and select not in SCORES:

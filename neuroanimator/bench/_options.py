@@ -6,12 +6,16 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import TypeVar
 
 from .._errors import NeuroAnimatorError
 from .._io import atomic_write_bytes
-from ..physics import model_names
+from ..emulator import AbstractEmulator
+from ..physics import AbstractModel, model_names
 from ._report import write_report
 from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, trained_emulator
+
+_E = TypeVar("_E", bound=AbstractEmulator)
 
 
 @dataclasses.dataclass
@@ -48,6 +52,7 @@ class BenchOptions:
 
     def emulator(self, model: str, n: int, *, retrain: bool | None = None, **settings):
         spec = default_spec(model, n, seed=self.seed, **{**self.overrides, **settings})
+        assert self.cache is not None  # __post_init__ sets it
         return trained_emulator(spec, self.cache, retrain=self.retrain if retrain is None else retrain,
                                 progress=self.progress)
 
@@ -61,7 +66,7 @@ def write_result(options: BenchOptions, name: str, result: dict) -> Path:
     return path
 
 
-def variants(model, emulator) -> dict[str, object]:
+def variants(model: AbstractModel, emulator: _E) -> dict[str, _E]:
     """The emulator, and where the model has regularisation steps (a deformable model, paper
     sec. 5.3; Table 2 has both for the dolphin) the same with them."""
     regulariser = model.regulariser()

@@ -19,7 +19,7 @@ import numpy as np
 from .._io import atomic_write_bytes
 from . import _paper
 
-RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control")
+RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "kill_training")
 
 # Where the reasoning behind the benchmarks lives, linked from the report.
 DESIGN_DOC = Path(__file__).resolve().parents[2] / "docs" / "design.md"
@@ -305,7 +305,7 @@ def _control_section(result: dict, relative) -> str:
                     f"<= {p.CONTROL_MAX_SECONDS:g} s", "J emulator", "J physics (open)", "goal met (open)",
                     "J physics (closed)", "goal met (closed)", "closed-loop s"], rows),
             "",
-            "Random goals (seeded; goal ranges in `neuroanimator/control/_tasks.py`):",
+            "Random goals (seeded; goal ranges in `neuroanimator/control/tasks/`):",
             "",
             _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations",
                     "max iterations", "median s", "median compile s", "median closed-loop s", "tolerances"],
@@ -448,8 +448,39 @@ def _dolphin_section(result: dict, relative) -> str:
     ])
 
 
+def _kill_training_section(result: dict, relative) -> str:
+    s, ref, killed = result["settings"], result["reference"], result["killed_run"]
+    rows = [
+        ["kills (before the first checkpoint)", f"{result['kills']} ({result['kills_before_first_checkpoint']})"],
+        ["checkpoint versions loaded while running", result["checkpoint_versions_loaded"]],
+        ["corrupt files", result["corrupt_files"]],
+        ["completed epochs lost", result["lost_epochs"]],
+        ["epochs redone (cut off by a kill before their checkpoint)", result["redone_epochs"]],
+        ["temporary files left at the end", len(result["temp_files_at_end"])],
+        ["final arrays equal to the unkilled run's", (f"{result['arrays_equal']} (largest difference "
+                                                      f"{_fmt(result['max_abs_difference'])})")],
+        ["loss history equal", result["history_equal"]],
+        ["wall time, unkilled / killed (s)", (f"{_fmt(ref['wall_s'])} / {_fmt(killed['wall_s'])} "
+                                              f"in {killed['processes']} processes")],
+    ]
+    return "\n".join([
+        "## Kill-proof training",
+        "",
+        _run_header(result["command"], result.get("machine")),
+        "",
+        _prose(f"A {s['model']} N^{s['n']} emulator ({s['examples']:,} examples, {s['hidden']} hidden units, "
+               f"{s['method']}, {ref['epochs']} epochs) trained with `neuroanimator train`, killed with SIGKILL "
+               "at random moments (inside epochs and inside checkpoint writes) and resumed with `--resume` each "
+               "time, against an unkilled run of the same seed. The checkpoint is written atomically after "
+               "every epoch."),
+        "",
+        _table(["measure", "value"], rows),
+        "",
+    ])
+
+
 _SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section,
-             "control": _control_section, "dolphin": _dolphin_section}
+             "control": _control_section, "dolphin": _dolphin_section, "kill_training": _kill_training_section}
 
 
 def load_results(folder: str | Path) -> dict[str, dict]:

@@ -132,7 +132,7 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
     A free body (lander, truck) is also emulated from the same trials moved 100 m away and
     turned about the vertical, and by an emulator trained without `T_0` (world frame), near
     and far."""
-    models = {}
+    models: dict[str, dict[str, dict]] = {}
     with _bar(options, len(options.tasks()), "bench fig12") as bar:
         for model_name in options.models:
             model = load_model(model_name)

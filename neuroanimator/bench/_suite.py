@@ -11,6 +11,7 @@ import hashlib
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 from .._errors import NeuroAnimatorError
 from ..data import Dataset, generate
@@ -30,7 +31,7 @@ PAPER_SUPER_STEPS = {"pendulum-passive": (25, 50, 100), "pendulum-active": (25, 
 # Per model: examples and training settings of the benchmark emulators (see BENCHMARKS.md
 # for how these were chosen). One hidden sigmoid layer and one-step training as in the
 # paper; Adam instead of gradient descent with momentum (a measured choice, see there).
-_DEFAULTS = {
+_DEFAULTS: dict[str, dict[str, Any]] = {
     "pendulum-passive": {"examples": 150_000, "hidden": 64},
     # The active pendulum (random torques) is the harder map: 96 units for every N.
     "pendulum-active": {"examples": 150_000, "hidden": 96},
@@ -51,7 +52,7 @@ _DEFAULTS = {
 # The active N^50 and N^100 had the largest errors (0.047 and 0.038 with 150k examples):
 # 300k examples brought them to 0.039 and 0.033, and noise injection of 0.03 the N^50 on to
 # 0.032 (it changed nothing for N^100: 0.0387, and made the passive N^25 worse: 0.025).
-_PER_SUPER_STEP = {
+_PER_SUPER_STEP: dict[str, dict[int, dict[str, Any]]] = {
     "pendulum-passive": {25: {"hidden": 96}},
     "pendulum-active": {50: {"examples": 300_000, "input_noise": 0.03}, 100: {"examples": 300_000}},
 }
@@ -113,18 +114,21 @@ def _training_json(config: TrainConfig) -> dict:
 def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorSpec:
     """The benchmark emulator for `model` and `n`; `overrides` (examples, hidden, max_epochs,
     method, activation, ...) replace the defaults, `None` values are ignored."""
-    settings = {"examples": 100_000, "hidden": 64, **_TRAINING, **_DEFAULTS.get(model, {})}
+    # Values of every type (counts, rates, ranges, names): checked by TrainConfig and EmulatorSpec.
+    settings: dict[str, Any] = {"examples": 100_000, "hidden": 64, **_TRAINING, **_DEFAULTS.get(model, {})}
     settings.update(_PER_SUPER_STEP.get(model, {}).get(int(n), {}))
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
-    data = {k: settings.pop(k) for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction",
-                                         "control_amplitude", "starts") if k in settings}
+    data: dict[str, Any] = {}  # the sampling settings, ranges as tuples (JSON gives lists)
+    for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "starts"):
+        if k in settings:
+            v = settings.pop(k)
+            data[k] = tuple(v) if isinstance(v, list) else v
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     unknown = set(settings) - fields
     if unknown:
         raise NeuroAnimatorError(f"unknown training settings: {', '.join(sorted(unknown))}")
-    return EmulatorSpec(model, int(n), examples, TrainConfig(**settings, seed=seed), data_seed=seed,
-                        **{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    return EmulatorSpec(model, int(n), examples, TrainConfig(**settings, seed=seed), data_seed=seed, **data)
 
 
 def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool = False,

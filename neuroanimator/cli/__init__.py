@@ -1,7 +1,8 @@
 """The `neuroanimator` command line: models | generate | train | emulate | demo | control | bench.
 
 Each command is a module here with `add_parser(sub)`, which adds its subparser and sets its
-`run(args)` as the parsed arguments' `func`."""
+`run(args)` as the parsed arguments' `func`. The user's plugins (`_plugins`) are imported
+first, so that the models and tasks they register are known to every command."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import sys
 
 from .._errors import NeuroAnimatorError
 from . import bench, control, demo, emulate, generate, models, train
+from ._plugins import load_plugins
 
 COMMANDS = (models, generate, train, emulate, demo, control, bench)
 
@@ -26,6 +28,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    try:
+        load_plugins()
+    except NeuroAnimatorError as e:
+        print(f"neuroanimator: error: {e}", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

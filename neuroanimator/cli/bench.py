@@ -141,12 +141,11 @@ def run(args):
                 or args.validation_runs < 1):
             raise NeuroAnimatorError("--rollout-steps >= 1, --rollout-share between 0 and 1, --tuned-seeds >= 1 and "
                                      "--validation-runs >= 1 are needed")
-        result = bench.run_dolphin(options, examples=args.examples_dolphin, train_seconds=args.train_seconds,
-                                   trial_count=args.trials, seconds=args.seconds, repeats=args.repeats,
-                                   video=not args.no_video, rollout_steps=args.rollout_steps,
-                                   rollout_share=args.rollout_share,
-                                   select=None if args.select == "windows" else args.select,
-                                   tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs)
+        result = bench.run_dolphin(options, bench.DolphinSettings(
+            examples=args.examples_dolphin, train_seconds=args.train_seconds, trial_count=args.trials,
+            seconds=args.seconds, repeats=args.repeats, video=not args.no_video, rollout_steps=args.rollout_steps,
+            rollout_share=args.rollout_share, select=None if args.select == "windows" else args.select,
+            tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs))
         table = bench.dolphin_summary(result)
     else:
         result = bench.run_train(options)

@@ -17,7 +17,9 @@ def add_parser(sub):
                        description="Find the controls that meet a task's goal on the emulator, replay them on the "
                                    "physical model, and write controller.npz, convergence.png, control.mp4 "
                                    f"(physical left, emulated plan right) and summary.json. Tasks: {lines}.")
-    p.add_argument("task", choices=list(TASKS), metavar="TASK", help=f"one of {', '.join(TASKS)}")
+    # Checked against the registry when the command runs (`get_task`), so that tasks
+    # registered after the parser was built are found too.
+    p.add_argument("task", metavar="TASK", help=f"one of {', '.join(TASKS)}")
     p.add_argument("--goal", type=csv("numbers", float), default=None,
                    help="comma-separated goal (see above; default: the task's example goal); a goal that starts with a minus sign is written --goal=-2,2,0")
     p.add_argument("--out", required=True, help="output folder")
@@ -59,7 +61,7 @@ def _control_emulator(task, args):
         emulator, meta, _ = load_checkpoint(args.checkpoint)
         check_checkpoint_matches(meta, model.name, model.content_hash, task.n, path=args.checkpoint)
         return model, emulator, {"emulator": str(args.checkpoint)}
-    spec = default_spec(task.model, task.n, seed=args.seed, **task.emulator)
+    spec = default_spec(task.model, task.n, seed=args.seed, **task.emulator.training)
     cache = Path(args.cache)
     print(f"emulator: {task.model} N^{task.n} from {cache} (trained there on first use)")
     emulator, record = trained_emulator(spec, cache)
@@ -87,7 +89,7 @@ def run(args):
     if not args.overwrite:
         refuse_existing(out / "summary.json")
     model, emulator, source = _control_emulator(task, args)
-    method = args.method or task.method
+    method = args.method or task.synthesis.method
     if not args.no_compilation_cache:
         compilation_cache(Path(args.cache) / "xla")
     problem = TaskProblem(task, model, emulator, goal, method)

@@ -1,5 +1,6 @@
 """Controller synthesis by backpropagation through time through an emulator (paper sec. 4, 6)."""
 
+from . import tasks as tasks  # registers the shipped tasks
 from ._baselines import BASELINES as BASELINES
 from ._baselines import run_baseline as run_baseline
 from ._controller import Controller as Controller
@@ -22,9 +23,13 @@ from ._solve import TaskResult as TaskResult
 from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
 from ._synthesis import Synthesis as Synthesis
+from ._synthesis import SynthesisSettings as SynthesisSettings
 from ._synthesis import animation_function as animation_function
 from ._synthesis import compile_synthesis as compile_synthesis
 from ._synthesis import synthesise as synthesise
-from ._tasks import TASKS as TASKS
-from ._tasks import Task as Task
-from ._tasks import get_task as get_task
+from ._task import TASKS as TASKS
+from ._task import EmulatorSettings as EmulatorSettings
+from ._task import Task as Task
+from ._task import get_task as get_task
+from ._task import register_task as register_task
+from ._task import task_names as task_names

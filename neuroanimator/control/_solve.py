@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -15,8 +16,8 @@ from .._errors import NeuroAnimatorError
 from ..emulator import AbstractEmulator
 from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
-from ._synthesis import Synthesis, compile_synthesis, synthesise
-from ._tasks import Task
+from ._synthesis import Synthesis, SynthesisSettings, compile_synthesis, synthesise
+from ._task import Task
 
 
 @dataclasses.dataclass
@@ -51,11 +52,19 @@ class TaskProblem:
     objective, the compiled synthesis function, and the objective on physical states.
 
     The synthesis function takes the goal as an argument, so it is compiled once per task,
-    emulator and method: `like`, a problem of the same task, emulator and method, lends its
-    compiled functions (this problem's `compile_seconds` is then 0)."""
+    emulator and method (`method`: the update rule; default the task's): `like`, a problem of
+    the same task, emulator and method, lends its compiled functions (this problem's
+    `compile_seconds` is then 0)."""
 
-    def __init__(self, task: Task, model: AbstractModel, emulator: AbstractEmulator, goal, method: str,
-                 like: TaskProblem | None = None):
+    base_emulator: AbstractEmulator  # as given; `emulator` adds the task's regularisation steps
+    controller: Controller
+    compiled: Callable
+    _score: Callable
+    emulated_errors: Callable[[np.ndarray, np.ndarray], dict[str, float]]  # `(goal, states) -> errors`
+
+    def __init__(self, task: Task, model: AbstractModel, emulator: AbstractEmulator, goal,
+                 method: str | None = None, like: TaskProblem | None = None):
+        method = task.synthesis.method if method is None else method
         self.task, self.model, self.emulator = task, model, emulator
         if abs(model.dt - task.dt) > 1e-12 or emulator.n != task.n:
             raise NeuroAnimatorError(f"{task.name} is written for dt {task.dt:g} and N^{task.n}; got a model with dt "
@@ -73,13 +82,13 @@ class TaskProblem:
             self.emulated_errors = like.emulated_errors
             return
         self.base_emulator = emulator
-        if task.regularise and emulator.regulariser is None:
+        if task.emulator.regularise and emulator.regulariser is None:
             self.emulator = emulator.with_regulariser(model.regulariser())
         self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
         self.compiled, self.compile_seconds = compile_synthesis(self.emulator, self.controller, self.objective_of,
                                                                 method, len(task.goal_names))
         self._score = jax.jit(lambda states, controls, goal: self.objective_of(goal)(states, controls))
-        self.emulated_errors = task.emulated_check(model, self.emulator)  # `(goal, states) -> errors`
+        self.emulated_errors = task.emulated_check(model, self.emulator)
 
     def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
         """The physical animation of per-super-step controls: super-step states (with the
@@ -111,26 +120,34 @@ class TaskProblem:
         return Replay(np.asarray(controls), states, fine, self.score(states, controls), errors,
                       self.task.met(errors), seconds, iterations)
 
+    def settings(self, **overrides) -> SynthesisSettings:
+        """The task's synthesis settings with this problem's method, and `overrides`
+        (`learning_rate=`, `momentum=`, `iterations=`, ...; `None` values keep the task's)."""
+        return dataclasses.replace(self.task.synthesis, method=self.method,
+                                   **{k: v for k, v in overrides.items() if v is not None})
+
     def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, progress=False, **kwargs) -> Synthesis:
+        """Synthesise from the initial state with the task's settings (or those given);
+        `kwargs` go to `synthesise` (`success=` replaces the goal test)."""
         task = self.task
+        settings = self.settings(learning_rate=learning_rate, momentum=momentum, iterations=iterations)
 
         def goal_met(states):
-            return task.met(self.emulated_errors(self.goal, states), task.emulator_margin)
+            return task.met(self.emulated_errors(self.goal, states), settings.emulator_margin)
 
         # A task without a goal state stops when its objective settles (`converged_below`).
-        success = goal_met if task.converged_below is None else None
-        return synthesise(self.emulator, self.controller, self.objective_of, self.initial_state, method=self.method,
-                          learning_rate=task.learning_rate if learning_rate is None else learning_rate,
-                          momentum=task.momentum if momentum is None else momentum,
-                          iterations=task.iterations if iterations is None else iterations,
-                          success=kwargs.pop("success", success), converged_below=task.converged_below,
-                          goal=self.goal, compiled=self.compiled, progress=progress, **kwargs)
+        success = goal_met if settings.converged_below is None else None
+        return synthesise(self.emulator, self.controller, self.objective_of, self.initial_state, settings,
+                          success=kwargs.pop("success", success), goal=self.goal, compiled=self.compiled,
+                          progress=progress, **kwargs)
 
     def closed_loop(self, variables, every: int, iterations: int, planned=None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
         re-synthesise the rest from the physical state (warm-started, `iterations` at most).
         `planned` is the first plan's emulated animation, for the errors measured against it."""
         steps = self.task.steps
+        # Each re-plan spends its whole budget: no goal test, no convergence test.
+        settings = dataclasses.replace(self.settings(iterations=iterations), converged_below=None)
         controls = self.controls(variables)
         # One-time compilation is not timed: a simulator that compiles per shape (the
         # dolphin's) compiles its `every`-step rollout here, before the clock starts.
@@ -140,10 +157,9 @@ class TaskProblem:
         for start in range(every, steps, every):
             _, fine = self.physics(controls[start - every : start], state)
             state = fine[-1]
-            plan = synthesise(self.emulator, self.controller, self.objective_of, state, method=self.method,
-                              learning_rate=self.task.learning_rate, momentum=self.task.momentum, iterations=iterations,
-                              initial_variables=variables,
-                              start=start, goal=self.goal, compiled=self.compiled, progress=False)
+            plan = synthesise(self.emulator, self.controller, self.objective_of, state, settings,
+                              initial_variables=variables, start=start, goal=self.goal, compiled=self.compiled,
+                              progress=False)
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controls(variables)[start:]

@@ -210,7 +210,8 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     opt_state = optimizer.init(v) if optimizer else None
     step = np.zeros_like(v)
     marquardt = _LevenbergMarquardt()
-    history, best = [], (np.inf, v, None)
+    history: list[float] = []
+    best: tuple[float, np.ndarray, np.ndarray | None] = (np.inf, v, None)
     message, succeeded = f"stopped after {iterations} iterations", False
     started = time.perf_counter()
     bar = tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress)
@@ -242,6 +243,7 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
             step = -learning_rate * grad + momentum * step  # eq. 14
             v = v + step  # eq. 15
         else:
+            assert optimizer is not None  # adam
             updates, opt_state = optimizer.update(grad, opt_state, v)
             v = np.asarray(optax.apply_updates(v, updates))
     bar.close()

@@ -95,7 +95,7 @@ class Task:
 
     @property
     def steps(self) -> int:
-        return int(round(self.seconds / self.dt / self.n))
+        return round(self.seconds / self.dt / self.n)
 
     def check_goal(self, goal) -> np.ndarray:
         """The goal as an array, or a one-line error: wrong size, not finite, out of range."""

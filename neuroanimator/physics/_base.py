@@ -23,6 +23,7 @@ import warnings
 import numpy as np
 
 from .._errors import NeuroAnimatorError
+from ..rotations import wrap_angle_numpy
 from ._frames import AbstractFrame, LocalFrame, NodeFrame, TZero, frame_from_json
 
 
@@ -216,5 +217,5 @@ def wrap_angle_differences(layout: Layout, difference: np.ndarray) -> np.ndarray
     if layout.quaternion_indices and d.shape[-1] != layout.state.size:
         idx = [layout.change_index(i) for i in idx]
     if idx:
-        d[..., idx] = np.pi - np.mod(np.pi - d[..., idx], 2 * np.pi)
+        d[..., idx] = wrap_angle_numpy(d[..., idx])
     return d

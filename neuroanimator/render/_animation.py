@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..rotations import normalise_numpy
+
 
 def render_animation(model, physical_frames, emulated_frames, path, *, fps: float, progress: bool,
                      controls=None) -> str:
@@ -18,5 +20,5 @@ def unit_quaternions(layout, frames: np.ndarray) -> np.ndarray:
     """Linearly interpolated frames with their quaternions renormalised."""
     frames = np.array(frames, copy=True)
     for q in layout.quaternion_indices:
-        frames[:, q : q + 4] /= np.linalg.norm(frames[:, q : q + 4], axis=1, keepdims=True)
+        frames[:, q : q + 4] = normalise_numpy(frames[:, q : q + 4])
     return frames

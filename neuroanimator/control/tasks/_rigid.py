@@ -22,9 +22,9 @@ def up_tilt(q):
     return jnp.stack([2 * (x * z + w * y), 2 * (y * z - w * x)], -1)
 
 
-def tilt(q) -> float:
+def tilt_angle(q) -> float:
     """Angle between the body's z axis and the vertical."""
-    w, x, y, z = np.asarray(q)
+    _, x, y, _ = np.asarray(q)
     return float(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1.0, 1.0)))
 
 

@@ -24,7 +24,7 @@ def _goal(rng):
 
 def _objective(model, goal):
     layout = model.layout
-    p, q, v, w = layout.frame.root
+    p, _, v, w = layout.frame.root
     return Objective.of(
         effort=(1e-3, effort(layout.control.low, layout.control.high)),
         position=(1.0, goal_distance([p, p + 1], goal[:2], 0.05)),
@@ -34,7 +34,7 @@ def _objective(model, goal):
 
 
 def _errors(model, goal, states, fine, planned=None):
-    p, q, v, w = model.layout.frame.root
+    p, q, v, _ = model.layout.frame.root
     end = states[-1]
     return {"position": float(np.linalg.norm(end[p:p + 2] - goal[:2])),
             "heading": angle_error(yaw_numpy(end[q:q + 4]), goal[2]),
