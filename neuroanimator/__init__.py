@@ -9,12 +9,11 @@ import os as _os
 # MuJoCo picks its OpenGL platform when first imported; EGL renders headless.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
-# XLA:CPU runs each operation of a `lax.scan` body as a separate kernel call, ~50 ns each,
-# which is most of an emulator step's cost for one trajectory. Its small-while-loop pass
+# XLA:CPU runs each operation of a `lax.scan` body as a separate kernel call, whose fixed
+# overhead is most of an emulator step's cost for one trajectory. Its small-while-loop pass
 # compiles a small loop into one kernel instead; the default limit (1 kB per iteration) is
-# below an emulator step's, so we raise it. Measured on the pendulum N^50 rollout (400
-# steps, 64 hidden units): 190-270 us without, 96 us with (BENCHMARKS.md). Larger loops
-# (batched rollouts, training epochs) stay above the limit and are compiled as before. It
+# below an emulator step's, so we raise it (the speed-up is in docs/design.md, Speed). Larger
+# loops (batched rollouts, training epochs) stay above the limit and are compiled as before. It
 # must be set before JAX creates its CPU backend, and is left alone if the user set it.
 if "xla_backend_extra_options" not in _os.environ.get("XLA_FLAGS", ""):
     _os.environ["XLA_FLAGS"] = (
@@ -25,9 +24,8 @@ import jax as _jax
 
 # A compiled call on the CPU is by default handed to a worker thread and awaited ("async
 # dispatch"). Our calls (an emulation, a training epoch) are awaited at once, so the hand-off
-# buys nothing and costs ~50 us a call on these machines: measured on a 1-step emulator
-# rollout, 61 us with it and 11 us without. Like the flag above, it takes effect if set
-# before JAX creates its CPU backend.
+# buys nothing and costs several times a short emulation's own time (docs/design.md, Speed).
+# Like the flag above, it takes effect if set before JAX creates its CPU backend.
 _jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 from ._errors import NeuroAnimatorError as NeuroAnimatorError

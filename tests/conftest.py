@@ -1,10 +1,8 @@
-"""Shared fixtures: one small trained emulator for the whole session (a few seconds to train)."""
-
-import subprocess
-import sys
+"""Shared fixtures: the models and the small trained emulators that several test files use."""
 
 import numpy as np
 import pytest
+from helpers import train_small_emulator
 
 from neuroanimator.data import generate
 from neuroanimator.physics import load_model
@@ -36,10 +34,33 @@ def trained(small_dataset, tmp_path_factory):
     return emulator, meta, path
 
 
-def run_cli(*args, timeout=600):
-    """Run the command line in a subprocess; returns the CompletedProcess."""
-    return subprocess.run([sys.executable, "-m", "neuroanimator", *map(str, args)], check=False,
-                          capture_output=True, text=True, timeout=timeout)
+@pytest.fixture(scope="session")
+def lander():
+    return load_model("lander")
+
+
+@pytest.fixture(scope="session")
+def truck():
+    return load_model("truck")
+
+
+@pytest.fixture(scope="session")
+def lander_emulator(lander, tmp_path_factory):
+    return train_small_emulator(lander, tmp_path_factory.mktemp("l"), 4000, hidden=50, max_epochs=20)
+
+
+@pytest.fixture(scope="session")
+def dolphin():
+    return load_model("dolphin")
+
+
+@pytest.fixture(scope="session")
+def tiny_emulator(dolphin, tmp_path_factory):
+    """A small monolithic N^50 emulator of the dolphin (300 examples, 20 epochs)."""
+    ds = generate(dolphin, 50, 300, seed=0, run_seconds=10.0, progress=False)
+    path = tmp_path_factory.mktemp("dolphin") / "tiny.npz"
+    emulator, _ = train(ds, path, TrainConfig(hidden=16, max_epochs=20, patience=20, seed=0), progress=False)
+    return emulator
 
 
 @pytest.fixture

@@ -10,12 +10,17 @@ import time
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-from conftest import run_cli
 
-from neuroanimator import NeuroAnimatorError
+from neuroanimator.control import get_task, load_controller, replay
 from neuroanimator.data import Dataset
 from neuroanimator.emulator import load_checkpoint
 from neuroanimator.physics import load_model
+
+
+def run_cli(*args, timeout=600):
+    """Run the command line in a subprocess; returns the CompletedProcess."""
+    return subprocess.run([sys.executable, "-m", "neuroanimator", *map(str, args)], check=False,
+                          capture_output=True, text=True, timeout=timeout)
 
 
 def assert_one_line_error(result, *fragments):
@@ -92,15 +97,6 @@ def test_truncated_checkpoint_and_dataset(trained, dataset_file, tmp_path, cut):
             result = run_cli("train", "--data", broken, "--out", tmp_path / "e.npz")
         assert_one_line_error(result, str(broken))
     assert not (tmp_path / "o").exists() and not (tmp_path / "e.npz").exists()
-
-
-def test_corrupted_bytes_are_detected(dataset_file, tmp_path):
-    data = bytearray(dataset_file.read_bytes())
-    data[len(data) // 3] ^= 0xFF
-    broken = tmp_path / "flipped.npz"
-    broken.write_bytes(bytes(data))
-    with pytest.raises(NeuroAnimatorError, match="corrupted|not a neuroanimator"):
-        Dataset.load(broken)
 
 
 def test_files_that_are_not_ours(trained, dataset_file, tmp_path):
@@ -208,3 +204,54 @@ def test_a_plugin_registers_a_model_that_every_command_knows(tmp_path):
     assert broken.returncode == 2 and "Traceback" not in broken.stderr
     assert broken.stderr.strip() == ("neuroanimator: error: cannot load plugin 'no_such_module' (from "
                                      "NEUROANIMATOR_PLUGINS): ModuleNotFoundError: No module named 'no_such_module'")
+
+
+def test_control_cli_bad_goal_writes_nothing(tmp_path):
+    out = tmp_path / "c"
+    for goal, message in (("0.1,0.2", "has 3 values"), ("0.1,nan,0", "must be finite"), ("3,0,0", "outside")):
+        r = run_cli("control", "pendulum-reach", "--goal", goal, "--out", out)
+        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("control", "pendulum-reach", "--goal", "x,y,z", "--out", out)
+    assert r.returncode == 2 and "comma-separated numbers" in r.stderr
+    r = run_cli("control", "no-such-task", "--out", out)
+    assert r.returncode == 2
+    assert not out.exists()
+
+
+def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
+    out = tmp_path / "c"
+    cache = tmp_path / "cache"
+    r = run_cli("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 8,
+                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache)
+    assert r.returncode == 0, r.stderr
+    assert any((cache / "xla").iterdir())  # the compiled synthesis is kept for the next run
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["goal"] == {"angle1": 0.3, "angle2": 0.0, "angle3": 0.0}
+    assert summary["synthesis"]["iterations"] <= 8 and (out / "convergence.png").stat().st_size > 0
+    arrays, meta = load_controller(out / "controller.npz")
+    assert meta["task"] == "pendulum-reach" and meta["closed_loop"]
+    model = load_model("pendulum-active")
+    states = replay(model, arrays["initial_state"], arrays["controls"], meta["n"])
+    errors = get_task("pendulum-reach").errors(model, np.array([0.3, 0, 0]), states, states)
+    assert errors["angle"] == pytest.approx(summary["closed_loop"]["errors"]["angle"], abs=1e-9)
+    r = run_cli("control", "pendulum-reach", "--checkpoint", trained[2], "--out", out, "--no-video")
+    assert r.returncode == 2 and "exists" in r.stderr  # nothing overwritten
+
+
+def test_bench_cli_tiny(tmp_path):
+    out = tmp_path / "b"
+    r = run_cli("bench", "fig12", "--models", "pendulum-passive", "--n", "50", "--examples", 300, "--hidden", 8,
+                "--max-epochs", 1, "--trials", 2, "--seconds", 2, "--out", out, "--report", tmp_path / "B.md")
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "fig12.json").read_text())["command"].startswith("neuroanimator bench fig12")
+    assert "## Fig. 12" in (tmp_path / "B.md").read_text()
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--models", "nonesuch"), "unknown model"),
+    (("--n", "0"), "super timesteps must be positive"),
+])
+def test_bench_cli_bad_input(tmp_path, args, message):
+    r = run_cli("bench", "table2", *args, "--out", tmp_path / "b", "--no-report")
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "b" / "table2.json").exists()

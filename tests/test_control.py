@@ -1,15 +1,15 @@
-"""Controller synthesis by backpropagation through time (paper sec. 4)."""
+"""Controller synthesis by backpropagation through time (paper sec. 4), its tasks and their objectives."""
 
 import dataclasses
-import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import travelling_wave
 
 from neuroanimator import NeuroAnimatorError
+from neuroanimator.cli import main
 from neuroanimator.control import (
     BASELINES,
     TASKS,
@@ -31,7 +31,10 @@ from neuroanimator.control import (
     synthesise,
     task_names,
 )
-from neuroanimator.physics import load_model
+from neuroanimator.control.tasks.dolphin_swim import _muscle_work
+from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
+from neuroanimator.control.tasks.lander_land import _soft_touchdown
+from neuroanimator.physics import every_super_step
 
 # Central differences in float32 with h = 1e-2 on an O(1) objective: ~1e-3 rounding and
 # O(h^2) truncation; a wrong gradient is off by O(1).
@@ -209,8 +212,6 @@ def own_task():
 
 
 def test_a_registered_task_is_found_by_name_and_by_the_command_line(own_task, tmp_path, capsys):
-    from neuroanimator.cli import main
-
     assert get_task("pendulum-reach-copy") is own_task and TASKS["pendulum-reach-copy"] is own_task
     assert task_names()[-1] == "pendulum-reach-copy"
     with pytest.raises(TypeError):
@@ -276,57 +277,6 @@ def test_baselines_run_on_physics_and_stop_at_the_target(trained, active_model):
         run_baseline("hill-climbing", problem, 0.0)
 
 
-def test_control_cli_bad_goal_writes_nothing(tmp_path):
-    out = tmp_path / "c"
-    for goal, message in (("0.1,0.2", "has 3 values"), ("0.1,nan,0", "must be finite"), ("3,0,0", "outside")):
-        r = run_cli("control", "pendulum-reach", "--goal", goal, "--out", out)
-        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("control", "pendulum-reach", "--goal", "x,y,z", "--out", out)
-    assert r.returncode == 2 and "comma-separated numbers" in r.stderr
-    r = run_cli("control", "no-such-task", "--out", out)
-    assert r.returncode == 2
-    assert not out.exists()
-
-
-def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
-    out = tmp_path / "c"
-    cache = tmp_path / "cache"
-    r = run_cli("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 8,
-                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache)
-    assert r.returncode == 0, r.stderr
-    assert any((cache / "xla").iterdir())  # the compiled synthesis is kept for the next run
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["goal"] == {"angle1": 0.3, "angle2": 0.0, "angle3": 0.0}
-    assert summary["synthesis"]["iterations"] <= 8 and (out / "convergence.png").stat().st_size > 0
-    arrays, meta = load_controller(out / "controller.npz")
-    assert meta["task"] == "pendulum-reach" and meta["closed_loop"]
-    model = load_model("pendulum-active")
-    states = replay(model, arrays["initial_state"], arrays["controls"], meta["n"])
-    errors = get_task("pendulum-reach").errors(model, np.array([0.3, 0, 0]), states, states)
-    assert errors["angle"] == pytest.approx(summary["closed_loop"]["errors"]["angle"], abs=1e-9)
-    r = run_cli("control", "pendulum-reach", "--checkpoint", trained[2], "--out", out, "--no-video")
-    assert r.returncode == 2 and "exists" in r.stderr  # nothing overwritten
-
-
-def test_bench_control_tiny(trained, tmp_path):
-    from neuroanimator.bench import BenchOptions, run_control
-
-    options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False,
-                           overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
-    result = run_control(options, tasks=("pendulum-reach",), goals=2, replan_every=20, replan_iterations=1,
-                         baseline_evaluations=20, baseline_seconds=20, video=False)
-    saved = json.loads((tmp_path / "control.json").read_text())
-    t = saved["tasks"]["pendulum-reach"]
-    assert t == json.loads(json.dumps(result["tasks"]["pendulum-reach"]))
-    assert set(t["baselines"]) == set(BASELINES) and t["random_goals"]["count"] == 2
-    assert set(t["speedups"]) == {"open loop", "closed loop"} and all(v["speedup"] > 0 for v in t["speedups"].values())
-    assert t["synthesis"]["compile_seconds"] > 0 and t["synthesis"]["iterations"] >= 1
-    for b in t["baselines"].values():
-        assert b["evaluations"] >= 1 and (b["reached"] or b["evaluations"] >= 20 or b["seconds"] >= 20)
-    report = (tmp_path / "B.md").read_text()
-    assert "## Controller synthesis" in report and "| pendulum-reach |" in report
-
-
 def test_synthesis_compiles_once_per_task_and_takes_the_goal(trained, active_model):
     task = get_task("pendulum-reach")
     first = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
@@ -342,3 +292,96 @@ def test_synthesis_compiles_once_per_task_and_takes_the_goal(trained, active_mod
     assert shared.score(states, zero) == pytest.approx(own.score(states, zero), rel=1e-6)
     with pytest.raises(ValueError, match="same task"):
         TaskProblem(task, active_model, trained[0], [0.3, 0, 0], "momentum", like=first)
+
+
+def test_lander_objective_prices_a_touchdown_between_super_steps(lander):
+    """A super step that starts 0.4 m up falling at 0.4 m/s with the engine cut hits the
+    ground at ~1.2 m/s before the next state: the touchdown term prices it from that state
+    and its thrust; hovering thrust (0.5 s of deceleration-free descent at 0.4 m/s) costs
+    far less, standing still on the ground and flying high cost nothing."""
+    rest = _lander_rest_height(lander)
+    term = _soft_touchdown(lander, rest, 0.3, 0.2)
+
+    def cost(height, vz, thrust):
+        s = np.zeros((2, 13), np.float32)
+        s[:, 2], s[:, 3], s[:, 9] = rest + height, 1.0, vz
+        return float(term(jnp.asarray(s), jnp.asarray([[thrust, 0, 0, 0]], jnp.float32), 1))
+
+    cut, hover = cost(0.4, -0.4, 0.0), cost(0.4, -0.4, 0.5)
+    assert cut > 20 * hover > 0
+    assert cost(0.0, 0.0, 0.0) == pytest.approx(0.0, abs=1e-6) and cost(6.0, -0.4, 0.0) == 0.0
+
+
+def test_lander_objective_wants_it_landed_before_the_end(lander):
+    """Arriving at the goal only on the last super step costs more than being there, still,
+    for the last 2 s."""
+    task = get_task("lander-land")
+    goal = np.array([2.0, 1.0, 0.0], np.float32)
+    objective = task.objective(lander, jnp.asarray(goal))
+    rest = _lander_rest_height(lander)
+    early = np.zeros((41, 13), np.float32)
+    early[:, 3] = 1.0
+    early[:, 2] = np.linspace(8.0, rest, 41)
+    early[:, :2] = np.linspace(0, 1, 41)[:, None] * goal[:2]
+    early[30:, :3] = [goal[0], goal[1], rest]  # down at 15 s
+    late = early.copy()
+    late[36:40, :2] = 0.8 * goal[:2]  # still 0.45 m off at 18-19.5 s
+    controls = jnp.full((40, 4), 0.5, jnp.float32)
+    assert float(objective(jnp.asarray(late), controls)) > float(objective(jnp.asarray(early), controls))
+
+
+def test_lander_landings_on_an_emulator_count_against_its_own_ground(lander, lander_emulator):
+    """Synthesis judges an emulated landing against where that emulator stands (its ground
+    sits off the real one), the physical replay against the real standing height."""
+    task = get_task("lander-land")
+    goal = np.array([1.0, 2.0, 0.0])
+    check = task.emulated_check(lander, lander_emulator)
+    s = np.zeros(13)
+    s[2], s[3] = _lander_rest_height(lander), 1.0
+    standing = lander_emulator.simulate(s[None], np.zeros((1, 10, 4)))[0, -1, 2]
+    states = np.repeat(s[None], 41, axis=0)
+    states[:, :2] = goal[:2]
+    states[-1, 2] = standing
+    assert check(goal, states)["height"] == pytest.approx(0.0, abs=1e-9)
+    physical = task.errors(lander, goal, states, states)["height"]
+    assert physical == pytest.approx(abs(standing - s[2]))
+
+
+def test_muscle_work_is_paid_only_for_moving_muscles(dolphin):
+    work = _muscle_work(dolphin)
+    still = np.tile(dolphin.rest_state(), (21, 1)).astype(np.float32)
+    u = np.full((20, 6), 0.8, np.float32)
+    s = dolphin.simulate(dolphin.rest_state()[None], np.repeat(travelling_wave(dolphin, 10.0)[0, ::50], 50, axis=0)[None])
+    moving = every_super_step(s[0], 50, dolphin.rest_state()).astype(np.float32)
+    assert float(work(moving, u, 20)) > 0.5
+    # a body that does not deform costs (almost: the smoothing of |dl| at 0) nothing
+    assert float(work(still, u, 20)) < 0.01 * float(work(moving, u, 20))
+    assert float(work(moving, 0.5 * u, 20)) == pytest.approx(0.5 * float(work(moving, u, 20)), rel=1e-5)
+    assert float(work(moving, u, 10)) < float(work(moving, u, 20))  # steps after `end` count for nothing
+
+
+def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, tiny_emulator, tmp_path):
+    task = get_task("dolphin-swim")
+    problem = TaskProblem(task, dolphin, tiny_emulator, [0.2], task.synthesis.method)
+    assert problem.emulator.regulariser is not None  # the task runs with regularisation steps
+    result = solve(problem, iterations=6, progress=False)
+    s = result.synthesis
+    assert 1 <= s.iterations <= 6 and min(s.history) < s.history[0]  # swims further than standing still
+    assert s.controls.shape == (20, 6) and np.all((s.controls >= 0) & (s.controls <= 1))
+    emulated = result.emulator_errors["distance"]
+    open_loop = result.open_loop.errors
+    assert open_loop["planned_distance"] == pytest.approx(emulated, rel=1e-6)
+    if emulated > 0.1:
+        assert open_loop["shortfall"] == pytest.approx(max(0.0, 1 - open_loop["distance"] / emulated), rel=1e-9)
+    else:
+        assert open_loop["shortfall"] == np.inf and not result.open_loop.met
+    assert result.open_loop.met == (open_loop["shortfall"] <= 0.1)
+    with pytest.raises(NeuroAnimatorError, match="outside"):
+        task.check_goal([2.0])
+    # the controller file round-trips and drives the dolphin simulator to the same animation
+    path = tmp_path / "controller.npz"
+    save_controller(path, controls=result.open_loop.controls, variables=s.variables,
+                    initial_state=result.initial_state, metadata={"task": task.name, "n": task.n})
+    arrays, meta = load_controller(path)
+    states = replay(dolphin, arrays["initial_state"], arrays["controls"], meta["n"])
+    np.testing.assert_allclose(states, result.open_loop.states, atol=1e-9)

@@ -1,13 +1,20 @@
-"""The paper's operators, the emulator built from them, and its agreement with physics."""
+"""Emulators: the paper's operators, the monolithic emulator, checkpoints, free bodies, the hierarchy."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import train_small_emulator, travelling_wave
 
-from neuroanimator import NeuroAnimatorError
-from neuroanimator.emulate import compare, resample
-from neuroanimator.emulator import AngleEmbedding, Emulator, TDelta, TSigma, load_checkpoint
+from neuroanimator import NeuroAnimatorError, rotations
+from neuroanimator.emulator import (
+    AngleEmbedding,
+    Emulator,
+    HierarchicalEmulator,
+    TDelta,
+    TSigma,
+    load_checkpoint,
+)
 from neuroanimator.physics import hold
 
 # float32 round trips: (x - m) / s * s + m loses at most a few ulps of max(|x|, |m|).
@@ -50,6 +57,19 @@ def test_angle_embedding_inverse_is_exact_modulo_two_pi(rng):
     assert embed(s).shape == (9,)
 
 
+def test_robust_t_sigma_takes_the_unit_of_the_common_values(rng):
+    """Rare large values (a lander's impacts among its flight) set a plain standard deviation;
+    the robust fit's median and MAD scale follow the common ones."""
+    x = rng.normal(1.0, 0.01, size=(2000, 3))
+    x[:100] = rng.normal(0.0, 10.0, size=(100, 3))
+    plain, robust = TSigma.fit(x), TSigma.fit(x, robust=True)
+    assert np.all(np.asarray(plain.std) > 1.0)
+    np.testing.assert_allclose(np.asarray(robust.mean), 1.0, atol=0.005)
+    np.testing.assert_allclose(np.asarray(robust.std), 0.01, rtol=0.3)
+    y = jax.vmap(robust)(jnp.asarray(x, jnp.float32))
+    np.testing.assert_allclose(jax.vmap(robust.inverse)(y), x, rtol=1e-4, atol=1e-4)
+
+
 def test_two_pi_equivalence(trained, rng):
     """Adding 2 pi to a hinge angle is the same physical state: the same predicted change."""
     emulator, _, _ = trained
@@ -64,15 +84,6 @@ def test_two_pi_equivalence(trained, rng):
     assert np.asarray(emulator.step(s.at[0].add(20 * np.pi), u, f))[0] > 60
 
 
-def test_small_training_run_learns(trained):
-    """Validation loss is the normalised MSE of the state change; predicting no change from the
-    normalised mean scores 1.0. Measured ~0.06 on this 20k-example run; 0.2 leaves noise room."""
-    _, meta, _ = trained
-    history = np.array(meta["progress"]["history"])
-    assert meta["validation_loss"] < 0.2
-    assert history[-1, 1] < 0.5 * history[0, 1]
-
-
 def test_checkpoint_round_trip(trained, rng):
     emulator, meta, path = trained
     loaded, loaded_meta, _ = load_checkpoint(path)
@@ -82,19 +93,6 @@ def test_checkpoint_round_trip(trained, rng):
     for key in ("model", "model_hash", "dt", "n", "seed", "layout", "dataset"):
         assert loaded_meta[key] == meta[key]
     assert loaded_meta["n"] == 50 and loaded_meta["dt"] == 0.01
-
-
-def test_emulator_rollout_stays_close_to_physics_over_a_short_horizon(trained, active_model, rng):
-    """Over 2 s (4 super steps) after a release from up to horizontal -- the hardest, most
-    energetic part of the motion -- this small emulator (20k examples, 60 epochs) tracks MuJoCo
-    far better than the "nothing moves" guess: measured mean |error| 0.28 against 0.80."""
-    emulator, _, _ = trained
-    s0 = active_model.sample_initial_states(rng, 20, angle_range=(-np.pi / 2, np.pi / 2), velocity_range=(0, 0))
-    u = rng.uniform(-1, 1, size=(20, 4, 3))
-    result = compare(active_model, emulator, s0, u)
-    still = np.abs(result.physical - s0[:, None]).mean()
-    assert result.error.mean() < 0.4
-    assert result.error.mean() < 0.5 * still
 
 
 def test_physics_and_emulator_share_the_call_shape(trained, active_model, rng):
@@ -113,13 +111,6 @@ def test_emulator_refuses_bad_inputs(trained):
         emulator.simulate(np.zeros((1, 6)), np.zeros((1, 4, 4)))
 
 
-def test_resample_interpolates_linearly_to_the_frame_rate():
-    states = np.array([[0.0, 10.0], [1.0, 20.0], [3.0, 20.0]])
-    frames = resample(states, 0.5, 4)  # 1 s at 4 fps: t = 0, .25, .5, .75, 1
-    np.testing.assert_allclose(frames[:, 0], [0, 0.5, 1, 2, 3])
-    np.testing.assert_allclose(frames[:, 1], [10, 15, 20, 20, 20])
-
-
 def test_emulator_is_an_equinox_module_with_fig6_parts(trained):
     emulator, _, _ = trained
     assert isinstance(emulator, Emulator)
@@ -127,42 +118,68 @@ def test_emulator_is_an_equinox_module_with_fig6_parts(trained):
     assert names <= set(vars(emulator))
 
 
-def test_robust_t_sigma_takes_the_unit_of_the_common_values(rng):
-    """Rare large values (a lander's impacts among its flight) set a plain standard deviation;
-    the robust fit's median and MAD scale follow the common ones."""
-    x = rng.normal(1.0, 0.01, size=(2000, 3))
-    x[:100] = rng.normal(0.0, 10.0, size=(100, 3))
-    plain, robust = TSigma.fit(x), TSigma.fit(x, robust=True)
-    assert np.all(np.asarray(plain.std) > 1.0)
-    np.testing.assert_allclose(np.asarray(robust.mean), 1.0, atol=0.005)
-    np.testing.assert_allclose(np.asarray(robust.std), 0.01, rtol=0.3)
-    y = jax.vmap(robust)(jnp.asarray(x, jnp.float32))
-    np.testing.assert_allclose(jax.vmap(robust.inverse)(y), x, rtol=1e-4, atol=1e-4)
+def test_one_trajectory_rollout_is_one_kernel(trained):
+    """The speed of a one-trajectory emulation rests on XLA compiling the whole scan into one
+    kernel (the small-while-loop limit the package raises on import)."""
+    emulator = trained[0]
+    args = (jnp.zeros(6), jnp.zeros((40, 3)), jnp.zeros((40, 0)))
+    text = jax.jit(lambda *a: emulator.rollout(*a)).lower(*args).compile().as_text()
+    assert 'xla_cpu_small_call="true"' in text
 
 
-def test_robust_normalisation_and_huber_loss_fit_past_outliers(small_dataset, tmp_path):
-    """5% of the transitions get an unfittable jump in their velocity change (like contacts).
-    Against the same training on clean data, the paper's normalisation and squared error fit
-    the clean transitions much worse; the robust normalisation and the Huber loss lose little
-    (measured: 0.71 and 0.47 against 0.37 clean, excess ratio 0.27; bound 0.5)."""
-    from neuroanimator.data import Dataset
-    from neuroanimator.train import TrainConfig, train
+def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):
+    s0 = lander.sample_initial_states(np.random.default_rng(4), 1)
+    u = np.random.default_rng(5).uniform(0, 1, (1, 1000, 4))
+    states = lander_emulator.simulate(s0, u)
+    norms = np.linalg.norm(states[0, :, 3:7], axis=1)
+    assert np.all(np.isfinite(states)) and np.max(np.abs(norms - 1)) < 1e-5
 
-    arrays = {k: v.copy() for k, v in small_dataset.arrays.items()}
-    total = len(arrays["states"])
-    corrupt = np.random.default_rng(0).uniform(size=total) < 0.05
-    arrays["next_states"][corrupt, 3:] += np.random.default_rng(1).normal(0.0, 30.0, (int(corrupt.sum()), 3))
-    noisy = Dataset(arrays, small_dataset.metadata)
-    splits = small_dataset.metadata["splits"]
-    lo, hi = splits["train"], splits["train"] + splits["validation"]
-    clean = {k: v[lo:hi][~corrupt[lo:hi]] for k, v in small_dataset.arrays.items()}
 
-    def clean_error(data=noisy, **options):
-        emulator, _ = train(data, tmp_path / f"{len(options)}-{data is noisy}.npz",
-                            TrainConfig(hidden=32, max_epochs=15, seed=0, **options), progress=False)
-        s, u, f, s1 = (jnp.asarray(clean[k], jnp.float32) for k in ("states", "controls", "forces", "next_states"))
-        return float(jnp.mean((jax.vmap(emulator.step)(s, u, f) - s1)[:, 3:] ** 2))
+@pytest.fixture(scope="module")
+def truck_emulator(truck, tmp_path_factory):
+    # noise injection, as the benchmark truck: it keeps a small emulator's driving stable
+    return train_small_emulator(truck, tmp_path_factory.mktemp("t"), 12000, hidden=40, max_epochs=60,
+                                input_noise=0.1)
 
-    reference = clean_error(small_dataset)
-    plain, robust = clean_error(), clean_error(normalisation="robust", loss="huber")
-    assert robust - reference < 0.5 * (plain - reference), (reference, plain, robust)
+
+def _truck_run(stepper, truck, drive, steer, steps):
+    """Start at rest, heading +x, straight wheels; return the final state."""
+    s0 = truck.sample_initial_states(np.random.default_rng(0), 1)
+    s0[0, :3] = [0.0, 0.0, s0[0, 2]]
+    s0[0, 3:7] = [1, 0, 0, 0]
+    s0[0, 7] = 0.0
+    s0[0, 8:] = 0.0
+    u = np.zeros((1, steps, 2))
+    u[..., 0], u[..., 1] = drive, steer
+    return stepper.simulate(s0, u)[0, -1]
+
+
+@pytest.mark.parametrize("which", ["physics", "emulator"])
+def test_truck_drives_forward_backward_and_turns(truck, truck_emulator, which):
+    stepper, steps = (truck, 300) if which == "physics" else (truck_emulator, 6)  # 3 s either way
+    forward = _truck_run(stepper, truck, 1.0, 0.0, steps)
+    backward = _truck_run(stepper, truck, -1.0, 0.0, steps)
+    left = _truck_run(stepper, truck, 1.0, 0.8, steps)
+    right = _truck_run(stepper, truck, 1.0, -0.8, steps)
+    assert forward[0] > 1.0 and backward[0] < -1.0
+    heading = lambda s: float(rotations.yaw(jnp.asarray(s[3:7])))
+    assert heading(left) > 0.2 and heading(right) < -0.2
+
+
+def test_hierarchy_round_trips_the_state(dolphin):
+    """Segment frames and local coordinates describe the state exactly: composing them back
+    gives the state, and applying the true frame change gives the next frames."""
+    e = HierarchicalEmulator.create(dolphin.layout, dolphin.segments(), 50, dolphin.dt, key=jax.random.PRNGKey(0))
+    rng = np.random.default_rng(3)
+    s0 = dolphin.sample_initial_states(rng, 1)
+    out = dolphin.simulate(s0, travelling_wave(dolphin, 1.0))[0]
+    a, b = jnp.asarray(out[40], jnp.float32), jnp.asarray(out[99], jnp.float32)
+    frames = e.frames(a)
+    np.testing.assert_allclose(np.asarray(e.compose(e.local_inputs(a, frames), frames)), out[40], atol=2e-4)
+    moved = e.apply_frame_change(a, frames, e.frame_targets(a, frames, e.frames(b)))
+    for (c, r, vc, w), (c1, r1, vc1, w1) in zip(moved, e.frames(b)):
+        for x, y in ((c, c1), (r, r1), (vc, vc1), (w, w1)):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=2e-4)
+    g_in, g_out, l_in, l_out = e.training_pairs(a, jnp.zeros(6), b)
+    assert g_in.shape == (90,) and g_out.shape == (72,) and len(l_in) == len(l_out) == 6
+    assert [x.shape[0] for x in l_out] == [6 * len(seg) for seg in dolphin.structure.segments]

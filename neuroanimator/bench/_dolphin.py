@@ -15,9 +15,8 @@ regularisation steps:
   from the physical model's, metres) and the forward distance swum against the physical
   model's: the centre of mass's travel along the body's own forward axis. Beside it, the
   displacement along the start heading and the heading error at the end, which measure
-  turning: the trials' strokes pitch and turn the body (13-141 degrees off its start heading
-  after 60 s), so the start heading's displacement is a small, turning-dominated part of the
-  swim (8 m of 35 m on average).
+  turning: the trials' strokes pitch and turn the body, so the start heading's displacement
+  is a small, turning-dominated part of the swim (docs/design.md, "Forward distance").
 """
 
 from __future__ import annotations
@@ -41,7 +40,7 @@ from ._suite import cached_dataset, default_spec
 
 N = 50
 _STREAM = 12  # the Fig. 12 trials' generator stream (training data use default_rng(seed))
-SHAPE_BOUND = _paper.DOLPHIN_SHAPE_BOUND  # the issue's bound, stated and argued there
+SHAPE_BOUND = _paper.DOLPHIN_SHAPE_BOUND  # the shape target, stated and argued there
 FORWARD_TOLERANCE = _paper.DOLPHIN_FORWARD_TOLERANCE
 
 
@@ -118,7 +117,8 @@ def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
 def _monolithic(options, ds, data_record, hidden: int, seconds: float, noise: float):
     """A monolithic `N^50` trained one step at a time for `seconds`, from the cache where it is."""
     # keyed by the data (model, strokes, sampling) too, so that new data trains anew; "cos":
-    # the learning rate's cosine runs over the time budget (before: over 2000 epochs)
+    # the learning rate's cosine runs over the time budget, not over `max_epochs` (checkpoints
+    # trained under the older schedule lack it and are not reused)
     key = f"{data_record['key']}-H{hidden}-T{seconds:g}-s{options.seed}" + (f"-noise{noise:g}" if noise else "") + "-cos"
     path = options.cache / f"dolphin-N{N}-monolithic-{key}.npz"
     if path.exists() and not options.retrain:
@@ -179,7 +179,7 @@ def swim_score(model, runs: dict):
 
 
 def targets_score(model, runs: dict):
-    """How far the validation runs are from the issue's two targets, the worse one as a
+    """How far the validation runs are from the dolphin's two targets, the worse one as a
     fraction of its allowance: `max(|distance ratio - 1| / FORWARD_TOLERANCE, shape error /
     SHAPE_BOUND)` (below 1: both met). Rollout training moves the hierarchy's distance and its
     shape error in opposite directions, so a score on distance alone can keep a deformed epoch."""

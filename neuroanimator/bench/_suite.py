@@ -28,17 +28,18 @@ SUPER_STEPS = (25, 50, 100)
 PAPER_SUPER_STEPS = {"pendulum-passive": (25, 50, 100), "pendulum-active": (25, 50, 100), "lander": (50,),
                      "truck": (50,), "dolphin": (50,)}
 
-# Per model: examples and training settings of the benchmark emulators (see BENCHMARKS.md
-# for how these were chosen). One hidden sigmoid layer and one-step training as in the
-# paper; Adam instead of gradient descent with momentum (a measured choice, see there).
+# Per model: examples and training settings of the benchmark emulators (docs/design.md,
+# "Emulators and their training", says how these were chosen). One hidden sigmoid layer and
+# one-step training as in the paper; Adam instead of gradient descent with momentum (it
+# reached a lower Fig. 12 error at equal data, see there).
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "pendulum-passive": {"examples": 150_000, "hidden": 64},
     # The active pendulum (random torques) is the harder map: 96 units for every N.
     "pendulum-active": {"examples": 150_000, "hidden": 96},
     # Paper Table 1 sizes as the baseline: lander 50 hidden units, truck 40.
     "lander": {"examples": 60_000, "hidden": 50},
-    # Noise injection keeps the truck's emulation stable: without it the N^50 truck (40 units,
-    # T_0) ran away to 170 m/s within 60 s (Fig. 12 error 27.7); with 0.1 it stayed at 0.70.
+    # Noise injection keeps the truck's emulation stable: without it the N^50 truck runs away
+    # within the 60 s of a Fig. 12 trial (docs/design.md, noise injection).
     "truck": {"examples": 60_000, "hidden": 40, "input_noise": 0.1},
     # The dolphin (`bench dolphin`): the monolithic N^50 over the full state with noise
     # injection, the one that kept its shape (the hierarchical one lost at equal training
@@ -47,11 +48,10 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
                 "patience": 400},
 }
 # N^25 takes twice the steps of N^50 for the same motion, so its one-step error compounds
-# twice as often: with 64 units its Fig. 12 error was 2.3x that of N^50 (passive, 0.043 vs
-# 0.019); 96 units brought it to 0.021. It has the speed to spare (Table 2).
-# The active N^50 and N^100 had the largest errors (0.047 and 0.038 with 150k examples):
-# 300k examples brought them to 0.039 and 0.033, and noise injection of 0.03 the N^50 on to
-# 0.032 (it changed nothing for N^100: 0.0387, and made the passive N^25 worse: 0.025).
+# twice as often: the passive N^25 gets 96 units, which it has the speed to spare for (Table 2).
+# The active N^50 and N^100 had the largest errors and missed the Fig. 12 target at 150k
+# examples, so they get 300k; noise injection helps the active N^50 only (it did not help
+# N^100 and made the passive N^25 worse). The figures are in docs/design.md.
 _PER_SUPER_STEP: dict[str, dict[int, dict[str, Any]]] = {
     "pendulum-passive": {25: {"hidden": 96}},
     "pendulum-active": {50: {"examples": 300_000, "input_noise": 0.03}, 100: {"examples": 300_000}},

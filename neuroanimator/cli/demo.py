@@ -21,8 +21,8 @@ def add_parser(sub):
     p.add_argument("--seed", type=int, default=0, help="seed for data (the emulation uses seed + 1000)")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     # The paper's network shape (one sigmoid hidden layer), wider than its 20 units: on this
-    # energetic pendulum 64 units cut the 60 s error about 4x (0.28 -> 0.067, 30k examples) for
-    # the same training time.
+    # energetic pendulum 64 units emulate far more faithfully for the same training time
+    # (docs/design.md, "Network and data sizes").
     train_arguments(p, hidden=64)
     p.set_defaults(func=run)
 

@@ -92,9 +92,9 @@ def median_seconds(fn, repeats: int) -> float:
 def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[float, float, int]:
     """Medians over `blocks` alternating blocks of back-to-back calls (physical x k, then
     emulator x k, ...), and the number of calls each. Each side is timed warm, as it runs in
-    a loop: measured right after a 35 ms MuJoCo call, a 0.2 ms emulator call takes 3x longer
-    (its threads and caches are cold), which is not the emulator's speed. Alternating blocks
-    spreads machine noise over both sides."""
+    a loop: timed right after a MuJoCo call, an emulator call runs with cold threads and
+    caches and looks several times slower (docs/design.md, Speed), which is not the
+    emulator's speed. Alternating blocks spreads machine noise over both sides."""
     per_block = max(1, -(-repeats // blocks))
     times: dict[Callable[[], object], list[float]] = {physical: [], emulated: []}
     for _ in range(blocks):

@@ -137,8 +137,9 @@ class TSigma(eqx.Module):
             std = np.where(mad > 1e-3 * spread, mad, spread)  # a spike at one value: the plain std
         else:
             mean, std = x.mean(axis=0), x.std(axis=0)
-        # A variable that varies by float32 rounding only (like the heading entry of a local-frame
-        # rotation matrix, std 7e-8) is constant: passed through centred, not blown up to unit size.
+        # A variable that varies by float32 rounding only (relative precision about 1e-7, like the
+        # heading entry of a local-frame rotation matrix) is constant: passed through centred, not
+        # blown up to unit size.
         std = np.where(std > 1e-6 * np.maximum(1.0, np.abs(mean)), std, 1.0)
         return cls(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32))
 

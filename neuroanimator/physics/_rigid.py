@@ -23,7 +23,7 @@ def lander_states(model: AbstractModel, rng: np.random.Generator, count: int) ->
 
 
 LANDING_FRACTION = 0.5
-LANDER_REST_HEIGHT = 1.1  # the root's height when the lander stands upright on level ground (measured: 1.09998)
+LANDER_REST_HEIGHT = 1.1  # root height of the lander upright on level ground (MuJoCo settles it at 1.09998)
 
 
 def lander_landing_states(model: AbstractModel, rng: np.random.Generator, count: int, *,
@@ -47,7 +47,7 @@ def lander_landing_states(model: AbstractModel, rng: np.random.Generator, count:
     return states
 
 
-TRUCK_REST_HEIGHT = 0.5496  # chassis height when the truck stands on level ground (measured)
+TRUCK_REST_HEIGHT = 0.5496  # chassis height when the truck stands on level ground (where MuJoCo settles it)
 _TRUCK_WHEEL_RADIUS = 0.3
 
 

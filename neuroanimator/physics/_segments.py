@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 def _solve3(a, b):
     """`a^-1 b` for a 3x3 `a` by Cramer's rule (no LAPACK call: batched 3x3 solves through
-    XLA's CPU LAPACK path hung on 32k-example batches)."""
+    XLA's CPU LAPACK path hung on training-sized batches; docs/design.md, "Two hangs")."""
     c0, c1, c2 = a[:, 0], a[:, 1], a[:, 2]
     det = jnp.dot(c0, jnp.cross(c1, c2))
     return jnp.stack([jnp.dot(b, jnp.cross(c1, c2)), jnp.dot(c0, jnp.cross(b, c2)), jnp.dot(c0, jnp.cross(c1, b))]) / det

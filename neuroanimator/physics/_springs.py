@@ -10,11 +10,10 @@ timestep (which would move the body on by `steps * h` seconds of its own motion)
 forces act in equal and opposite pairs, so the body's momentum is untouched.
 
 By default only the positions are regularised and the emulator's velocities are kept
-(`keep_velocities`), a measured departure from the paper's update of both: on the
-dolphin's monolithic `N^50` over 60 s of swimming, regularising both cut the shape error
-from 0.149 m to 0.057 m but held the forward distance at 0.51 of the physical model's;
-positions only cut it to 0.023 m with the distance at 0.86 (a noise-trained emulator:
-0.216 m against 0.0057 m).
+(`keep_velocities`), a departure from the paper's update of both: on the dolphin,
+regularising the velocities too improved the shape but left the body swimming far short of
+the physical model; regularising positions only kept the shape better and the swim much
+nearer (docs/design.md, "Regularisation acts on positions, not velocities").
 """
 
 from __future__ import annotations

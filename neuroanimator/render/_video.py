@@ -107,7 +107,7 @@ def render_side_by_side(
             mujoco.mj_comPos(m, data)  # centres of mass, which tracking cameras follow
             mujoco.mj_camlight(m, data)  # cameras and lights follow the bodies
             renderer.update_scene(data, camera=camera)
-            # Shadows and reflections cost 6x the frame time in software OpenGL.
+            # Shadows and reflections multiply the frame time in software OpenGL (docs/design.md).
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
             images.append(renderer.render())

@@ -221,6 +221,8 @@ def run(problem: Problem, params, optimizer: optax.GradientTransformation, budge
                 bar.close()
                 raise NeuroAnimatorError(f"training diverged at epoch {epoch} (loss {train_loss}); lower the learning rate")
             p["finished"] = True
+            if checkpoint is not None:
+                checkpoint.write(state)
             break
         state.params, state.opt_state = params, opt_state
         p["epoch"] = epoch + 1

@@ -55,7 +55,8 @@ def _soft_touchdown(model, rest_height, descent, sideways):
     net downward acceleration) costs beyond `descent`, and horizontal speed beyond
     `sideways` (feet that catch while sliding tip the lander). The emulator sees only the
     super steps, 0.5 s apart, so a touchdown inside one is invisible to a term on the
-    states alone: plans cut the engine 0.4 m up and hit the ground at 1.2 m/s."""
+    states alone: plans then cut the engine just above the ground and hit it hard
+    (docs/design.md, Controller synthesis)."""
     p, _, v, _ = model.layout.frame.root
     gravity, full_thrust = _thrust_physics(model)
 
@@ -89,8 +90,8 @@ def _steady_attitude(quaternion_index, angular_index, tilt, turning):
 def _landed(residuals):
     """A final-state term held over the last `_LANDED_STEPS` super steps as well as the end
     (RMS over them): the lander must be down, upright and still by 2 s before the end, not
-    arrive at the last moment (plans that did touched down still sliding sideways, 0.3-0.9
-    m/s, and tipped or bounced on their legs)."""
+    arrive at the last moment (plans that did touched down still sliding sideways and
+    tipped or bounced on their legs)."""
     back = jnp.arange(_LANDED_STEPS + 1)
 
     def term(states, controls, end):
