@@ -10,9 +10,9 @@ from ._run import BenchOptions as BenchOptions
 from ._run import run_fig12 as run_fig12
 from ._run import run_table2 as run_table2
 from ._run import run_train as run_train
+from ._run import train_summary as train_summary
 from ._suite import MODELS as MODELS
 from ._suite import EmulatorSpec as EmulatorSpec
 from ._suite import default_spec as default_spec
 from ._suite import trained_emulator as trained_emulator
 from ._table2 import table2_summary as table2_summary
-from ._train import train_summary as train_summary

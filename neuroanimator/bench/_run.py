@@ -191,3 +191,12 @@ def run_train(options: BenchOptions) -> dict:
     result = {"command": options.command, "machine": machine_info(), "rows": rows}
     write_result(options, "train", result)
     return result
+
+
+def train_summary(result: dict) -> str:
+    """`bench train`'s table on the terminal (`run_train`'s result)."""
+    lines = [f"{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}"]
+    for r in result["rows"]:
+        lines.append(f"{r['model']:<18}{r['n']:>5}{r['data_seconds']:>12.1f}{r['train_seconds']:>12.1f}"
+                     f"{r['validation_loss']:>12.2e}")
+    return "\n".join(lines)
