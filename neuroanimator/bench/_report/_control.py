@@ -1,0 +1,116 @@
+"""The controller-synthesis section, with Fig. 14 (gradient descent with and without momentum)."""
+
+from __future__ import annotations
+
+from .. import _paper
+from ._format import _fmt, _prose, _run_header, _runs, _table
+
+FIG14_TASK = "lander-land"  # the task `bench control` draws Fig. 14 on
+
+
+def _control_section(result: dict, relative) -> str:
+    p = _paper
+    tasks = [{"name": name, **t} for name, t in result["tasks"].items()]
+    text = [
+        "## Controller synthesis (paper sec. 6)",
+        "",
+        _prose(
+            "Each task's example goal: synthesis by backpropagation through the emulator (Levenberg-Marquardt "
+            "on the sum-of-squares objectives; `dolphin-swim`, which is not one, by the paper's gradient descent "
+            "with momentum), replayed on the physical model open loop (the paper's protocol) and closed loop "
+            "(re-planned from the physical state, warm-started). Seconds exclude compilation, given beside them; "
+            "the compiled function takes the goal as an argument, so later goals compile nothing. Targets: "
+            f"iterations within the paper's, wall time with compilation <= {p.CONTROL_MAX_SECONDS:g} s, "
+            f"random goals met on physics >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted)."),
+        "",
+        _prose(
+            "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
+            "from the same start, each evaluation one whole physical animation, until they reach the value "
+            "BPTT's closed-loop controller reached on physics or their budget ends; they are timed on the way "
+            "to the open-loop value too. The speed-up is the fastest baseline's seconds to BPTT's value over "
+            f"BPTT's seconds (closed loop: every re-plan and physical step), target >= {p.CONTROL_MIN_SPEEDUP:g}x."),
+        "",
+    ]
+    fig = result.get("fig14")
+    for command, machine, group in _runs(result, tasks):
+        rows, goal_rows, base_rows = [], [], []
+        for t in group:
+            name, s = t["name"], t["synthesis"]
+            wall = s["seconds"] + s["compile_seconds"]
+            closed = t["closed_loop"] or {}
+            rows.append([name, s["iterations"], p.CONTROL_PAPER_ITERATIONS.get(name),
+                         s["iterations"] <= t["paper_iterations"], s["seconds"], s["compile_seconds"], wall,
+                         wall <= p.CONTROL_MAX_SECONDS, s["objective"], t["open_loop"]["objective"],
+                         t["open_loop"]["met"], closed.get("objective"), closed.get("met"), closed.get("seconds")])
+            g = t["random_goals"]
+            goal_rows.append([name, g["count"], g["open_loop_met"], g["closed_loop_met"],
+                              g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
+                              g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
+                              g["median_closed_loop_seconds"],
+                              ", ".join(f"{k} {v:g}" for k, v in t["tolerances"].items())])
+            for loop, target in t["baseline_targets"].items():
+                sp = t["speedups"][loop]
+                base_rows.append([name, f"BPTT, {loop}", target["objective"], target["seconds"], None, None, None,
+                                  None, None, (">" if sp["lower_bound"] else "") + f"{sp['speedup']:,.0f}x "
+                                  + ("(met)" if sp["speedup"] >= p.CONTROL_MIN_SPEEDUP else "(**missed**)")
+                                  + (f" vs {sp['best_baseline']}" if sp["best_baseline"] else "")])
+            for b, r in t["baselines"].items():
+                cells = []
+                for loop in t["baseline_targets"]:
+                    m = r["milestones"][loop]
+                    cells += [m["evaluations"], m["seconds"]]
+                cells += [None] * (4 - len(cells))
+                base_rows.append([name, b, r["best"], r["seconds"], r["evaluations"], *cells, None])
+        settings = group[0].get("settings") or {k: result[k] for k in ("replan_every", "replan_iterations",
+                                                                        "baseline_budget")}
+        budget = settings["baseline_budget"]
+        text += [
+            _run_header(command, machine),
+            "",
+            (f"Closed loop: re-planned every {settings['replan_every']} super step(s), "
+             f"{settings['replan_iterations']} iterations each. Baseline budget: {budget['evaluations']:,} "
+             f"evaluations or {budget['seconds']:g} s."),
+            "",
+            _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s",
+                    f"<= {p.CONTROL_MAX_SECONDS:g} s", "J emulator", "J physics (open)", "goal met (open)",
+                    "J physics (closed)", "goal met (closed)", "closed-loop s"], rows),
+            "",
+            "Random goals (seeded; goal ranges in `neuroanimator/control/tasks/`):",
+            "",
+            _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations",
+                    "max iterations", "median s", "median compile s", "median closed-loop s", "tolerances"],
+                   goal_rows),
+            "",
+            "Gradient-free baselines on physics:",
+            "",
+            _table(["task", "method", "J on physics (best)", "seconds", "evaluations", "evaluations to open-loop J",
+                    "seconds to open-loop J", "evaluations to closed-loop J", "seconds to closed-loop J",
+                    "BPTT speed-up"], base_rows),
+            "",
+        ]
+        if fig and any(t["name"] == FIG14_TASK for t in group):
+            text += _fig14(fig, relative)
+    for name, t in result["tasks"].items():
+        if t.get("files", {}).get("video"):
+            text.append(f"- `{name}`: [video]({relative(t['files']['video'])}) (physical replay left, emulated "
+                        f"plan right), [convergence]({relative(t['files']['convergence'])})")
+    text.append("")
+    return "\n".join(text)
+
+
+def _fig14(fig: dict, relative) -> list[str]:
+    return [
+        f"### Fig. 14: gradient descent with and without momentum ({FIG14_TASK})",
+        "",
+        _prose(
+            "The paper's rates (eta 1.0 plain, 1.5 with momentum alpha 0.5) fit its objective's scale, not ours, "
+            "so each rule ran at a range of rates; shown are the best plain run, momentum at 1.5x its rate (the "
+            "paper's ratio), the best momentum run, and Levenberg-Marquardt. Lowest objective per rate: "
+            + ", ".join(f"{k}: {_fmt(v)}" for k, v in fig["rates_tried"].items()) + "."),
+        "",
+        f"![Fig. 14]({relative(fig['plot'])})",
+        "",
+        _table(["run", "J at start", "J after 10", "J after 20", "lowest J"],
+               [[k, v[0], v[min(10, len(v) - 1)], v[min(20, len(v) - 1)], min(v)] for k, v in fig["runs"].items()]),
+        "",
+    ]

@@ -1,0 +1,78 @@
+"""The fidelity section: Fig. 12, and what the free bodies' local frame `T_0` buys."""
+
+from __future__ import annotations
+
+from .. import _paper
+from ._format import _prose, _run_header, _runs, _table
+
+
+def _fig12_section(result: dict, relative) -> str:
+    text = [
+        "## Fig. 12: fidelity over 60 s",
+        "",
+        _prose(
+            f"{result['trials']} trials. Pendulum joints start at rest, each angle uniform in [-pi/2, pi/2]; "
+            "active models get fresh smooth random torques (never the training controls), held over each super "
+            "timestep on both sides. The error is |emulated - physical| (hinge angles wrapped), averaged over "
+            "the trials and all state variables. The paper's errors stay small and nearly flat across super "
+            f"timesteps; the targets are a mean of at most {_paper.FIG12_MAX_MEAN_ERROR} and a largest/smallest "
+            f"ratio across super timesteps of at most {_paper.FIG12_MAX_SPREAD}."),
+        "",
+        _prose(
+            "The dolphin swims from rest with fresh typical strokes; its error is in world coordinates (m, m/s, "
+            "so it grows as the bodies drift apart), its shape error the mean |spring length| deviation from the "
+            f"physical model's (bound {_paper.DOLPHIN_SHAPE_BOUND:g} m). The lander and truck trials run again "
+            f"{result.get('far_distance', 100):g} m away, turned by a random heading: with `T_0` the emulator's "
+            "far animation, moved back, is its near one (`far vs near`: the largest difference of any entry), "
+            "and an emulator of the same size trained in world coordinates (without `T_0`) is beside it. "
+            "MuJoCo's own far motion differs from its near one where float64 rounding grows through contacts."),
+        "",
+        f"![Fig. 12]({relative(result['plot'])})",
+        "",
+    ]
+    items = [{"model": m, "n": n, **v} for m, by_n in result["models"].items() for n, v in by_n.items()]
+    for command, machine, group in _runs(result, items):
+        rows, shape_rows, frame_rows, group_rows = [], [], [], []
+        by_model: dict[str, list[dict]] = {}
+        for v in group:
+            by_model.setdefault(v["model"], []).append(v)
+        for model, vs in by_model.items():
+            vs = sorted(vs, key=lambda v: int(v["n"]))
+            errors = [v["mean_abs_error"] for v in vs]
+            spread = max(errors) / min(errors) if len(errors) > 1 else None
+            targeted = model in _paper.FIG12_TARGET_MODELS
+            for v in vs:
+                rows.append([model, f"N^{v['n']}", v["mean_abs_error"], v["curve"][-1],
+                             v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR if targeted else None, spread,
+                             None if (spread is None or not targeted) else spread <= _paper.FIG12_MAX_SPREAD])
+                if "shape_error" in v:
+                    for label, r in ((f"N^{v['n']}", v), (f"N^{v['n']} + regularisation", v.get("regularised"))):
+                        if r is not None:
+                            shape_rows.append([model, label, r["mean_abs_error"], r["curve"][-1], r["shape_error"],
+                                               r["shape_error"] <= _paper.DOLPHIN_SHAPE_BOUND])
+                if "far" in v:
+                    world = v["world_frame"]
+                    frame_rows.append([model, f"N^{v['n']}", v["mean_abs_error"], v["far"]["mean_abs_error"],
+                                       v["far"]["emulator_far_vs_near"], v["far"].get("physics_far_vs_near"),
+                                       world["near"]["mean_abs_error"], world["far"]["mean_abs_error"],
+                                       world["far"]["emulator_far_vs_near"]])
+                    group_rows += [[model, f"N^{v['n']}", g, e] for g, e in v.get("groups", {}).items()]
+        seconds = group[0]["times"][-1] if group[0].get("times") else result["seconds"]
+        text += [_run_header(command, machine), "", f"Trials of {seconds:g} s.", "",
+                 _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s",
+                         f"<= {_paper.FIG12_MAX_MEAN_ERROR}", "largest / smallest", f"<= {_paper.FIG12_MAX_SPREAD}"],
+                        rows), ""]
+        if shape_rows:
+            text += ["The dolphin's shape:", "",
+                     _table(["model", "emulator", "mean abs error (0-60 s)", "error at 60 s", "shape error m",
+                             f"<= {_paper.DOLPHIN_SHAPE_BOUND:g}"], shape_rows), ""]
+        if frame_rows:
+            text += ["### Free bodies: what the local frame `T_0` buys", "",
+                     _table(["model", "emulator", "with T_0: error near", "error far", "emulator far vs near",
+                             "MuJoCo far vs near", "without T_0: error near", "error far", "emulator far vs near"],
+                            frame_rows), ""]
+        if group_rows:
+            text += [("Per state group, with `T_0`, near, in each group's unit (orientation: the angle between "
+                      "emulated and physical):"), "",
+                     _table(["model", "emulator", "group", "mean abs error"], group_rows), ""]
+    return "\n".join(text)

@@ -1,0 +1,90 @@
+"""The speed sections: Table 2 (one trajectory and batched) and the training times."""
+
+from __future__ import annotations
+
+from .. import _paper
+from ._format import _prose, _run_header, _runs, _source, _table
+
+
+def _table2_section(result: dict, relative) -> str:
+    text = [
+        "## Table 2: speed",
+        "",
+        _prose(
+            "One trajectory of 20,000 physical timesteps on the physical model and on the emulator, ours in "
+            "milliseconds, the paper's (1998 hardware) in seconds; medians of repeats, the two sides timed "
+            "in alternating blocks of back-to-back calls (each warm). Target: a speed-up of "
+            f"{_paper.TARGET_FACTOR:g}x the paper's. The batched table runs many trajectories at once: MuJoCo "
+            "multi-threaded (one thread per core) against the `vmap`ped emulator; its target is a batched "
+            "speed-up of at least 5x the one-trajectory one. Its GFLOP/s count the network's multiply-adds; "
+            "the float32 2048x2048 matrix multiply in JAX shows what this machine can do."),
+        "",
+        _prose(
+            "MuJoCo runs as a user who wants speed would run it: its Euler integrator (implicit in the joint "
+            "damping), contacts only where bodies can touch, no sensors or rendering, one `mujoco.rollout` "
+            "call for the whole motion. The emulator is one `jax.jit`-compiled `lax.scan` over the super "
+            "timesteps, compile time reported separately. The dolphin's physical model is our JAX simulator, "
+            "timed the same way, with no batched line (1,024 trajectories would take minutes)."),
+        "",
+    ]
+    for command, machine, rows in _runs(result, result["rows"] + result.get("batched", [])):
+        single = [r for r in rows if r.get("trajectories", 1) == 1 and "single_speedup" not in r]
+        batched = [r for r in rows if "single_speedup" in r]
+        text += [_run_header(command, machine), ""]
+        if single:
+            steps = single[0].get("physical_steps", result["physical_steps"])
+            repeats = single[0].get("repeats", result["repeats"])
+            caption = f"{steps:,} physical timesteps ({steps * result['dt']:g} s of motion), medians of {repeats} repeats."
+            text += [caption, "", _table(
+                         ["model", "emulator", "physical ms", "emulator ms", "compile s", "speed-up",
+                          "paper physical s", "paper emulator s", "paper speed-up", "target", "met"],
+                         [_table2_row(r) for r in single]), ""]
+        is_latest = command == result["command"] and machine is result["machine"]
+        if batched:
+            first, cores = batched[0], (machine or result["machine"])["cores"]
+            caption = (f"Batched: {first['trajectories']:,} trajectories of {first['physical_steps']:,} physical "
+                       f"steps, MuJoCo on {cores} threads.")
+            text += [caption, "", _table(
+                         ["model", "emulator", "MuJoCo ms", "emulator ms", "compile s", "speed-up",
+                          "one-trajectory speed-up", "ratio", "emulator GFLOP/s", "matmul GFLOP/s",
+                          "met (ratio >= 5)"],
+                         [[b["model"], f"N^{b['n']}", b["physical_seconds"] * 1e3, b["emulator_seconds"] * 1e3,
+                           b["compile_seconds"], b["speedup"], b["single_speedup"], b["speedup"] / b["single_speedup"],
+                           b["gflops"], result.get("matmul_gflops") if is_latest else None,
+                           b["speedup"] >= 5 * b["single_speedup"]] for b in batched]), ""]
+        elif is_latest and result.get("matmul_gflops"):
+            text += [f"Float32 2048x2048 matrix multiply in JAX, this run: {result['matmul_gflops']:.0f} GFLOP/s.", ""]
+    return "\n".join(text)
+
+
+def _table2_row(r: dict) -> list:
+    column = r["n"] if "variant" not in r else f"{r['n']}+{r['variant']}"  # the paper's column
+    paper = _paper.paper_speedup(r["model"], column)
+    target = None if paper is None else _paper.TARGET_FACTOR * paper
+    seconds = _paper.TABLE2_SECONDS.get(r["model"], {})
+    return [r["model"], f"N^{r['n']}" + (f" + {r['variant']}" if "variant" in r else ""), r["physical_seconds"] * 1e3,
+            r["emulator_seconds"] * 1e3, r["compile_seconds"], r["speedup"], seconds.get("physical"),
+            seconds.get(column), paper, target, None if target is None else r["speedup"] >= target]
+
+
+def _train_section(result: dict, relative) -> str:
+    rows = [[r["model"], f"N^{r['n']}", r["examples"], r["hidden"], r["method"], r["epochs"], r["data_seconds"],
+             r["train_seconds"], r["validation_loss"],
+             r["train_seconds"] <= _paper.TRAIN_MAX_SECONDS if r["model"].startswith("pendulum") else None,
+             (r.get("trained_on") or {}).get("date")]
+            for r in result["rows"]]
+    return "\n".join([
+        "## Training time",
+        "",
+        _prose(
+            "Wall time to sample the data and to train each benchmark emulator, compilation included, as "
+            "measured when it was trained (the `trained` column; `--retrain` measures again). Validation loss: "
+            "the mean squared error of the normalised state change. Target: each pendulum emulator within "
+            f"{_paper.TRAIN_MAX_SECONDS:g} s on 2 cores."),
+        "",
+        _source(result),
+        "",
+        _table(["model", "emulator", "examples", "hidden", "method", "epochs", "sampling s", "training s",
+                "validation loss", f"<= {_paper.TRAIN_MAX_SECONDS:g} s", "trained"], rows),
+        "",
+    ])
