@@ -14,7 +14,7 @@ def _kill_training_section(result: dict, relative) -> str:
         ["completed epochs lost", result["lost_epochs"]],
         ["epochs redone (cut off by a kill before their checkpoint)", result["redone_epochs"]],
         ["temporary files left at the end", len(result["temp_files_at_end"])],
-        ["final arrays equal to the unkilled run's", (f"{result['arrays_equal']} (largest difference "
+        ["final arrays equal to the unkilled run's", (f"{_fmt(result['arrays_equal'])} (largest difference "
                                                       f"{_fmt(result['max_abs_difference'])})")],
         ["loss history equal", result["history_equal"]],
         ["wall time, unkilled / killed (s)", (f"{_fmt(ref['wall_s'])} / {_fmt(killed['wall_s'])} "
