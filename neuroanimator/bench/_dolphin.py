@@ -44,16 +44,6 @@ SHAPE_BOUND = _paper.DOLPHIN_SHAPE_BOUND  # the shape target, stated and argued 
 FORWARD_TOLERANCE = _paper.DOLPHIN_FORWARD_TOLERANCE
 
 
-def spring_lengths(model, states):
-    return model.spring_lengths(states)
-
-
-def shape_error(model, emulated, physical) -> float:
-    """Mean |spring length| deviation of the emulated body from the physical one (m), over
-    trials, springs and the super steps after the start."""
-    return model.extra_errors(emulated, physical)["shape_error"]
-
-
 def swum(model, states) -> np.ndarray:
     """Distance swum forward (m) along `(B, T, S)` super-step states: each step's
     centre-of-mass displacement along the body's forward axis (the mean of the step's two
@@ -84,7 +74,7 @@ def fidelity(model, emulator, s0, u) -> dict:
     f = np.zeros((*u.shape[:2], 0))
     result = compare(model, emulator, s0, u, f)
     physical, emulated = result.physical, result.emulated
-    shape = np.abs(spring_lengths(model, emulated) - spring_lengths(model, physical))
+    shape = np.abs(model.spring_lengths(emulated) - model.spring_lengths(physical))
     start = model.centre_of_mass(s0)
     heading = forward_axes(model, s0)  # the axis the distance swum and the heading error use
     along_start = lambda states: np.einsum("bk,bk->b", model.centre_of_mass(states[:, -1]) - start, heading)
@@ -149,11 +139,11 @@ def validation_fidelity(model, runs: dict):
     deviation from the physical runs (m), as `fidelity` measures them on the trials."""
     s0, u = runs["run_states"][:, 0], runs["run_controls"]
     physical = swum(model, runs["run_states"]).mean()
-    lengths = spring_lengths(model, runs["run_states"])
+    lengths = model.spring_lengths(runs["run_states"])
 
     def measure(emulator) -> tuple[float, float]:
         emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u)], axis=1)
-        shape = np.abs(spring_lengths(model, emulated) - lengths)[:, 1:].mean()
+        shape = np.abs(model.spring_lengths(emulated) - lengths)[:, 1:].mean()
         return float(swum(model, emulated).mean() / physical), float(shape)
 
     return measure

@@ -34,7 +34,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
-from ..render import render_dolphin
 from ..rotations import about_z_matrix_numpy
 from ._base import Group, Layout, check_inputs
 from ._frames import NodeFrame
@@ -401,6 +400,8 @@ class DolphinModel(AbstractModel):
     def render_animation(self, physical_frames, emulated_frames, path, *, fps: float, progress: bool = True,
                          controls=None) -> str:
         """A shaded surface of the body, the physical model left and the emulator right."""
+        from ..render import render_dolphin  # matplotlib and imageio load only for a video
+
         nodes = lambda frames: np.asarray(frames)[:, : 3 * NODES].reshape(len(frames), NODES, 3)
         return str(render_dolphin(self.structure, nodes(physical_frames), nodes(emulated_frames), path, fps=fps,
                                   progress=progress))

@@ -35,7 +35,6 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from .._errors import NeuroAnimatorError
-from ..render import render_side_by_side
 from ._base import Group, Layout, check_inputs
 from ._frames import LocalFrame
 from ._model import AbstractModel
@@ -361,5 +360,7 @@ class MujocoModel(AbstractModel):
                          controls=None) -> str:
         """MuJoCo's renderer, the physical model left and the emulator right (`controls`,
         per frame, light the lander's flames)."""
+        from ..render import render_side_by_side  # matplotlib and imageio load only for a video
+
         return str(render_side_by_side(self.mjmodel, self.qpos(physical_frames), self.qpos(emulated_frames), path,
                                        fps=fps, progress=progress, controls=controls))
