@@ -44,8 +44,16 @@ def atomic_path(path: str | Path, *, suffix: str = "") -> Iterator[Path]:
     renamed over `path` when the block ends, removed when it raises, so that a reader sees the
     old file or the new, never half of one."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=suffix)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=suffix)
+    except (FileExistsError, NotADirectoryError):
+        raise NeuroAnimatorError(f"cannot write {path}: a file is in the way of its folder") from None
+    except PermissionError:
+        raise NeuroAnimatorError(f"cannot write {path}: permission denied") from None
+    if path.is_dir():
+        os.unlink(tmp)
+        raise NeuroAnimatorError(f"cannot write {path}: it is a folder")
     os.close(fd)
     try:
         yield Path(tmp)

@@ -32,7 +32,8 @@ TINY = {"examples": 400, "hidden": 8, "max_epochs": 2}
 def options(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     return BenchOptions(models=("pendulum-passive",), super_steps=(25, 50), out=out, report=out / "BENCHMARKS.md",
-                        overrides=TINY, command="test", progress=False)
+                        overrides=TINY, command="test", progress=False,
+                        multistep={"steps": 2, "max_epochs": 1, "window_runs": 4, "window_seconds": 2.0})
 
 
 def test_table2_fields_and_ratio(options):
@@ -119,7 +120,11 @@ def test_cache_reuses_and_retrains(options):
 def test_train_bench_fields(options):
     result = run_train(dataclasses.replace(options, retrain=True))
     rows = json.loads((options.out / "train.json").read_text())["rows"]
-    assert rows == result["rows"] and len(rows) == 2
+    assert rows == result["rows"]
+    assert [(r["n"], r["variant"]) for r in rows] == [(25, "one-step"), (25, "multi-step"), (50, "one-step"),
+                                                      (50, "multi-step")]
+    for r in rows[1::2]:  # the one-step emulator's time and the rollout stage's
+        assert r["rollout_epochs"] == 1 and r["train_seconds"] == pytest.approx(r["one_step_seconds"] + r["rollout_seconds"])
     for r in rows:
         assert r["train_seconds"] > 0 and r["data_seconds"] > 0 and np.isfinite(r["validation_loss"])
         assert r["examples"] == 400 and r["hidden"] == 8 and not r["cached"]

@@ -255,3 +255,75 @@ def test_bench_cli_bad_input(tmp_path, args, message):
     r = run_cli("bench", "table2", *args, "--out", tmp_path / "b", "--no-report")
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "b" / "table2.json").exists()
+
+
+def test_generate_windows_then_train_through_rollouts_and_resume(tmp_path):
+    data, ckpt = tmp_path / "w.npz", tmp_path / "e.npz"
+    result = run_cli("generate", "--model", "pendulum-active", "--n", 50, "--examples", 1000, "--windows", 3,
+                     "--window-runs", 10, "--window-seconds", 3, "--out", data)
+    assert result.returncode == 0, result.stderr
+    assert "40 windows of 3 super steps (train 36, validation 4)" in result.stdout
+    result = run_cli("train", "--data", data, "--out", ckpt, "--max-epochs", 3, "--rollout", 3, "--rollout-epochs", 2,
+                     "--rollout-noise", 0.05)
+    assert result.returncode == 0, result.stderr
+    assert "2 epochs through 3-step rollouts on 36 windows" in result.stdout
+    _, meta, _ = load_checkpoint(ckpt)
+    assert meta["training"]["kind"] == "rollout" and meta["training"]["input_noise"] == 0.05
+    assert meta["one_step"]["training"]["max_epochs"] == 3 and meta["progress"]["finished"]
+    # a finished run resumed changes nothing; an existing --out without --resume is refused
+    before = ckpt.read_bytes()
+    result = run_cli("train", "--data", data, "--out", ckpt, "--max-epochs", 3, "--rollout", 3, "--rollout-epochs", 2,
+                     "--rollout-noise", 0.05, "--resume")
+    assert result.returncode == 0, result.stderr
+    assert ckpt.read_bytes() == before
+    assert_one_line_error(run_cli("train", "--data", data, "--out", ckpt, "--rollout", 3), "exists")
+    # fine-tuning a checkpoint; windows longer than the dataset's, or none, are one-line errors
+    tuned = tmp_path / "t.npz"
+    result = run_cli("train", "--data", data, "--out", tuned, "--rollout", 2, "--rollout-epochs", 1, "--init", ckpt)
+    assert result.returncode == 0, result.stderr
+    assert_one_line_error(run_cli("train", "--data", data, "--out", tmp_path / "x.npz", "--rollout", 5),
+                          "hold 3 super steps", "--windows 5")
+    plain = tmp_path / "p.npz"
+    assert run_cli("generate", "--model", "pendulum-active", "--examples", 200, "--out", plain).returncode == 0
+    assert_one_line_error(run_cli("train", "--data", plain, "--out", tmp_path / "y.npz", "--rollout", 2),
+                          "no windows")
+    assert_one_line_error(run_cli("train", "--data", plain, "--out", tmp_path / "z.npz", "--init", ckpt), "--rollout")
+    assert not any((tmp_path / f).exists() for f in ("x.npz", "y.npz", "z.npz"))
+
+
+def test_control_refine_adds_replays_fine_tunes_and_writes_the_refined_emulator(trained, dataset_file, tmp_path):
+    out = tmp_path / "c"
+    args = ("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 5,
+            "--out", out, "--no-video", "--cache", tmp_path / "cache")
+    assert_one_line_error(run_cli(*args, "--refine", 1), "--data")
+    assert_one_line_error(run_cli(*args, "--data", dataset_file), "--refine")
+    assert not out.exists()
+    r = run_cli(*args, "--refine", 1, "--refine-goals", 1, "--refine-epochs", 2, "--data", dataset_file)
+    assert r.returncode == 0, r.stderr
+    assert "refinement round 1:" in r.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    record = summary["refinement"]
+    assert len(record["rounds"]) == 1 and record["rounds"][0]["goals"][0] == [0.3, 0.0, 0.0]
+    assert record["transitions"] == 2 * 5 * get_task("pendulum-reach").steps  # 2 goals, 1 + 4 perturbed each
+    _, meta, _ = load_checkpoint(out / "emulator.npz")
+    assert meta["refinement"]["rounds"][0]["transitions_added"] == record["transitions"]
+    assert summary["emulator"] == str(out / "emulator.npz")
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--examples", -5), "at least 10 examples"),
+    (("--n", 0), "at least 1 simulator step"),
+    (("--out", "{file}/x.npz"), "a file is in the way"),
+    (("--out", "{folder}"), "exists"),
+    (("--out", "{folder}", "--overwrite"), "it is a folder"),
+    (("--windows", 3, "--window-runs", 1), "at least 2 runs"),
+])
+def test_generate_bad_numbers_and_paths_are_one_line_errors(tmp_path, args, message):
+    (tmp_path / "file").write_text("not a folder")
+    (tmp_path / "folder").mkdir()
+    args = [str(a).format(file=tmp_path / "file", folder=tmp_path / "folder") for a in args]
+    if "--out" not in args:
+        args += ["--out", str(tmp_path / "d.npz")]
+    result = run_cli("generate", "--model", "pendulum-passive", "--examples", 100, *args)
+    assert_one_line_error(result, message)
+    assert (tmp_path / "file").read_text() == "not a folder" and not (tmp_path / "d.npz").exists()

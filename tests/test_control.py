@@ -15,6 +15,7 @@ from neuroanimator.control import (
     TASKS,
     Controller,
     Objective,
+    RefineSettings,
     SynthesisSettings,
     TaskProblem,
     actuator_work,
@@ -183,12 +184,28 @@ def test_tasks_are_well_formed(active_model):
         assert (task.steps, task.knots) == ((20, 10) if task.name == "dolphin-swim" else (40, 20))
 
 
+def test_random_goals_cover_the_whole_accepted_range():
+    """truck-park and lander-land draw goals from everything they accept: beside and behind
+    the start, any heading."""
+    for name in ("truck-park", "lander-land"):
+        task = get_task(name)
+        rng = np.random.default_rng(0)
+        goals = np.array([task.goal_sampler(rng) for _ in range(400)])
+        low, high = np.array(task.goal_low), np.array(task.goal_high)
+        assert np.all(goals >= low) and np.all(goals <= high)
+        assert np.all(goals.min(0) < low + 0.1 * (high - low)) and np.all(goals.max(0) > high - 0.1 * (high - low))
+
+
 def test_task_settings_are_the_shipped_values():
     """Each task's synthesis and emulator settings, as the benchmark's figures were made with."""
     default = SynthesisSettings("levenberg-marquardt", 1.0, 0.5, 30, 0.5, None)
     assert task_names() == ("pendulum-reach", "truck-park", "lander-land", "dolphin-swim")
+    assert get_task("pendulum-reach").synthesis == default
+    for name in ("truck-park", "lander-land"):
+        assert get_task(name).synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0)
     for name in ("pendulum-reach", "truck-park", "lander-land"):
-        assert get_task(name).synthesis == default and not get_task(name).emulator.regularise
+        assert not get_task(name).emulator.regularise and get_task(name).emulator.refine == RefineSettings()
+    assert get_task("truck-park").hard_goal == (-6.0, 3.0, 3.1) and get_task("lander-land").hard_goal == (-7.0, 6.0, -2.8)
     dolphin = get_task("dolphin-swim")
     assert dolphin.synthesis == SynthesisSettings("momentum", 10.0, 0.3, 20, 0.5, 0.01)
     assert dolphin.emulator.regularise and dolphin.emulator.training == {}
@@ -385,3 +402,53 @@ def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, ti
     arrays, meta = load_controller(path)
     states = replay(dolphin, arrays["initial_state"], arrays["controls"], meta["n"])
     np.testing.assert_allclose(states, result.open_loop.states, atol=1e-9)
+
+
+def test_refinement_adds_the_replays_transitions_and_never_the_benchmarks_goals(trained, small_dataset,
+                                                                                active_model, monkeypatch):
+    """Each round synthesises for its goals on the emulator, replays the controller and its
+    perturbed copies on the physics and fine-tunes on the data plus those transitions: every
+    added transition is the physics over a super step; the goals come from the refinement's
+    own stream, never the benchmark's random goals or its example goal."""
+    from neuroanimator.bench._control import GOAL_SEED_OFFSET
+    from neuroanimator.control import RefineSettings, refine
+    from neuroanimator.control import _refine as module
+    from neuroanimator.physics import hold
+
+    emulator, _, _ = trained
+    task = get_task("pendulum-reach")
+    fine_tuned, original_train = [], module.train
+
+    def spy(data, *args, **kwargs):
+        fine_tuned.append(data)
+        return original_train(data, *args, **kwargs)
+
+    monkeypatch.setattr(module, "train", spy)
+    settings = RefineSettings(rounds=2, goals=2, perturbed=1, epochs=2, seed=0)
+    refined, record = refine(task, active_model, emulator, small_dataset, settings, progress=False)
+    per_goal = (1 + settings.perturbed) * task.steps
+    assert [r["transitions_added"] for r in record["rounds"]] == [2 * per_goal, 2 * per_goal]
+    assert record["transitions"] == 4 * per_goal and len(fine_tuned) == 2
+    # the second round's data: the original training split first, then the aggregated
+    # transitions (repeated to their share): each is the physics over one super step
+    data, base = fine_tuned[1], small_dataset.split("train")
+    train_split = data.split("train")
+    n_base = len(base["states"])
+    np.testing.assert_array_equal(train_split["states"][:n_base], base["states"])
+    added = {k: v[n_base:] for k, v in train_split.items()}
+    share = len(added["states"]) / len(train_split["states"])
+    assert abs(share - settings.share) < 0.05
+    pick = np.random.default_rng(0).choice(len(added["states"]), 20, replace=False)
+    s0, u = added["states"][pick].astype(np.float64), added["controls"][pick][:, None]
+    physics = active_model.simulate(s0, hold(u, task.n))[:, -1]
+    np.testing.assert_allclose(physics, added["next_states"][pick], atol=1e-4)
+    # fine-tuning changed the network and kept its normalisations
+    assert any(np.any(np.asarray(a) != np.asarray(b)) for a, b in
+               zip(jax.tree_util.tree_leaves(emulator.network), jax.tree_util.tree_leaves(refined.network)))
+    for a, b in zip(jax.tree_util.tree_leaves(emulator.sigma_output), jax.tree_util.tree_leaves(refined.sigma_output)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the goals: the refinement's own, none of the benchmark's
+    used = [tuple(g) for r in record["rounds"] for g in r["goals"]]
+    rng = np.random.default_rng(0 + GOAL_SEED_OFFSET)
+    benchmark = {tuple(task.goal_sampler(rng).tolist()) for _ in range(20)} | {tuple(task.default_goal)}
+    assert len(used) == 4 and not set(used) & benchmark

@@ -27,3 +27,61 @@ def test_corrupted_bytes_are_detected(dataset_file, tmp_path):
     broken.write_bytes(bytes(data))
     with pytest.raises(NeuroAnimatorError, match="corrupted|not a neuroanimator"):
         Dataset.load(broken)
+
+
+def _windowed(model, examples, **kwargs):
+    from neuroanimator.data import generate
+
+    return generate(model, 50, examples, seed=3, windows=3, window_runs=5, window_seconds=3.0, progress=False, **kwargs)
+
+
+def test_generate_records_windows_beside_the_one_step_examples(active_model, tmp_path):
+    from neuroanimator.data import generate
+
+    ds = _windowed(active_model, 500)
+    plain = generate(active_model, 50, 500, seed=3, progress=False)
+    # the windows come from a stream of their own: the one-step examples are unchanged
+    for k in ("states", "controls", "forces", "next_states"):
+        np.testing.assert_array_equal(ds.arrays[k], plain.arrays[k])
+    w = ds.metadata["windows"]
+    # 5 runs of 6 super steps, each cut into 4 windows of 3; the last run validates
+    assert (w["steps"], w["count"], w["splits"]) == (3, 20, {"train": 16, "validation": 4})
+    assert ds.arrays["window_states"].shape == (20, 4, 6) and ds.arrays["window_controls"].shape == (20, 3, 3)
+    np.testing.assert_array_equal(ds.arrays["window_states"][1, 0], ds.arrays["window_states"][0, 1])
+    # each window is the physics driven by its controls, held over each super step
+    start, controls = ds.arrays["window_states"][5, :1].astype(np.float64), ds.arrays["window_controls"][5:6]
+    again = every_super_step(active_model.simulate(start, hold(controls, 50)), 50)[0]
+    np.testing.assert_allclose(again, ds.arrays["window_states"][5, 1:], atol=1e-4)
+    # saved and loaded, cut to fewer steps for training
+    ds.save(tmp_path / "w.npz")
+    loaded = Dataset.load(tmp_path / "w.npz")
+    v = loaded.windows("validation", 2)
+    assert v["states"].shape == (4, 3, 6) and v["controls"].shape == (4, 2, 3) and v["forces"].shape == (4, 2, 0)
+    with pytest.raises(NeuroAnimatorError, match="hold 3 super steps"):
+        loaded.windows("train", 4)
+    with pytest.raises(NeuroAnimatorError, match="--windows"):
+        plain.windows("train")
+
+
+def test_windows_alone_give_their_first_steps_as_one_step_examples(active_model):
+    ds = _windowed(active_model, 0)
+    w = ds.arrays["window_states"]
+    np.testing.assert_array_equal(ds.arrays["states"], w[:, 0])
+    np.testing.assert_array_equal(ds.arrays["next_states"], w[:, 1])
+    assert ds.metadata["splits"] == {"train": 16, "validation": 4, "test": 0}
+    assert len(ds.split("train")["states"]) == 16
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"windows": -1}, "windows must be"),
+    ({"windows": 9, "window_seconds": 3.0}, "fewer than the 9"),
+    ({"windows": 2, "window_runs": 1}, "at least 2 runs"),
+    ({"examples": 0}, "at least 10 examples"),
+    ({"n": 0}, "at least 1 simulator step"),
+])
+def test_bad_sampling_settings_are_one_line_errors(active_model, kwargs, message):
+    from neuroanimator.data import generate
+
+    settings = {"n": 50, "examples": 100, **kwargs}
+    with pytest.raises(NeuroAnimatorError, match=message):
+        generate(active_model, settings.pop("n"), settings.pop("examples"), progress=False, **settings)

@@ -137,3 +137,75 @@ def test_hierarchical_training_checkpoints_and_resumes_on_the_one_loop(dolphin, 
         np.testing.assert_array_equal(a, b)
     with pytest.raises(NeuroAnimatorError, match="other settings"):
         fit(tmp_path / "resumed.npz", 5, resume=True)
+
+
+@pytest.fixture(scope="module")
+def windowed_dataset(active_model):
+    from neuroanimator.data import generate
+
+    return generate(active_model, 50, 4000, seed=0, windows=4, window_runs=40, window_seconds=5.0, progress=False)
+
+
+def _free_running_error(emulator, windows):
+    return float(np.abs(emulator.simulate(windows["states"][:, 0], windows["controls"]) - windows["states"][:, 1:]).mean())
+
+
+def test_multistep_training_lowers_the_multi_step_error_of_its_one_step_start(windowed_dataset, tmp_path):
+    from neuroanimator.emulator import load_checkpoint
+    from neuroanimator.train import RolloutConfig, train_multistep
+
+    config = TrainConfig(hidden=32, max_epochs=20, seed=0)
+    one_step, _ = train(windowed_dataset, None, config, progress=False)
+    tuned, meta = train_multistep(windowed_dataset, tmp_path / "c.npz", config,
+                                  RolloutConfig(steps=4, max_epochs=10, learning_rate=1e-3, input_noise=0.03),
+                                  progress=False)
+    validation = windowed_dataset.windows("validation")
+    assert _free_running_error(tuned, validation) < 0.9 * _free_running_error(one_step, validation)
+    # the checkpoint records both stages and loads as the tuned emulator
+    loaded, saved, _ = load_checkpoint(tmp_path / "c.npz")
+    assert saved["training"]["kind"] == "rollout" and saved["training"]["steps"] == 4
+    assert saved["training"]["input_noise"] == 0.03 and saved["one_step"]["training"]["hidden"] == 32
+    assert saved["windows"]["steps"] == 4 and saved["progress"]["finished"]
+    np.testing.assert_allclose(loaded.simulate(validation["states"][:3, 0], validation["controls"][:3]),
+                               tuned.simulate(validation["states"][:3, 0], validation["controls"][:3]), atol=1e-6)
+    assert meta["rollout"]["validation_loss"] <= meta["rollout"]["initial_validation_loss"]
+
+
+@pytest.mark.parametrize("stop_after", [2, 5])  # in the one-step stage; in the rollout stage
+def test_a_killed_multistep_run_resumes_where_it_stopped(windowed_dataset, tmp_path, monkeypatch, stop_after):
+    """A run killed after a checkpoint write (the one-step stage has 3 epochs, the rollout
+    stage 3) and resumed ends with the weights of a run straight through; the file is always
+    a loadable checkpoint."""
+    import equinox as eqx
+
+    from neuroanimator import NeuroAnimatorError
+    from neuroanimator.emulator import load_checkpoint
+    from neuroanimator.train import Checkpointer, RolloutConfig, train_multistep
+
+    config, rollout = TrainConfig(hidden=16, max_epochs=3, seed=0), RolloutConfig(steps=2, max_epochs=3)
+    straight, _ = train_multistep(windowed_dataset, tmp_path / "straight.npz", config, rollout, progress=False)
+    write, writes = Checkpointer.write, []
+
+    def interrupted(self, state):
+        write(self, state)
+        writes.append(state.progress["epoch"])
+        if len(writes) == stop_after:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Checkpointer, "write", interrupted)
+    path = tmp_path / "killed.npz"
+    with pytest.raises(KeyboardInterrupt):
+        train_multistep(windowed_dataset, path, config, rollout, progress=False)
+    monkeypatch.setattr(Checkpointer, "write", write)
+    load_checkpoint(path)
+    with pytest.raises(NeuroAnimatorError, match="--resume"):
+        train_multistep(windowed_dataset, path, config, rollout, progress=False)
+    resumed, meta = train_multistep(windowed_dataset, path, config, rollout, resume=True, progress=False)
+    assert meta["rollout"]["epochs"] == 3
+    leaves = lambda e: [np.asarray(a) for a in jax.tree_util.tree_leaves(eqx.filter(e, eqx.is_array))]
+    for a, b in zip(leaves(straight), leaves(resumed)):
+        np.testing.assert_array_equal(a, b)
+    # other rollout settings on resume are refused
+    with pytest.raises(NeuroAnimatorError, match="same options"):
+        train_multistep(windowed_dataset, path, config, RolloutConfig(steps=2, max_epochs=4), resume=True,
+                        progress=False)

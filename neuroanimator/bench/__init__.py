@@ -13,6 +13,8 @@ from ._run import run_train as run_train
 from ._run import train_summary as train_summary
 from ._suite import MODELS as MODELS
 from ._suite import EmulatorSpec as EmulatorSpec
+from ._suite import cached_dataset as cached_dataset
 from ._suite import default_spec as default_spec
+from ._suite import task_emulator as task_emulator
 from ._suite import trained_emulator as trained_emulator
 from ._table2 import table2_summary as table2_summary

@@ -23,16 +23,15 @@ from ..physics import load_model
 from ..render import plot_convergence
 from ._machine import machine_info
 from ._options import earlier_result, write_result
-from ._suite import default_spec, trained_emulator
+from ._suite import task_emulator
 
 GOAL_SEED_OFFSET = 7000  # random goals use seed + this: a stream no emulator's data uses
 FIG14_TASK = "lander-land"
 
 
 def _emulator(options, task):
-    given = {k: v for k, v in options.overrides.items() if v is not None}
-    spec = default_spec(task.model, task.n, seed=options.seed, **{**task.emulator.training, **given})
-    return trained_emulator(spec, options.cache, retrain=options.retrain, progress=options.progress)
+    return task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides, retrain=options.retrain,
+                         progress=options.progress)
 
 
 def _random_goals(options, task, problem_factory, count, replan_every, replan_iterations, progress):
@@ -113,7 +112,8 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         main = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations,
                      progress=options.progress)
         entry = result_summary(main)
-        entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec")}
+        entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec",
+                                                         "one_step_seconds", "refinement") if k in record}
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:
@@ -141,6 +141,10 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
             seconds, best = min(hits) if hits else (min(r["seconds"] for r in entry["baselines"].values()), None)
             entry["speedups"][loop] = {"best_baseline": best, "baseline_seconds": seconds,
                                        "speedup": seconds / max(target["seconds"], 1e-9), "lower_bound": best is None}
+        if task.hard_goal is not None:
+            hard = solve(factory(np.asarray(task.hard_goal)), replan_every=replan_every,
+                         replan_iterations=replan_iterations, progress=False)
+            entry["hard_goal"] = result_summary(hard)
         entry["random_goals"] = _random_goals(options, task, factory, goals, replan_every, replan_iterations,
                                               options.progress)
         results[name] = entry

@@ -17,6 +17,11 @@ from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, default_spec, traine
 
 _E = TypeVar("_E", bound=AbstractEmulator)
 
+# The multi-step variant of each benchmark emulator (`bench fig12`, `bench train`): its one-step
+# emulator trained on through 4-step rollouts (`train.train_multistep`) on windows from the
+# same starts; `rollout` settings of `default_spec`.
+MULTISTEP = {"steps": 4, "max_epochs": 20, "learning_rate": 3e-4, "window_runs": 400, "window_seconds": 10.0}
+
 
 @dataclasses.dataclass
 class BenchOptions:
@@ -32,6 +37,7 @@ class BenchOptions:
     overrides: dict = dataclasses.field(default_factory=dict)  # examples, hidden, max_epochs, ...
     command: str = "neuroanimator bench"
     progress: bool = True
+    multistep: dict | None = dataclasses.field(default_factory=lambda: dict(MULTISTEP))  # None: no such variant
 
     def __post_init__(self):
         self.out = Path(self.out)

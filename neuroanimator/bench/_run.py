@@ -9,13 +9,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
+from ..control import get_task, task_names
 from ..emulate import state_error
+from ..emulator import AbstractEmulator
 from ..physics import LocalFrame, load_model
 from ..render import save_figure
 from . import _fig12, _table2
 from ._machine import machine_info, matmul_gflops
 from ._options import BenchOptions, earlier_result, variants, write_result
-from ._suite import MODELS
+from ._suite import MODELS, task_emulator
 
 
 def _bar(options: BenchOptions, total: int, desc: str):
@@ -126,36 +128,163 @@ def _near_and_far(model, emulator, s0, u, f, seed: int) -> tuple[dict, dict]:
                   "physics_far_vs_near": deviation["physical_far_vs_near"]}
 
 
-def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0) -> dict:
-    """Fig. 12 curves for every model and super timestep, and the plot.
+# Control tasks whose emulators `bench fig12` measures beside the benchmark's own, on the
+# task's model and super timestep.
+FLIGHT_TASK = "lander-land"  # the lander in flight starts where this task starts
+# The models with a multi-step variant (`BenchOptions.multistep`); the dolphin's multi-step
+# emulators are `bench dolphin`'s.
+MULTISTEP_MODELS = MODELS
 
-    A free body (lander, truck) is also emulated from the same trials moved 100 m away and
-    turned about the vertical, and by an emulator trained without `T_0` (world frame), near
-    and far."""
+
+def fidelity_emulators(options: BenchOptions, model_name: str, n: int) -> dict[str, tuple[AbstractEmulator, dict]]:
+    """The emulator variants `bench fig12` measures side by side for a model and super
+    timestep, by label: `(emulator, record)` as `BenchOptions.emulator` returns them.
+
+    The first entry ("one-step", the benchmark emulator) fills `fig12.json`'s per-model
+    entries (and alone gets the far-away and world-frame checks); every entry gets its own
+    under `variants`. Beside it the "multi-step" emulator (`options.multistep`) and the emulators of
+    the control tasks on this model and `n` ("task (NAME)", refined by data aggregation where
+    the task asks for it), each unless it is the same file as one before it."""
+    emulators = {"one-step": options.emulator(model_name, n)}
+    if model_name in MULTISTEP_MODELS and options.multistep is not None:
+        emulators["multi-step"] = options.emulator(model_name, n, rollout=options.multistep)
+    for name in task_names():
+        task = get_task(name)
+        if task.model != model_name or task.n != n:
+            continue
+        emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
+                                         retrain=options.retrain, progress=options.progress)
+        if any(record["path"] == r["path"] for _, r in emulators.values()):
+            continue  # the task runs on the benchmark emulator itself
+        if task.emulator.regularise:  # as the task runs it
+            emulator = emulator.with_regulariser(load_model(model_name).regulariser())
+        emulators[f"task ({name})"] = (emulator, record)
+    return emulators
+
+
+def _nearest_50(keys) -> str:
+    return min(keys, key=lambda n: (abs(int(n) - 50), int(n)))
+
+
+def plot_fig12_groups(models: dict, floors: dict, flight: dict | None, path: Path) -> Path:
+    """Error over time per state group: a row per model (its super timestep nearest 50; the
+    lander in flight a row of its own), an axis per group, a line per emulator variant, the
+    physics' floor dashed and the valid horizon's threshold dotted."""
+    rows = []
+    for model, by_n in models.items():
+        measured = [n for n, v in by_n.items() if v.get("variants")]
+        if measured:
+            n = _nearest_50(measured)
+            v = by_n[n]
+            rows.append((f"{model} N^{n}", v["times"], v["variants"], floors.get(model)))
+    if flight:
+        rows.append((f"lander in flight N^{flight['n']}", flight["times"], flight["variants"], flight["floor"]))
+    if not rows:
+        rows.append(("no per-group results yet", [], {}, None))
+    columns = max(len(next(iter(measured.values()))["group_curves"]) if measured else 1
+                  for _, _, measured, _ in rows)
+    figure, axes = plt.subplots(len(rows), columns, figsize=(3.3 * columns, 2.7 * len(rows)), squeeze=False)
+    for row, (title, times, measured, floor) in zip(axes, rows):
+        groups = list(next(iter(measured.values()))["group_curves"]) if measured else []
+        for ax, group in zip(row, groups):
+            for label, r in measured.items():
+                ax.plot(times[1:], r["group_curves"][group][1:], lw=1.2, label=label)
+            if floor is not None and group in floor["group_curves"]:
+                ax.plot(floor["times"][1:], floor["group_curves"][group][1:], "k--", lw=1.0,
+                        label=f"physics, {floor['perturbation']:g} apart")
+            limit = _fig12.threshold(group)
+            if limit is not None:
+                ax.axhline(limit, color="0.5", ls=":", lw=1.0, label="horizon threshold")
+            ax.set_yscale("log")
+            ax.set_title(f"{title}: {group}", fontsize=8)
+            ax.set_xlabel("time (s)", fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+        if groups:
+            row[0].set_ylabel("mean |error|", fontsize=8)
+            row[0].legend(fontsize=6)
+        for ax in row[len(groups):]:
+            ax.set_visible(False)
+    figure.suptitle("Fig. 12 per state group: mean |emulated - physical| over the trials and the group's variables "
+                    "(log scale), each group in its own unit", fontsize=9)
+    figure.tight_layout()
+    return save_figure(figure, path)
+
+
+def _first_variant(options: BenchOptions, model, model_name: str, n: int, emulator, s0, u, f, bar):
+    """The first variant's `models[model][n]` entry (with the far-away and world-frame
+    checks for a free body), its error and the physical super-step states."""
+    if not isinstance(model.layout.frame, LocalFrame):
+        drifts = {k: _fig12.drift(model, e, s0, u, f) for k, e in variants(model, emulator).items()}
+        arrays = {k: (r.pop("emulated"), r.pop("physical"), r.pop("error")) for k, r in drifts.items()}
+        for k, r in drifts.items():
+            r.update(model.extra_errors(*arrays[k][:2]))  # the dolphin: its shape error
+        result = drifts.pop("")
+        if drifts:
+            result["regularised"] = drifts["regularisation"]
+        return result, arrays[""][2], arrays[""][1]
+    result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed)
+    bar.set_postfix_str(f"{model_name} N^{n} without T_0")
+    world, _ = options.emulator(model_name, n, local_frame=False)
+    world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed)
+    result["world_frame"] = {"near": _summary(world_near), "far": world_far}
+    result.pop("emulated")
+    return result, result.pop("error"), result.pop("physical")
+
+
+def _lander_flight(options: BenchOptions, emulators: dict, n: int, trials: int, seconds: float) -> dict:
+    """Every lander variant and the physics' floor on the in-flight protocol."""
+    model = load_model("lander")
+    s0, u, f = _fig12.flight_trials(model, get_task(FLIGHT_TASK).initial_state(model), trials, seconds, options.seed)
+    measured, reference = {}, None
+    for label, (emulator, _) in emulators.items():
+        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f)
+    floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed, flight=True), reference=reference)
+    return {"command": options.command, "protocol": _fig12.FLIGHT_PROTOCOL, "trials": trials, "seconds": seconds,
+            "n": n, "times": floor["times"], "floor": floor, "variants": measured}
+
+
+def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
+              flight_seconds: float = _fig12.FLIGHT_SECONDS) -> dict:
+    """Fig. 12 curves for every model and super timestep, and the plots.
+
+    Every emulator variant (`fidelity_emulators`) is measured per state group (error over
+    time, valid horizon), beside the physics' floor (the physical model against itself
+    started 1e-6 away, per model, at the first super timestep's steps). A free body (lander,
+    truck) is also emulated from the same trials moved 100 m away and turned about the
+    vertical, and by an emulator trained without `T_0` (world frame), near and far. With the
+    lander, its variants are also judged in flight (`trials` of `flight_seconds`)."""
     models: dict[str, dict[str, dict]] = {}
+    floors: dict[str, dict] = {}
+    flight = None
     with _bar(options, len(options.tasks()), "bench fig12") as bar:
         for model_name in options.models:
             model = load_model(model_name)
             s0, u, f = _fig12.release_trials(model, trials, seconds, options.seed)
             models[model_name] = {}
-            for n in options.steps_for(model_name):
+            steps = options.steps_for(model_name)
+            for n in steps:
                 bar.set_postfix_str(f"{model_name} N^{n}")
-                emulator, _ = options.emulator(model_name, n)
-                if not isinstance(model.layout.frame, LocalFrame):
-                    drifts = {k: _fig12.drift(model, e, s0, u, f) for k, e in variants(model, emulator).items()}
-                    for r in drifts.values():
-                        emulated, physical = r.pop("emulated"), r.pop("physical")
-                        r.update(model.extra_errors(emulated, physical))  # the dolphin: its shape error
-                    result = drifts.pop("")
-                    if drifts:
-                        result["regularised"] = drifts["regularisation"]
-                else:
-                    result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed)
-                    bar.set_postfix_str(f"{model_name} N^{n} without T_0")
-                    world, _ = options.emulator(model_name, n, local_frame=False)
-                    world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed)
-                    result["world_frame"] = {"near": _summary(world_near), "far": world_far}
-                    result.pop("emulated"), result.pop("physical")
+                emulators = fidelity_emulators(options, model_name, n)
+                first = next(iter(emulators))
+                emulator, _ = emulators[first]
+                result, error, physical = _first_variant(options, model, model_name, n, emulator, s0, u, f, bar)
+                measured = {}
+                for label, (e, _) in emulators.items():
+                    if label == first:
+                        measured[label] = _fig12.fidelity(model.layout, error, e.dt)
+                    else:
+                        bar.set_postfix_str(f"{model_name} N^{n} {label}")
+                        measured[label], _ = _fig12.variant_fidelity(model, e, s0, u, f)
+                result["variants"] = measured
+                if n == steps[0]:
+                    bar.set_postfix_str(f"{model_name} physics floor")
+                    floors[model_name] = {"command": options.command,
+                                          **_fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed),
+                                                                 reference=physical)}
+                if model_name == "lander" and str(n) == _nearest_50([str(k) for k in steps]):
+                    bar.set_postfix_str("lander in flight")
+                    flight = _lander_flight(options, emulators, n, trials, flight_seconds)
                 models[model_name][str(n)] = result
                 bar.update(1)
     earlier = earlier_result(options, "fig12")
@@ -163,30 +292,44 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0)
     kept = {m: {n: _with_origin(v, earlier) for n, v in by_n.items()}
             for m, by_n in earlier.get("models", {}).items() if m not in models}
     models = {**kept, **{m: {n: {"command": options.command, **v} for n, v in by_n.items()} for m, by_n in models.items()}}
+    floors = {**{m: _with_origin(v, earlier) for m, v in earlier.get("floor", {}).items() if m not in floors}, **floors}
+    if flight is None and "lander_flight" in earlier:
+        flight = _with_origin(earlier["lander_flight"], earlier)
     plot = plot_fig12(models, options.out / "fig12.png")
+    groups_plot = plot_fig12_groups(models, floors, flight, options.out / "fig12_groups.png")
     result = {"command": options.command, "machine": machine_info(), "trials": trials, "seconds": seconds,
-              "far_distance": FAR_DISTANCE, "models": models, "plot": str(plot)}
+              "far_distance": FAR_DISTANCE, "models": models, "plot": str(plot),
+              "valid_thresholds": _fig12.VALID_THRESHOLDS, "floor_perturbation": _fig12.FLOOR_PERTURBATION,
+              "floor": floors, "groups_plot": str(groups_plot)}
+    if flight is not None:
+        result["lander_flight"] = flight
     write_result(options, "fig12", result)
     return result
 
 
 def run_train(options: BenchOptions) -> dict:
-    """The training wall time of every benchmark emulator, as measured when it was trained
+    """The training wall time of every benchmark emulator and of its variants (multi-step,
+    the control tasks' refined ones: `fidelity_emulators`), as measured when each was trained
     (each record names the machine and date); emulators not in the cache are trained now,
     and `--retrain` trains them all again."""
     rows = []
     with _bar(options, len(options.tasks()), "bench train") as bar:
         for model_name, n in options.tasks():
             bar.set_postfix_str(f"{model_name} N^{n}")
-            _, record = options.emulator(model_name, n)
-            spec = record["spec"]
-            rows.append({
-                "model": model_name, "n": n, "examples": spec["examples"], "hidden": spec["training"]["hidden"],
-                "method": spec["training"]["method"], "epochs": record["epochs"],
-                "data_seconds": record["data_seconds"], "train_seconds": record["train_seconds"],
-                "validation_loss": record["validation_loss"],
-                "trained_on": record.get("trained_on"), "cached": record["cached"],
-            })
+            for variant, (_, record) in fidelity_emulators(options, model_name, n).items():
+                spec = record["spec"]
+                rows.append({
+                    "model": model_name, "n": n, "variant": variant, "examples": spec["examples"],
+                    "hidden": spec["training"]["hidden"], "method": spec["training"]["method"],
+                    "epochs": record["epochs"], "data_seconds": record["data_seconds"],
+                    "train_seconds": record["train_seconds"], "validation_loss": record["validation_loss"],
+                    **{k: record[k] for k in ("one_step_seconds", "rollout_seconds", "rollout_epochs") if k in record},
+                    **({"refinement": {k: record["refinement"][k] for k in ("settings", "transitions", "seconds")},
+                        "refinement_rounds": [{k: r[k] for k in ("open_loop_met", "transitions_added", "seconds")}
+                                              for r in record["refinement"]["rounds"]]}
+                       if "refinement" in record else {}),
+                    "trained_on": record.get("trained_on"), "cached": record["cached"],
+                })
             bar.update(1)
     result = {"command": options.command, "machine": machine_info(), "rows": rows}
     write_result(options, "train", result)
@@ -195,8 +338,8 @@ def run_train(options: BenchOptions) -> dict:
 
 def train_summary(result: dict) -> str:
     """`bench train`'s table on the terminal (`run_train`'s result)."""
-    lines = [f"{'model':<18}{'N':>5}{'sampling s':>12}{'training s':>12}{'validation':>12}"]
+    lines = [f"{'model':<18}{'N':>5}  {'emulator':<22}{'sampling s':>12}{'training s':>12}{'validation':>12}"]
     for r in result["rows"]:
-        lines.append(f"{r['model']:<18}{r['n']:>5}{r['data_seconds']:>12.1f}{r['train_seconds']:>12.1f}"
-                     f"{r['validation_loss']:>12.2e}")
+        lines.append(f"{r['model']:<18}{r['n']:>5}  {r.get('variant', 'one-step'):<22}{r['data_seconds']:>12.1f}"
+                     f"{r['train_seconds']:>12.1f}{r['validation_loss']:>12.2e}")
     return "\n".join(lines)

@@ -14,10 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from .._errors import NeuroAnimatorError
+from ..control import refine
 from ..data import Dataset, generate
 from ..emulator import AbstractEmulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
-from ..train import TrainConfig, train
+from ..train import RolloutConfig, TrainConfig, train, train_multistep
 from ._machine import machine_info
 
 PENDULUMS = ("pendulum-passive", "pendulum-active")
@@ -75,6 +76,9 @@ class EmulatorSpec:
     rest_fraction: float = 0.0  # runs that start at rest (see `data.generate`)
     control_amplitude: tuple[float, float] = (1.0, 1.0)  # per-run control amplitudes (ditto)
     starts: str | None = None  # one of the model's named start distributions (ditto)
+    # Multi-step training after the one-step emulator (None: none): `RolloutConfig` fields and
+    # the windows' `window_runs`, `window_seconds` (see `data.generate`).
+    rollout: dict[str, Any] | None = None
 
     def to_json(self) -> dict:
         spec = {
@@ -88,6 +92,8 @@ class EmulatorSpec:
             spec["control_amplitude"] = list(self.control_amplitude)
         if self.starts is not None:
             spec["starts"] = self.starts
+        if self.rollout is not None:
+            spec["rollout"] = dict(sorted(self.rollout.items()))
         return spec
 
     def cache_key(self, model_hash: str) -> str:
@@ -120,7 +126,7 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
     data: dict[str, Any] = {}  # the sampling settings, ranges as tuples (JSON gives lists)
-    for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "starts"):
+    for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "starts", "rollout"):
         if k in settings:
             v = settings.pop(k)
             data[k] = tuple(v) if isinstance(v, list) else v
@@ -168,6 +174,8 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
         except (NeuroAnimatorError, KeyError):
             pass  # unreadable or from an older layout: train it again
     cache_dir.mkdir(parents=True, exist_ok=True)
+    if spec.rollout is not None:
+        return _multistep_emulator(spec, model, cache_dir, path, retrain=retrain, progress=progress)
     dataset, data_seconds = cached_dataset(spec, cache_dir, model, retrain=retrain, progress=progress)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
@@ -186,3 +194,98 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     save_checkpoint(path, emulator, {**meta, "benchmark": record})
     scratch.unlink(missing_ok=True)
     return emulator, {**record, "cached": False, "path": str(path)}
+
+
+def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, *, retrain: bool,
+                        progress: bool) -> tuple[AbstractEmulator, dict]:
+    """`trained_emulator` for a spec with `rollout`: its one-step emulator (cached on its own)
+    trained on through rollouts on windows sampled from the same starts (cached too)."""
+    settings = dict(spec.rollout or {})
+    window_runs, window_seconds = settings.pop("window_runs", 500), settings.pop("window_seconds", 10.0)
+    try:
+        rollout = RolloutConfig(**{**settings, "seed": spec.data_seed})
+    except TypeError as e:
+        raise NeuroAnimatorError(f"unknown rollout settings: {e}") from None
+    # The one-step emulator from the cache even under `retrain`: a run that retrains every
+    # emulator has just trained it (its settings are in its key).
+    base, base_record = trained_emulator(dataclasses.replace(spec, rollout=None), cache_dir, progress=progress)
+    _, base_meta, _ = load_checkpoint(base_record["path"])
+    window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
+                   "windows": rollout.steps, "window_runs": window_runs, "window_seconds": window_seconds}
+    key = hashlib.sha256(json.dumps({**window_spec, "model_hash": model.cache_key}, sort_keys=True).encode()).hexdigest()[:12]
+    data_path = cache_dir / f"{model.name}-N{spec.n}-windows-{key}.npz"
+    t = time.perf_counter()
+    windows = None
+    if data_path.exists() and not retrain:
+        try:
+            windows = Dataset.load(data_path)
+        except (NeuroAnimatorError, KeyError, OSError, ValueError):
+            windows = None  # unreadable: sample again
+    data_seconds = 0.0
+    if windows is None:
+        windows = generate(model, spec.n, 0, seed=spec.data_seed, angle_range=spec.angle_range,
+                           velocity_range=spec.velocity_range, rest_fraction=spec.rest_fraction,
+                           control_amplitude=spec.control_amplitude, starts=spec.starts, windows=rollout.steps,
+                           window_runs=window_runs, window_seconds=window_seconds, progress=progress)
+        windows.save(data_path)
+        data_seconds = time.perf_counter() - t
+    scratch = path.with_name(path.stem + ".training.npz")
+    scratch.unlink(missing_ok=True)
+    t = time.perf_counter()
+    regulariser = model.regulariser() if rollout.regularise else None
+    emulator, meta = train_multistep(windows, scratch, spec.config, rollout, init=(base, base_meta),
+                                     regulariser=regulariser, progress=progress)
+    rollout_seconds = time.perf_counter() - t
+    machine = machine_info()
+    record = {
+        "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},
+        "data_seconds": base_record["data_seconds"] + data_seconds,
+        "one_step_seconds": base_record["train_seconds"], "rollout_seconds": rollout_seconds,
+        "train_seconds": base_record["train_seconds"] + rollout_seconds,
+        "validation_loss": base_record["validation_loss"],
+        "rollout_validation_loss": meta["rollout"]["validation_loss"],
+        "rollout_initial_validation_loss": meta["rollout"]["initial_validation_loss"],
+        "epochs": base_record["epochs"], "rollout_epochs": meta["rollout"]["epochs"],
+        "spec": spec.to_json(),
+    }
+    save_checkpoint(path, emulator, {**{k: v for k, v in meta.items() if k != "rollout"}, "benchmark": record})
+    scratch.unlink(missing_ok=True)
+    return emulator, {**record, "cached": False, "path": str(path)}
+
+
+def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict | None = None,
+                  retrain: bool = False, progress: bool = True) -> tuple[AbstractEmulator, dict]:
+    """The emulator a control task runs on: the benchmark emulator of its settings
+    (`task.emulator.training`, then `overrides`), refined on the task by data aggregation
+    where the task asks for it (`task.emulator.refine`), from the cache or made now.
+
+    The record is `trained_emulator`'s, and for a refined emulator also `refinement` (its
+    rounds) and `train_seconds` covering the one-step training and the refinement."""
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    spec = default_spec(task.model, task.n, seed=seed, **{**task.emulator.training, **given})
+    emulator, record = trained_emulator(spec, cache_dir, retrain=retrain, progress=progress)
+    settings = task.emulator.refine
+    if settings is None:
+        return emulator, record
+    settings = dataclasses.replace(settings, seed=seed)
+    model = load_model(spec.model)
+    key = hashlib.sha256(json.dumps({"task": task.name, "base": Path(record["path"]).name,
+                                     "refine": settings.to_json()}, sort_keys=True).encode()).hexdigest()[:12]
+    path = Path(cache_dir) / f"{model.name}-N{spec.n}-{task.name}-refined-{key}.npz"
+    if path.exists() and not retrain:
+        try:
+            refined, meta, _ = load_checkpoint(path)
+            return refined, {**meta["benchmark"], "cached": True, "path": str(path)}
+        except (NeuroAnimatorError, KeyError):
+            pass  # unreadable: refine again
+    dataset, _ = cached_dataset(spec, Path(cache_dir), model, progress=progress)
+    refined, refinement = refine(task, model, emulator, dataset, settings, config=spec.config, progress=progress)
+    machine = machine_info()
+    refined_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")},
+                      "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},
+                      "one_step_seconds": record["train_seconds"], "refinement": refinement,
+                      "train_seconds": record["train_seconds"] + refinement["seconds"],
+                      "validation_loss": refinement["rounds"][-1]["validation_loss"]}
+    save_checkpoint(path, refined, {"model": model.name, "model_hash": model.content_hash, "seed": seed,
+                                    "base": record["path"], "benchmark": refined_record})
+    return refined, {**refined_record, "cached": False, "path": str(path)}

@@ -93,6 +93,10 @@ def add_parser(sub):
             b.add_argument("--validation-runs", type=int, default=60,
                            help="validation runs for rollout training and --select targets|swim (default 60)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
+        if name in ("fig12", "train"):
+            b.add_argument("--no-multistep", action="store_true",
+                           help="leave out the multi-step variant of each emulator (its one-step emulator trained on "
+                                "through 4-step rollouts on windows of physical runs)")
         if name == "fig12":
             b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
             b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60, paper)")
@@ -108,6 +112,7 @@ def _bench_options(args):
         models=args.models, super_steps=args.super_steps, out=Path(args.out),
         report=None if args.no_report else Path(args.report), cache=args.cache, retrain=args.retrain,
         seed=args.seed, overrides=overrides, command="neuroanimator " + " ".join(sys.argv[1:]),
+        **({"multistep": None} if getattr(args, "no_multistep", False) else {}),
     )
 
 

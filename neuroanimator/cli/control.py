@@ -3,8 +3,10 @@ emulator (paper sec. 4, 6), replayed on the physical model."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
+from .._errors import NeuroAnimatorError
 from ._arguments import csv, refuse_existing
 
 
@@ -38,6 +40,19 @@ def add_parser(sub):
                         "(0, the default: open loop, as in the paper)")
     p.add_argument("--replan-iterations", type=int, default=5, help="iterations per re-plan (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
+    g = p.add_argument_group(
+        "refinement by data aggregation (beyond the paper)",
+        "A controller drives the model into states the random-control training data rarely visit. With "
+        "--refine R, each of R rounds synthesises controllers on the emulator for the goal and --refine-goals "
+        "random goals (from a seed stream of their own), replays them and perturbed copies on the physical "
+        "model, adds those transitions to the training data and fine-tunes the emulator; then the goal is "
+        "solved on the refined emulator, which is written to --out/emulator.npz.")
+    g.add_argument("--refine", type=int, default=0, metavar="R", help="refinement rounds (default 0: none)")
+    g.add_argument("--refine-goals", type=int, default=8, help="random goals per round beside --goal (default 8)")
+    g.add_argument("--refine-epochs", type=int, default=30, help="fine-tuning epochs per round (default 30)")
+    g.add_argument("--data", default=None,
+                   help="the dataset --checkpoint was trained on, which refinement adds to (the benchmark "
+                        "emulator's comes from --cache)")
     p.add_argument("--cache", default="benchmarks/cache", help="folder of cached benchmark emulators (default benchmarks/cache)")
     p.add_argument("--seed", type=int, default=0, help="seed of the benchmark emulator's data and training (default 0)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
@@ -50,22 +65,36 @@ def add_parser(sub):
 
 
 def _control_emulator(task, args):
-    """The emulator a control task runs on: `--checkpoint`, or the task's benchmark emulator
-    from the cache (trained there on first use)."""
-    from ..bench import default_spec, trained_emulator
+    """The emulator a control task runs on: `--checkpoint`, or the task's emulator from the
+    cache (trained there on first use); and, for refinement, the data and training settings
+    it came from (None when not refining)."""
+    from ..bench import cached_dataset, default_spec, task_emulator
+    from ..data import Dataset
     from ..emulator import check_checkpoint_matches, load_checkpoint
     from ..physics import load_model
+    from ..train import TrainConfig
 
     model = load_model(task.model)
     if args.checkpoint:
         emulator, meta, _ = load_checkpoint(args.checkpoint)
         check_checkpoint_matches(meta, model.name, model.content_hash, task.n, path=args.checkpoint)
-        return model, emulator, {"emulator": str(args.checkpoint)}
-    spec = default_spec(task.model, task.n, seed=args.seed, **task.emulator.training)
+        origin = None
+        if args.refine:
+            if args.data is None:
+                raise NeuroAnimatorError("--refine with --checkpoint needs --data, the dataset it was trained on")
+            dataset = Dataset.load(args.data)
+            dataset.check_matches(model.name, model.content_hash, task.n, path=args.data)
+            known = {f.name for f in dataclasses.fields(TrainConfig)}
+            origin = (dataset, TrainConfig(**{k: v for k, v in meta.get("training", {}).items() if k in known}))
+        return model, emulator, {"emulator": str(args.checkpoint)}, origin
     cache = Path(args.cache)
     print(f"emulator: {task.model} N^{task.n} from {cache} (trained there on first use)")
-    emulator, record = trained_emulator(spec, cache)
-    return model, emulator, {"emulator": record["path"]}
+    emulator, record = task_emulator(task, cache, seed=args.seed)
+    origin = None
+    if args.refine:
+        spec = default_spec(task.model, task.n, seed=args.seed, **task.emulator.training)
+        origin = (cached_dataset(spec, cache, model)[0], spec.config)
+    return model, emulator, {"emulator": record["path"]}, origin
 
 
 def compilation_cache(folder: Path) -> None:
@@ -80,6 +109,24 @@ def compilation_cache(folder: Path) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
 
 
+def _refine(task, model, emulator, origin, goal, args, out: Path):
+    """`--refine`: the refined emulator, written to `out/emulator.npz`, and its record."""
+    from ..control import RefineSettings, refine
+    from ..emulator import save_checkpoint
+
+    dataset, config = origin
+    settings = RefineSettings(rounds=args.refine, goals=args.refine_goals, epochs=args.refine_epochs, seed=args.seed)
+    refined, record = refine(task, model, emulator, dataset, settings, config=config, goals=(goal,))
+    for i, r in enumerate(record["rounds"], 1):
+        print(f"  refinement round {i}: {r['open_loop_met']}/{len(r['goals'])} goals met open loop before it, "
+              f"{r['transitions_added']} transitions added, validation loss {r['validation_loss']:.3e}, "
+              f"{r['seconds']:.1f} s")
+    out.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(out / "emulator.npz", refined, {"model": model.name, "model_hash": model.content_hash,
+                                                   "seed": args.seed, "refinement": record})
+    return refined, record
+
+
 def run(args):
     from ..control import TaskProblem, get_task, solve, write_outputs
 
@@ -88,17 +135,25 @@ def run(args):
     out = Path(args.out)
     if not args.overwrite:
         refuse_existing(out / "summary.json")
-    model, emulator, source = _control_emulator(task, args)
+    if args.refine < 0:
+        raise NeuroAnimatorError(f"--refine takes a number of rounds (0 or more), got {args.refine}")
+    if args.data and not args.refine:
+        raise NeuroAnimatorError("--data is the dataset that refinement adds to: add --refine R")
+    model, emulator, source, origin = _control_emulator(task, args)
     method = args.method or task.synthesis.method
     if not args.no_compilation_cache:
         compilation_cache(Path(args.cache) / "xla")
+    refinement = None
+    if args.refine:
+        emulator, refinement = _refine(task, model, emulator, origin, goal, args, out)
+        source = {"emulator": str(out / "emulator.npz"), "refined_from": source["emulator"]}
     problem = TaskProblem(task, model, emulator, goal, method)
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, progress=True,
                             metadata={**source, "model_hash": model.content_hash, "method": method,
-                                      "seed": args.seed})
+                                      "seed": args.seed, **({"refinement": refinement} if refinement else {})})
     s = result.synthesis
     print(f"\n{task.name}: goal {', '.join(f'{k}={v:g}' for k, v in summary['goal'].items())}")
     print(f"  synthesis: {s.iterations} iterations, {s.seconds:.2f} s (+ {s.compile_seconds:.2f} s compilation); "

@@ -17,6 +17,15 @@ def add_parser(sub):
     p.add_argument("--examples", type=int, default=30000, help="number of examples (default 30000)")
     p.add_argument("--run-seconds", type=float, default=5.0, help="length of each run before a restart from a fresh state (default 5)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    g = p.add_argument_group("windows for multi-step training (`neuroanimator train --rollout K`)")
+    g.add_argument("--windows", type=int, default=0, metavar="K",
+                   help="also record every window of K consecutive super steps of physical runs from the same "
+                        "starts, inputs held over each super step (default 0: none). With --examples 0 the "
+                        "one-step examples are the windows' first steps")
+    g.add_argument("--window-runs", type=int, default=500,
+                   help="physical runs cut into windows, a tenth of them for validation (default 500)")
+    g.add_argument("--window-seconds", type=float, default=10.0,
+                   help="length of each window run in seconds (default 10)")
     p.add_argument("--out", required=True, help="dataset file to write (.npz)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=run)
@@ -31,8 +40,13 @@ def run(args):
         refuse_existing(out)
     model = load_model(args.model)
     t = time.perf_counter()
-    ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds)
+    ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds, windows=args.windows,
+                  window_runs=args.window_runs, window_seconds=args.window_seconds)
     ds.save(out)
     s = ds.metadata["splits"]
-    print(f"wrote {out}: {args.examples} examples of {model.name} N^{args.n} "
-          f"(train {s['train']}, validation {s['validation']}, test {s['test']}) in {time.perf_counter() - t:.1f} s")
+    windows = ds.metadata.get("windows")
+    extra = (f"; {windows['count']} windows of {windows['steps']} super steps (train {windows['splits']['train']}, "
+             f"validation {windows['splits']['validation']})") if windows else ""
+    print(f"wrote {out}: {ds.metadata['examples']} examples of {model.name} N^{args.n} "
+          f"(train {s['train']}, validation {s['validation']}, test {s['test']}){extra} "
+          f"in {time.perf_counter() - t:.1f} s")

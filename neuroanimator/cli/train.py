@@ -18,6 +18,26 @@ def add_parser(sub):
     p.add_argument("--n", type=int, default=None, help="check that the dataset has this super timestep")
     p.add_argument("--resume", action="store_true", help="continue the training run recorded in --out")
     train_arguments(p)
+    g = p.add_argument_group("multi-step training (beyond the paper)",
+                             "After one-step training (or from --init), train the network through K of its own "
+                             "composed steps on the dataset's windows (`generate --windows K`), so that it learns "
+                             "the error of a free-running emulation, not of one step from the true state. Both "
+                             "stages are checkpointed to --out; --resume continues either.")
+    g.add_argument("--rollout", type=int, default=0, metavar="K",
+                   help="super steps per training window (default 0: one-step training only, the paper's)")
+    g.add_argument("--init", default=None, metavar="CHECKPOINT",
+                   help="fine-tune this checkpoint through rollouts instead of training one-step first")
+    g.add_argument("--rollout-epochs", type=int, default=20, help="epoch budget of the rollout stage (default 20)")
+    g.add_argument("--rollout-seconds", type=float, default=None, help="time budget of the rollout stage")
+    g.add_argument("--rollout-lr", type=float, default=3e-4,
+                   help="Adam's learning rate in the rollout stage, annealed over its budget (default 3e-4)")
+    g.add_argument("--rollout-batch-size", type=int, default=32, help="windows per mini-batch (default 32)")
+    g.add_argument("--rollout-noise", type=float, default=0.0,
+                   help="noise injection on the windows' start states, in standard deviations of each variable's "
+                        "one-step change (default 0: off)")
+    g.add_argument("--regularise", action="store_true",
+                   help="train through the model's regularisation steps (deformable models; needs --model or a "
+                        "registered model)")
     p.set_defaults(func=run)
 
 
@@ -33,8 +53,37 @@ def run(args):
     elif args.n is not None and ds.n != args.n:
         raise NeuroAnimatorError(f"{args.data} has super timestep N^{ds.n}, expected N^{args.n}")
     t = time.perf_counter()
-    _, meta = train(ds, args.out, train_config(args), resume=args.resume)
-    p = meta["progress"]
-    print(f"wrote {args.out}: {meta['model']} N^{meta['n']}, {p['epoch']} epochs, best validation loss "
-          f"{meta['validation_loss']:.3e} (normalised MSE) at epoch {p['best_epoch']}, "
+    if not args.rollout:
+        if args.init or args.regularise:
+            raise NeuroAnimatorError("--init and --regularise are options of multi-step training: add --rollout K")
+        _, meta = train(ds, args.out, train_config(args), resume=args.resume)
+        p = meta["progress"]
+        print(f"wrote {args.out}: {meta['model']} N^{meta['n']}, {p['epoch']} epochs, best validation loss "
+              f"{meta['validation_loss']:.3e} (normalised MSE) at epoch {p['best_epoch']}, "
+              f"{time.perf_counter() - t:.1f} s this run")
+        return
+    _, meta = _multistep(args, ds)
+    r = meta["rollout"]
+    print(f"wrote {args.out}: {meta['model']} N^{ds.n}, {r['epochs']} epochs through {r['rollout_steps']}-step "
+          f"rollouts on {r['windows']} windows, validation loss {r['initial_validation_loss']:.3e} -> "
+          f"{r['validation_loss']:.3e} (mean over the window, normalised) at epoch {r['best_epoch']}, "
           f"{time.perf_counter() - t:.1f} s this run")
+
+
+def _multistep(args, ds):
+    from ..emulator import load_checkpoint
+    from ..physics import load_model
+    from ..train import RolloutConfig, train_multistep
+
+    rollout = RolloutConfig(steps=args.rollout, max_epochs=args.rollout_epochs, max_seconds=args.rollout_seconds,
+                            batch_size=args.rollout_batch_size, learning_rate=args.rollout_lr,
+                            input_noise=args.rollout_noise, regularise=args.regularise, seed=args.train_seed)
+    init = None
+    if args.init:
+        emulator, meta, _ = load_checkpoint(args.init)
+        init = (emulator, meta)
+    regulariser = None
+    if args.regularise:
+        regulariser = load_model(args.model or ds.metadata["model"]).regulariser()
+    return train_multistep(ds, args.out, train_config(args), rollout, init=init, regulariser=regulariser,
+                           resume=args.resume)

@@ -15,6 +15,9 @@ from ._objective import speed_deviation as speed_deviation
 from ._outputs import replay_summary as replay_summary
 from ._outputs import result_summary as result_summary
 from ._outputs import write_outputs as write_outputs
+from ._refine import refine as refine
+from ._refine_settings import REFINE_STREAM as REFINE_STREAM
+from ._refine_settings import RefineSettings as RefineSettings
 from ._replay import load_controller as load_controller
 from ._replay import replay as replay
 from ._replay import save_controller as save_controller

@@ -47,6 +47,9 @@ class TaskResult:
     replan_every: int
 
 
+RESTART_SEED = 4242  # the fixed random starts of `SynthesisSettings.restarts`
+
+
 class TaskProblem:
     """A task with its goal, on one physical model and emulator: the controller, the
     objective, the compiled synthesis function, and the objective on physical states.
@@ -136,10 +139,25 @@ class TaskProblem:
             return task.met(self.emulated_errors(self.goal, states), settings.emulator_margin)
 
         # A task without a goal state stops when its objective settles (`converged_below`).
-        success = goal_met if settings.converged_below is None else None
-        return synthesise(self.emulator, self.controller, self.objective_of, self.initial_state, settings,
-                          success=kwargs.pop("success", success), goal=self.goal, compiled=self.compiled,
-                          progress=progress, **kwargs)
+        success = kwargs.pop("success", goal_met if settings.converged_below is None else None)
+        run = lambda **more: synthesise(self.emulator, self.controller, self.objective_of, self.initial_state,
+                                        settings, success=success, goal=self.goal, compiled=self.compiled,
+                                        progress=progress, **kwargs, **more)
+        result = run()
+        if result.succeeded or not settings.restarts or "initial_variables" in kwargs:
+            return result
+        rng = np.random.default_rng(RESTART_SEED)
+        best, spent, iterations = result, result.seconds, result.iterations
+        for _ in range(settings.restarts):
+            start = rng.normal(0.0, settings.restart_scale, self.controller.shape).astype(np.float32)
+            attempt = run(initial_variables=start)
+            spent, iterations = spent + attempt.seconds, iterations + attempt.iterations
+            if attempt.succeeded or min(attempt.history, default=np.inf) < min(best.history, default=np.inf):
+                best = attempt
+            if attempt.succeeded:
+                break
+        return dataclasses.replace(best, seconds=spent, iterations=iterations,
+                                   message=best.message + f" ({iterations} iterations over the starts)")
 
     def closed_loop(self, variables, every: int, iterations: int, planned=None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then

@@ -53,6 +53,12 @@ class SynthesisSettings:
     iterations: int = 30
     emulator_margin: float = 0.5
     converged_below: float | None = None
+    # Multiple starts, for goals a descent from the zero controller cannot reach (a truck that
+    # must reverse and turn): when the run from zeros ends without meeting the goal, up to
+    # `restarts` more runs start from fixed random variables (normal, standard deviation
+    # `restart_scale`; the same starts for every goal), and the best is kept.
+    restarts: int = 0
+    restart_scale: float = 1.5
 
     def __post_init__(self):
         if self.method not in METHODS:

@@ -18,6 +18,7 @@ import numpy as np
 from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, Group
 from ._objective import Objective
+from ._refine_settings import RefineSettings
 from ._synthesis import SynthesisSettings
 
 
@@ -25,10 +26,12 @@ from ._synthesis import SynthesisSettings
 class EmulatorSettings:
     """The emulator a task runs on. `training`: its settings beyond the benchmark defaults
     (keyword arguments of `bench.default_spec`: examples, hidden, starts, loss, ...);
-    `regularise`: run it with the model's regularisation steps (deformable models, sec. 5.3)."""
+    `regularise`: run it with the model's regularisation steps (deformable models, sec. 5.3);
+    `refine`: refine it by data aggregation on the task (`control.refine`; None: not)."""
 
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     regularise: bool = False
+    refine: RefineSettings | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +71,9 @@ class Task:
     # animation, where the emulator's world differs from the model's in a way the errors
     # measure (the lander's emulated ground); None: `errors` on the super steps.
     emulated_errors: Callable | None = None
+    # A goal of the hard kind (the truck parking behind its start), solved by `bench control`
+    # beside the example goal; None: none.
+    hard_goal: tuple[float, ...] | None = None
     synthesis: SynthesisSettings = dataclasses.field(default_factory=SynthesisSettings)
     emulator: EmulatorSettings = dataclasses.field(default_factory=EmulatorSettings)
 
@@ -78,6 +84,8 @@ class Task:
         if len(sizes) != 1:
             raise NeuroAnimatorError(f"{self.name}: goal_names, default_goal, goal_low and goal_high must have "
                                      "one value per goal")
+        if self.hard_goal is not None:
+            self.check_goal(self.hard_goal)
 
     def emulated_check(self, model, emulator) -> Callable[[np.ndarray, np.ndarray], dict[str, float]]:
         """`(goal, states) -> errors` for animations on `emulator`."""

@@ -13,6 +13,7 @@ from ..physics import Layout
 
 KIND = "dataset"
 ARRAYS = ("states", "controls", "forces", "next_states")
+WINDOW_ARRAYS = ("window_states", "window_controls", "window_forces")
 
 
 @dataclasses.dataclass
@@ -39,7 +40,27 @@ class Dataset:
         bounds = {"train": (0, s["train"]), "validation": (s["train"], s["train"] + s["validation"])}
         bounds["test"] = (bounds["validation"][1], bounds["validation"][1] + s["test"])
         lo, hi = bounds[name]
-        return {k: v[lo:hi] for k, v in self.arrays.items()}
+        return {k: self.arrays[k][lo:hi] for k in ARRAYS}
+
+    @property
+    def window_steps(self) -> int:
+        """Super steps per window (0: the dataset has none)."""
+        return int(self.metadata.get("windows", {}).get("steps", 0))
+
+    def windows(self, name: str, steps: int | None = None) -> dict[str, np.ndarray]:
+        """The `train` or `validation` windows as `train.train_rollout` takes them (`states`,
+        `controls`, `forces`), cut to their first `steps` super steps (default: all)."""
+        if not self.window_steps:
+            raise NeuroAnimatorError("the dataset has no windows for multi-step training: generate it with --windows K")
+        steps = self.window_steps if steps is None else steps
+        if not 1 <= steps <= self.window_steps:
+            raise NeuroAnimatorError(f"the dataset's windows hold {self.window_steps} super steps, "
+                                     f"not {steps}: generate it with --windows {steps} or more")
+        count = self.metadata["windows"]["splits"]["train"]
+        part = slice(0, count) if name == "train" else slice(count, None)
+        w = {k: self.arrays[f"window_{k}"][part] for k in ("states", "controls", "forces")}
+        return {"states": w["states"][:, : steps + 1], "controls": w["controls"][:, :steps],
+                "forces": w["forces"][:, :steps]}
 
     def save(self, path: str | Path) -> None:
         _io.save(path, KIND, self.arrays, self.metadata)
@@ -48,6 +69,8 @@ class Dataset:
     def load(cls, path: str | Path) -> Dataset:
         arrays, meta = _io.load(path, KIND)
         missing = [k for k in ARRAYS if k not in arrays]
+        if "windows" in meta:
+            missing += [k for k in WINDOW_ARRAYS if k not in arrays]
         if missing or "layout" not in meta or "splits" not in meta:
             raise NeuroAnimatorError(f"{path} is not a complete dataset (missing {', '.join(missing) or 'metadata'})")
         return cls(arrays, meta)

@@ -13,11 +13,15 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, every_super_step, hold, smooth_random_inputs
 from ._dataset import Dataset
 
 # Lags between examples of one run, in super timesteps (paper: uniform in [DT, 5 DT]).
 LAG_RANGE = (1, 5)
+# The windows' generator is `default_rng([seed, _WINDOW_STREAM])`; the one-step examples'
+# is `default_rng(seed)`.
+_WINDOW_STREAM = 78
 
 
 def typical_controls(model: AbstractModel, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
@@ -62,6 +66,9 @@ def generate(
     rest_fraction: float = 0.0,
     control_amplitude: tuple[float, float] = (1.0, 1.0),
     starts: str | None = None,
+    windows: int = 0,
+    window_runs: int = 500,
+    window_seconds: float = 10.0,
     progress: bool = True,
 ) -> Dataset:
     """Sample `examples` transitions over a super timestep of `n` simulator steps.
@@ -72,21 +79,40 @@ def generate(
     such as parking start and end. Each run's random controls have an amplitude drawn from
     `control_amplitude` (see `smooth_random_inputs`). `starts` names one of the model's own
     start distributions (`model.samplers`) to draw the runs' starts from instead.
+
+    With `windows` K > 0, also record windows of K consecutive super steps for multi-step
+    training (`train.train_rollout`): `window_runs` runs of `window_seconds` from the same
+    start distribution, their inputs held over each super step, cut into every window of K
+    super steps (`window_*` arrays, `Dataset.windows`). They come from a seed stream of
+    their own, so the one-step examples are the same with or without them. With
+    `examples` 0, the one-step examples are the windows' first steps.
     """
     a_low, a_high = angle_range or model.initial_angle_range
     v_low, v_high = velocity_range or model.initial_velocity_range
     angle_range, velocity_range = (a_low, a_high), (v_low, v_high)
-    if n < 1 or examples < 10:
-        raise ValueError("need n >= 1 and at least 10 examples")
+    if n < 1:
+        raise NeuroAnimatorError(f"the super timestep must be at least 1 simulator step, got {n}")
+    if windows < 0:
+        raise NeuroAnimatorError(f"windows must be 0 (none) or a number of super steps, got {windows}")
+    if examples < 10 and not (examples == 0 and windows):
+        raise NeuroAnimatorError(f"need at least 10 examples (or 0 with windows), got {examples}")
     rng = np.random.default_rng(seed)
     layout = model.layout
     run_steps = round(run_seconds / model.dt)
-    if run_steps < 2 * n:
-        raise ValueError(f"runs of {run_seconds} s are too short for a super timestep of {n} steps")
+    if examples and run_steps < 2 * n:
+        raise NeuroAnimatorError(f"runs of {run_seconds:g} s are too short for a super timestep of {n} steps")
+    sampling = {"angle_range": angle_range, "velocity_range": velocity_range, "rest_fraction": rest_fraction,
+                "control_amplitude": control_amplitude, "starts": starts}
+    window_arrays: dict[str, np.ndarray] = {}
+    window_meta: dict | None = None
+    if windows:
+        window_arrays, window_meta = _sample_run_windows(model, n, windows, window_runs, window_seconds, seed,
+                                                         fractions, sampling, progress)
     per_run = max(1.0, run_steps / (float(np.mean(LAG_RANGE)) * n))
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("states", "controls", "forces", "next_states")}
     collected = 0
-    with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
+    with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex",
+              disable=not progress or not examples) as bar:
         while collected < examples:
             runs = int(min(chunk_runs, np.ceil((examples - collected) / per_run * 1.2) + 1))
             s0 = model.sample_initial_states(rng, runs, angle_range=angle_range, velocity_range=velocity_range,
@@ -107,12 +133,20 @@ def generate(
             parts["next_states"].append(trajectory[r, t + n])
             collected += len(t)
             bar.update(min(len(t), examples - bar.n))
-    order = rng.permutation(collected)[:examples]  # shuffle before training
-    arrays = {k: np.concatenate(v)[order].astype(np.float32) for k, v in parts.items()}
-    n_train = round(fractions[0] * examples)
-    n_val = round(fractions[1] * examples)
+    if examples:
+        order = rng.permutation(collected)[:examples]  # shuffle before training
+        arrays = {k: np.concatenate(v)[order].astype(np.float32) for k, v in parts.items()}
+        n_train = round(fractions[0] * examples)
+        n_val = round(fractions[1] * examples)
+    else:  # the windows' first steps, in the windows' splits (no test split)
+        assert window_meta is not None
+        first = {"states": window_arrays["window_states"][:, 0], "controls": window_arrays["window_controls"][:, 0],
+                 "forces": window_arrays["window_forces"][:, 0], "next_states": window_arrays["window_states"][:, 1]}
+        arrays = {k: np.ascontiguousarray(v) for k, v in first.items()}
+        examples = len(arrays["states"])
+        n_train, n_val = window_meta["splits"]["train"], window_meta["splits"]["validation"]
     return Dataset(
-        arrays=arrays,
+        arrays={**arrays, **window_arrays},
         metadata={
             "model": model.name,
             "model_hash": model.content_hash,
@@ -131,8 +165,54 @@ def generate(
                 "control_amplitude": list(control_amplitude),
                 "starts": starts,
             },
+            **({"windows": window_meta} if window_meta else {}),
         },
     )
+
+
+def _cut_windows(trajectory: np.ndarray, inputs: list[np.ndarray], steps: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Every window of `steps` super steps of runs: states `(runs, T + 1, S)` ->
+    `(runs * (T - steps + 1), steps + 1, S)`, per-super-step inputs `(runs, T, size)` ->
+    `(windows, steps, size)`, a run's windows together and in order."""
+    super_steps = trajectory.shape[1] - 1
+    take = np.arange(super_steps - steps + 1)[:, None] + np.arange(steps + 1)[None, :]
+    count = trajectory.shape[0] * take.shape[0]
+    states = trajectory[:, take].reshape(count, steps + 1, trajectory.shape[-1])
+    return states, [a[:, take[:, :-1]].reshape(count, steps, a.shape[-1]) for a in inputs]
+
+
+def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, seconds: float, seed: int,
+                        fractions, sampling: dict, progress: bool) -> tuple[dict[str, np.ndarray], dict]:
+    """`generate`'s windows: runs from the one-step data's start distribution, the last
+    `fractions[1]` share of them (at least one) for validation."""
+    super_steps = round(seconds / (model.dt * n))
+    if super_steps < steps:
+        raise NeuroAnimatorError(f"window runs of {seconds:g} s hold {super_steps} super steps of "
+                                 f"{model.dt * n:g} s, fewer than the {steps} of a window")
+    if runs < 2:
+        raise NeuroAnimatorError(f"windows need at least 2 runs (training and validation), got {runs}")
+    rng = np.random.default_rng([seed, _WINDOW_STREAM])
+    layout = model.layout
+    s0 = model.sample_initial_states(rng, runs, angle_range=sampling["angle_range"],
+                                     velocity_range=sampling["velocity_range"], starts=sampling["starts"])
+    if sampling["rest_fraction"]:
+        s0[rng.uniform(size=runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
+    u = typical_controls(model, rng, runs, super_steps, model.dt * n, amplitude_range=sampling["control_amplitude"])
+    f = smooth_random_inputs(rng, layout.force, runs, super_steps, model.dt * n)
+    chunk, states = 64, []
+    for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
+        part = slice(i, i + chunk)
+        states.append(every_super_step(model.simulate(s0[part], hold(u[part], n), hold(f[part], n)), n))
+    trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
+    window_states, (window_controls, window_forces) = _cut_windows(trajectory, [u, f], steps)
+    per_run = super_steps - steps + 1
+    validation_runs = max(1, round(runs * fractions[1] / (fractions[0] + fractions[1])))
+    train_windows = (runs - validation_runs) * per_run
+    arrays = {"window_states": window_states.astype(np.float32), "window_controls": window_controls.astype(np.float32),
+              "window_forces": window_forces.astype(np.float32)}
+    meta = {"steps": steps, "runs": runs, "seconds": seconds, "count": int(window_states.shape[0]),
+            "splits": {"train": int(train_windows), "validation": int(window_states.shape[0] - train_windows)}}
+    return arrays, meta
 
 
 def sample_windows(model: AbstractModel, n: int, runs: int, seconds: float, steps: int, *, seed: int = 0,
@@ -154,8 +234,6 @@ def sample_windows(model: AbstractModel, n: int, runs: int, seconds: float, step
     for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
         states.append(every_super_step(model.simulate(s0[i : i + chunk], hold(u[i : i + chunk], n)), n))
     trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
-    starts = np.arange(super_steps - steps + 1)
-    take = starts[:, None] + np.arange(steps + 1)[None, :]
-    return {"states": trajectory[:, take].reshape(-1, steps + 1, trajectory.shape[-1]).astype(np.float32),
-            "controls": u[:, take[:, :-1]].reshape(-1, steps, u.shape[-1]).astype(np.float32),
+    window_states, (window_controls,) = _cut_windows(trajectory, [u], steps)
+    return {"states": window_states.astype(np.float32), "controls": window_controls.astype(np.float32),
             "run_states": trajectory.astype(np.float32), "run_controls": u.astype(np.float32)}

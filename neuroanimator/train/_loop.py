@@ -258,10 +258,14 @@ class Checkpointer:
     - `emulator_of(params)`: the emulator with these trainable parameters.
     - `metadata`: what produced the run (model, dataset, settings); a resume checks that
       its `match` keys are unchanged.
+    - `replace`: a file already at `path` is this run's to overwrite (the finished first
+      stage of a two-stage run); otherwise a fresh run refuses it.
     """
 
-    def __init__(self, path, emulator_of: Callable[[Any], Any], metadata: dict, *, match: tuple[str, ...] = ()):
+    def __init__(self, path, emulator_of: Callable[[Any], Any], metadata: dict, *, match: tuple[str, ...] = (),
+                 replace: bool = False):
         self.path = Path(path)
+        self.replace = replace
         self.emulator_of = emulator_of
         self.metadata = metadata
         self.match = match
@@ -272,7 +276,7 @@ class Checkpointer:
         _io.remove_stale_temporaries(self.path)
 
     def refuse_existing(self) -> None:
-        if self.path.exists():
+        if self.path.exists() and not self.replace:
             raise NeuroAnimatorError(f"{self.path} exists; pass --resume to continue it or choose another --out")
 
     def write(self, state: LoopState) -> None:

@@ -13,6 +13,7 @@ can pick the epoch by a score over long free runs instead.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import equinox as eqx
@@ -20,15 +21,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..emulator import AbstractEmulator
+from .. import _io
+from .._errors import NeuroAnimatorError
+from ..emulator import AbstractEmulator, TDelta, load_checkpoint
 from ._loop import Budget, Checkpointer, Problem, adam_over_budget, run, trainable_partition
 
 
 def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
                   max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-4, seed: int = 0,
                   select=None, checkpoint: str | Path | None = None, resume: bool = False,
-                  metadata: dict | None = None, progress: bool = True,
-                  desc: str = "rollout training"):
+                  metadata: dict | None = None, input_noise: float = 0.0, replace: bool = False,
+                  progress: bool = True, desc: str = "rollout training"):
     """Fine-tune `emulator`'s networks through `K`-step rollouts.
 
     - `windows`, `validation`: `states` `(W, K + 1, S)` (the first the start), `controls`
@@ -40,6 +43,10 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
       the emulator as given (epoch 0) and after each epoch. Scoring counts in the time budget.
     - `checkpoint`: a file written after every epoch; `resume=True` continues the run in it;
       `metadata` is recorded in it (the `model` and its `model_hash`, the data).
+    - `input_noise`: noise injection, as for one-step training: each epoch the windows'
+      start states are moved by Gaussian noise of this many standard deviations of each
+      variable's one-step change, the targets kept, so the networks learn to pull a
+      drifting emulation back onto the physical one.
 
     Returns the emulator (its regulariser as given) and a record of the training: the
     loop's `progress`, and `rollout_steps`, `windows`, `initial_validation_loss`,
@@ -65,13 +72,27 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
 
         return jnp.mean(jax.vmap(one)(*batch))
 
-    problem = Problem(loss=loss, data=data, validation=arrays(validation), batch_size=batch_size)
+    if not input_noise >= 0:
+        raise NeuroAnimatorError(f"input noise must be a non-negative number, got {input_noise}")
+    refresh = None
+    if input_noise > 0:
+        delta = TDelta(emulator.layout.quaternion_indices)
+        noise_scale = input_noise * jnp.std(jax.vmap(delta)(states[:, 0], states[:, 1]), axis=0)
+
+        @jax.jit
+        def refresh(key):
+            noise = jax.random.normal(jax.random.fold_in(key, 1), (states.shape[0], noise_scale.shape[0])) * noise_scale
+            return (states.at[:, 0].set(jax.vmap(delta.inverse)(states[:, 0], noise)), *data[1:])
+
+    problem = Problem(loss=loss, data=data, validation=arrays(validation), batch_size=batch_size, refresh=refresh)
     settings = {"kind": "rollout", "steps": int(data[1].shape[1]), "max_epochs": max_epochs, "max_seconds": max_seconds,
-                "batch_size": batch_size, "learning_rate": learning_rate, "seed": seed}
+                "batch_size": batch_size, "learning_rate": learning_rate, "seed": seed,
+                **({"input_noise": input_noise} if input_noise else {})}
     score = (lambda p: float(select(eqx.combine(p, static)))) if select is not None else None
     state = run(problem, params, adam_over_budget(learning_rate), Budget(max_epochs, max_seconds),
                 key=jax.random.PRNGKey(seed), select=score, initial_is_candidate=True, divergence="stop",
-                checkpoint=_checkpointer(checkpoint, static, {**(metadata or {}), "training": settings}), resume=resume,
+                checkpoint=_checkpointer(checkpoint, static, {**(metadata or {}), "training": settings}, replace),
+                resume=resume,
                 progress=progress, desc=desc)
     p = state.progress
     history = [val for _, val in p["history"]]
@@ -83,11 +104,96 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
         **({"scores": p["scores"], "score": p["scores"][chosen]} if select is not None else {})}
 
 
-def _checkpointer(path, static, metadata: dict) -> Checkpointer | None:
+def _checkpointer(path, static, metadata: dict, replace: bool = False) -> Checkpointer | None:
     """A checkpoint of the emulator with the trained networks (`trainable_partition`'s
     `static` half), resumable only with the same settings. `metadata` should name the
-    `model` and its `model_hash` (unknown here: None)."""
+    `model` and its `model_hash` (unknown here: None). `replace`: the file there (a finished
+    first stage) is this run's to overwrite."""
     if path is None:
         return None
     return Checkpointer(path, lambda p: eqx.combine(p, static), {"model": None, "model_hash": None, **metadata},
-                        match=("training",))
+                        match=("training",), replace=replace)
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutConfig:
+    """Multi-step training (`train_rollout`) after one-step training: windows of `steps`
+    super steps, the budget (`max_epochs`, `max_seconds`), Adam's `learning_rate` annealed
+    over it, `batch_size` windows, `input_noise` (see `train_rollout`), and `regularise`:
+    through the model's regularisation steps (deformable models, paper sec. 5.3)."""
+
+    steps: int = 4
+    max_epochs: int = 20
+    max_seconds: float | None = None
+    batch_size: int = 32
+    learning_rate: float = 3e-4
+    input_noise: float = 0.0
+    regularise: bool = False
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.steps < 1:
+            raise NeuroAnimatorError(f"rollout steps must be at least 1, got {self.steps}")
+        if self.max_epochs < 1 or self.batch_size < 1:
+            raise NeuroAnimatorError("rollout epochs and batch size must be at least 1")
+        if not (self.learning_rate > 0 and np.isfinite(self.learning_rate)):
+            raise NeuroAnimatorError(f"the rollout learning rate must be a positive number, got {self.learning_rate}")
+
+
+def train_multistep(dataset, checkpoint_path: str | Path | None, config, rollout: RolloutConfig, *,
+                    init: tuple[AbstractEmulator, dict] | None = None, regulariser=None, resume: bool = False,
+                    progress: bool = True) -> tuple[AbstractEmulator, dict]:
+    """One-step training (`train`, with `config`) and then multi-step training through
+    `rollout.steps` composed steps on the dataset's windows (`Dataset.windows`), both
+    checkpointed to one file: a killed run resumes in whichever stage it was.
+
+    `init`: an emulator and its checkpoint metadata to fine-tune instead of training one
+    from scratch. `regulariser`: the model's regularisation steps, used where
+    `rollout.regularise`. Returns the emulator and its metadata: the one-step stage's
+    (`model`, `dataset`, ...; its `training` under `one_step`) with the rollout's
+    `training`, `progress` and `validation_loss`.
+    """
+    from ._train import train
+
+    if rollout.regularise and regulariser is None:
+        raise NeuroAnimatorError("the model has no regularisation steps to train through")
+    train_w, val_w = dataset.windows("train", rollout.steps), dataset.windows("validation", rollout.steps)
+    if len(train_w["states"]) < 1 or len(val_w["states"]) < 1:
+        raise NeuroAnimatorError("the dataset has too few windows for training and validation")
+    path = None if checkpoint_path is None else Path(checkpoint_path)
+    if path is not None and path.exists() and not resume:
+        raise NeuroAnimatorError(f"{path} exists; pass --resume to continue it or choose another --out")
+    in_rollout = False
+    if resume:
+        if path is None or not path.exists():
+            raise NeuroAnimatorError(f"nothing to resume: {path} does not exist")
+        _, meta, _ = load_checkpoint(path)
+        in_rollout = meta.get("training", {}).get("kind") == "rollout"
+    if in_rollout:
+        assert path is not None  # resume needs the file
+        emulator, meta, _ = load_checkpoint(path)
+        base = {k: v for k, v in meta.items() if k not in ("training", "progress", "validation_loss")}
+    elif init is not None:
+        emulator, meta = init
+        dataset.check_matches(meta["model"], meta["model_hash"], emulator.n)
+        base = {"model": meta["model"], "model_hash": meta["model_hash"], "seed": meta.get("seed"),
+                "dataset": meta.get("dataset"), "one_step": {"training": meta.get("training"),
+                                                             "validation_loss": meta.get("validation_loss")}}
+    else:
+        emulator, meta = train(dataset, path, config, resume=resume, progress=progress)
+        base = {"model": meta["model"], "model_hash": meta["model_hash"], "seed": meta["seed"],
+                "dataset": meta["dataset"], "one_step": {"training": meta["training"],
+                                                         "validation_loss": meta["validation_loss"],
+                                                         "epochs": meta["progress"]["epoch"]}}
+    windows = {**dataset.metadata["windows"], "dataset_sha256": dataset.metadata.get("arrays_sha256")
+               or _io.digest(dataset.arrays)}
+    if in_rollout and meta.get("windows", {}).get("dataset_sha256") != windows["dataset_sha256"]:
+        raise NeuroAnimatorError(f"{path} was trained on another dataset; resume with the same --data")
+    base["windows"] = windows
+    regularised = emulator.with_regulariser(regulariser if rollout.regularise else None)
+    tuned, record = train_rollout(
+        regularised, train_w, val_w, max_seconds=rollout.max_seconds, max_epochs=rollout.max_epochs,
+        batch_size=rollout.batch_size, learning_rate=rollout.learning_rate, seed=rollout.seed,
+        input_noise=rollout.input_noise, checkpoint=path, resume=in_rollout, replace=not in_rollout,
+        metadata={**base, "rollout": {"regularise": rollout.regularise}}, progress=progress)
+    return tuned.with_regulariser(None), {**base, "rollout": {"regularise": rollout.regularise, **record}}

@@ -137,10 +137,14 @@ def train(
     config: TrainConfig | None = None,
     *,
     resume: bool = False,
+    init: Emulator | None = None,
     progress: bool = True,
 ) -> tuple[Emulator, dict]:
     """Train an emulator on `dataset`, checkpointing to `checkpoint_path` after every epoch
     when one is given (None: in memory only).
+
+    `init`: fine-tune this emulator instead (its network as the start, its normalisations
+    kept; the network options of `config` are then its own).
 
     Returns the emulator with the lowest validation loss and its metadata (what produced it,
     and the training `progress`). With `resume=True`, continues the run recorded in
@@ -154,15 +158,22 @@ def train(
     if len(train_split["states"]) < max(config.batch_size, 1) or len(val_split["states"]) == 0:
         raise NeuroAnimatorError("the dataset is too small for its batch size and validation split")
 
-    emulator = Emulator.create(
-        dataset.layout, dataset.n, dataset.metadata["dt"],
-        hidden=config.hidden, depth=config.depth, activation=config.activation, local_frame=config.local_frame,
-        key=key,
-    )
-    emulator = emulator.fit_normalisation(
-        *(train_split[k] for k in ("states", "controls", "forces", "next_states")),
-        pooled=config.normalisation == "pooled", robust_output=config.normalisation == "robust",
-    )
+    if init is not None:
+        if not isinstance(init, Emulator):
+            raise NeuroAnimatorError(f"one-step fine-tuning takes a monolithic emulator, not a {init.kind} one")
+        if init.n != dataset.n or init.layout.to_json() != dataset.layout.to_json():
+            raise NeuroAnimatorError("the emulator to fine-tune does not match the dataset's layout and super timestep")
+        emulator = init
+    else:
+        emulator = Emulator.create(
+            dataset.layout, dataset.n, dataset.metadata["dt"],
+            hidden=config.hidden, depth=config.depth, activation=config.activation, local_frame=config.local_frame,
+            key=key,
+        )
+        emulator = emulator.fit_normalisation(
+            *(train_split[k] for k in ("states", "controls", "forces", "next_states")),
+            pooled=config.normalisation == "pooled", robust_output=config.normalisation == "robust",
+        )
     params, static = eqx.partition(emulator.network, eqx.is_inexact_array)
     refresh = None
     if config.input_noise > 0:
@@ -180,6 +191,7 @@ def train(
         "seed": config.seed,
         "dataset": {"sha256": dataset_hash, "seed": dataset.metadata["seed"], "examples": dataset.metadata["examples"]},
         "training": dataclasses.asdict(config),
+        **({"fine_tuned": True} if init is not None else {}),
     }
     checkpoint = None if checkpoint_path is None else Checkpointer(checkpoint_path, emulator_with, metadata,
                                                                    match=("dataset", "training"))

@@ -33,7 +33,7 @@ def _control_section(result: dict, relative) -> str:
     ]
     fig = result.get("fig14")
     for command, machine, group in _runs(result, tasks):
-        rows, goal_rows, base_rows = [], [], []
+        rows, goal_rows, base_rows, hard_rows = [], [], [], []
         for t in group:
             name, s = t["name"], t["synthesis"]
             wall = s["seconds"] + s["compile_seconds"]
@@ -42,6 +42,12 @@ def _control_section(result: dict, relative) -> str:
                          s["iterations"] <= t["paper_iterations"], s["seconds"], s["compile_seconds"], wall,
                          wall <= p.CONTROL_MAX_SECONDS, s["objective"], t["open_loop"]["objective"],
                          t["open_loop"]["met"], closed.get("objective"), closed.get("met"), closed.get("seconds")])
+            if "hard_goal" in t:
+                h = t["hard_goal"]
+                hard_rows.append([name, ", ".join(f"{k} {v:g}" for k, v in h["goal"].items()),
+                                  h["synthesis"]["iterations"], h["synthesis"]["succeeded_on_emulator"],
+                                  ", ".join(f"{k} {v:.3g}" for k, v in h["open_loop"]["errors"].items()),
+                                  h["open_loop"]["met"], (h["closed_loop"] or {}).get("met")])
             g = t["random_goals"]
             goal_rows.append([name, g["count"], g["open_loop_met"], g["closed_loop_met"],
                               g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
@@ -75,6 +81,9 @@ def _control_section(result: dict, relative) -> str:
                     f"<= {p.CONTROL_MAX_SECONDS:g} s", "J emulator", "J physics (open)", "goal met (open)",
                     "J physics (closed)", "goal met (closed)", "closed-loop s"], rows),
             "",
+            *(["Hard goals (the truck behind its start and turned round, the lander far off and turned round):", "",
+               _table(["task", "goal", "iterations (all starts)", "met on emulator", "errors on physics (open)",
+                       "met (open)", "met (closed)"], hard_rows), ""] if hard_rows else []),
             "Random goals (seeded; goal ranges in `neuroanimator/control/tasks/`):",
             "",
             _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations",

@@ -2,8 +2,55 @@
 
 from __future__ import annotations
 
+import re
+
 from .. import _paper
-from ._format import _prose, _run_header, _runs, _table
+from ._format import _fmt, _prose, _run_header, _runs, _table
+
+
+def _short(group: str) -> str:
+    """A group label without its unit: "angular velocity (rad/s)" -> "angular velocity"."""
+    return re.sub(r"\s*\([^()]*\)\s*$", "", group)
+
+
+def _horizon_prose(result: dict, seconds: float) -> str:
+    thresholds = result.get("valid_thresholds", {})
+    stated = ", ".join(f"{v:g} {unit}" for unit, v in thresholds.items())
+    perturbation = result.get("floor_perturbation", 1e-6)
+    return _prose(
+        "Per emulator variant and state group. Valid horizon: the median over the trials of the time until the "
+        f"group's largest |error| first exceeds its threshold ({stated}, by the group's unit); a trial that never "
+        f"does counts the full {seconds:g} s. The physics floor is the physical model against itself started "
+        f"{perturbation:g} away (Gaussian on every state variable), measured the same way: what no emulator can "
+        "beat. The error over time per group is in the second figure above.")
+
+
+def _variant_rows(entries: list[dict], floor: dict | None, seconds: float) -> tuple[list[str], list[list]]:
+    """Header and rows of one model's variants table (`entries`: its per-`n` results that
+    have variants), the floor's row last."""
+    first = next(iter(entries[0]["variants"].values()))
+    groups = list(first["valid_horizon"])
+    floor_mean = floor["mean_abs_error"] if floor else None
+    rows = [[f"{label} N^{v['n']}", r["mean_abs_error"], floor_mean, *[r["valid_horizon"].get(g) for g in groups]]
+            for v in entries for label, r in v["variants"].items()]
+    if floor:
+        rows.append([f"physics, {_fmt(floor['perturbation'])} apart", floor["mean_abs_error"], None,
+                     *[floor["valid_horizon"].get(g) for g in groups]])
+    return ["emulator", f"mean abs error (0-{seconds:g} s)", "physics floor", *[f"{_short(g)} s" for g in groups]], rows
+
+
+def _flight_section(result: dict) -> list[str]:
+    flight = result.get("lander_flight")
+    if not flight:
+        return []
+    variants = flight["variants"]
+    header, rows = _variant_rows([{"n": flight["n"], "variants": variants}], flight["floor"], flight["seconds"])
+    (command, machine, _), = _runs(result, [flight])
+    return ["### The lander in flight", "",
+            _prose(f"The lander's release trials above end in tumbles and bounces on the ground. Here it flies: "
+                   f"{flight['trials']} trials of {flight['seconds']:g} s {flight['protocol']}, measured as above "
+                   "(seed streams of their own)."), "",
+            _run_header(command, machine), "", _table(header, rows), ""]
 
 
 def _fig12_section(result: dict, relative) -> str:
@@ -30,9 +77,13 @@ def _fig12_section(result: dict, relative) -> str:
         f"![Fig. 12]({relative(result['plot'])})",
         "",
     ]
+    if "groups_plot" in result:
+        text += [f"![Fig. 12 per state group]({relative(result['groups_plot'])})", ""]
     items = [{"model": m, "n": n, **v} for m, by_n in result["models"].items() for n, v in by_n.items()]
+    explained = False  # the valid horizon and floor, said before the first table of them
     for command, machine, group in _runs(result, items):
         rows, shape_rows, frame_rows, group_rows = [], [], [], []
+        variant_tables = []
         by_model: dict[str, list[dict]] = {}
         for v in group:
             by_model.setdefault(v["model"], []).append(v)
@@ -41,6 +92,9 @@ def _fig12_section(result: dict, relative) -> str:
             errors = [v["mean_abs_error"] for v in vs]
             spread = max(errors) / min(errors) if len(errors) > 1 else None
             targeted = model in _paper.FIG12_TARGET_MODELS
+            measured = [v for v in vs if v.get("variants")]
+            if measured:
+                variant_tables.append((model, measured))
             for v in vs:
                 rows.append([model, f"N^{v['n']}", v["mean_abs_error"], v["curve"][-1],
                              v["mean_abs_error"] <= _paper.FIG12_MAX_MEAN_ERROR if targeted else None, spread,
@@ -75,4 +129,12 @@ def _fig12_section(result: dict, relative) -> str:
             text += [("Per state group, with `T_0`, near, in each group's unit (orientation: the angle between "
                       "emulated and physical):"), "",
                      _table(["model", "emulator", "group", "mean abs error"], group_rows), ""]
+        if variant_tables and not explained:
+            text += [_horizon_prose(result, seconds), ""]
+            explained = True
+        if variant_tables:
+            for model, measured in variant_tables:
+                header, table_rows = _variant_rows(measured, result.get("floor", {}).get(model), seconds)
+                text += [f"{model}, valid horizon per state group:", "", _table(header, table_rows), ""]
+    text += _flight_section(result)
     return "\n".join(text)

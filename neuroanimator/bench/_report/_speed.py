@@ -67,10 +67,27 @@ def _table2_row(r: dict) -> list:
             seconds.get(column), paper, target, None if target is None else r["speedup"] >= target]
 
 
+TRAIN_MAX_SECONDS_ANY = 600.0  # every benchmark emulator, refinement included, on 2 cores
+
+
 def _train_section(result: dict, relative) -> str:
-    rows = [[r["model"], f"N^{r['n']}", r["examples"], r["hidden"], r["method"], r["epochs"], r["data_seconds"],
-             r["train_seconds"], r["validation_loss"],
-             r["train_seconds"] <= _paper.TRAIN_MAX_SECONDS if r["model"].startswith("pendulum") else None,
+    def target(r):
+        if r["model"].startswith("pendulum") and r.get("variant", "one-step") == "one-step":
+            return r["train_seconds"] <= _paper.TRAIN_MAX_SECONDS
+        return r["train_seconds"] <= TRAIN_MAX_SECONDS_ANY
+
+    def how(r):
+        if "refinement" in r:
+            rounds = r["refinement_rounds"]
+            return (f"{len(rounds)} rounds, {r['refinement']['transitions']} transitions, "
+                    f"{r['refinement']['seconds']:.0f} s (met before each: "
+                    + ", ".join(str(x["open_loop_met"]) for x in rounds) + ")")
+        if "rollout_seconds" in r:
+            return f"{r['rollout_epochs']} rollout epochs, {r['rollout_seconds']:.0f} s"
+        return ""
+
+    rows = [[r["model"], f"N^{r['n']}", r.get("variant", "one-step"), r["examples"], r["hidden"], r["method"],
+             r["epochs"], r["data_seconds"], r["train_seconds"], how(r), r["validation_loss"], target(r),
              (r.get("trained_on") or {}).get("date")]
             for r in result["rows"]]
     return "\n".join([
@@ -79,12 +96,15 @@ def _train_section(result: dict, relative) -> str:
         _prose(
             "Wall time to sample the data and to train each benchmark emulator, compilation included, as "
             "measured when it was trained (the `trained` column; `--retrain` measures again). Validation loss: "
-            "the mean squared error of the normalised state change. Target: each pendulum emulator within "
-            f"{_paper.TRAIN_MAX_SECONDS:g} s on 2 cores."),
+            "the mean squared error of the normalised state change (of the one-step stage). Training time "
+            "counts every stage: one-step training, multi-step training through rollouts, and refinement by "
+            "data aggregation on a control task (its rounds: random goals of its own, the goals met open loop "
+            "on the physical model before each round's fine-tuning). Targets: each one-step pendulum emulator "
+            f"within {_paper.TRAIN_MAX_SECONDS:g} s, every other within {TRAIN_MAX_SECONDS_ANY:g} s, on 2 cores."),
         "",
         _source(result),
         "",
-        _table(["model", "emulator", "examples", "hidden", "method", "epochs", "sampling s", "training s",
-                "validation loss", f"<= {_paper.TRAIN_MAX_SECONDS:g} s", "trained"], rows),
+        _table(["model", "N", "emulator", "examples", "hidden", "method", "epochs", "sampling s", "training s",
+                "stages beyond one-step", "validation loss", "within target", "trained"], rows),
         "",
     ])

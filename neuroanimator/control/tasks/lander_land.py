@@ -10,6 +10,8 @@ import numpy as np
 
 from ...rotations import yaw_numpy
 from .._objective import Objective, Squares, _active, effort
+from .._refine_settings import RefineSettings
+from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
 from ._rigid import angle_error, heading_term, tilt_angle, up_tilt
 
@@ -38,8 +40,8 @@ def _start(model):
 
 
 def _goal(rng):
-    radius, angle = rng.uniform(1.0, 5.0), rng.uniform(-np.pi, np.pi)
-    return np.array([radius * np.cos(angle), radius * np.sin(angle), rng.uniform(-0.6, 0.6)])
+    """Anywhere the task accepts, any heading."""
+    return np.array([rng.uniform(-8.0, 8.0), rng.uniform(-8.0, 8.0), rng.uniform(-np.pi, np.pi)])
 
 
 def _thrust_physics(model) -> tuple[float, float]:
@@ -152,5 +154,9 @@ LANDER_LAND = Task(
     # flight's small attitude changes.
     emulator=EmulatorSettings(training={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3,
                                         "control_amplitude": (0.05, 1.0), "starts": "landing",
-                                        "normalisation": "robust", "loss": "huber"}),
+                                        "normalisation": "robust", "loss": "huber"},
+                              refine=RefineSettings()),
+    # Far off, turned round.
+    hard_goal=(-7.0, 6.0, -2.8),
+    synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
 )

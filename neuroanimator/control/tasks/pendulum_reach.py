@@ -10,7 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._objective import Objective, effort, final_state
-from .._task import Task
+from .._refine_settings import RefineSettings
+from .._task import EmulatorSettings, Task
 
 
 def _start(model):
@@ -43,4 +44,5 @@ PENDULUM_REACH = Task(
     goal_low=(-0.5 * np.pi,) * 3, goal_high=(0.5 * np.pi,) * 3,
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
     tolerances={"angle": 0.1, "speed": 0.2}, paper_iterations=20,
+    emulator=EmulatorSettings(refine=RefineSettings()),
 )

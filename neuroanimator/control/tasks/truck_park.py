@@ -8,7 +8,9 @@ import numpy as np
 from ...physics import TRUCK_REST_HEIGHT
 from ...rotations import yaw_numpy
 from .._objective import Objective, effort, goal_distance
-from .._task import Task
+from .._refine_settings import RefineSettings
+from .._synthesis import SynthesisSettings
+from .._task import EmulatorSettings, Task
 from ._rigid import angle_error, at_rest_term, heading_term
 
 
@@ -19,7 +21,8 @@ def _start(model):
 
 
 def _goal(rng):
-    return np.array([rng.uniform(4.0, 9.0), rng.uniform(-3.0, 3.0), rng.uniform(-0.6, 0.6)])
+    """Anywhere the task accepts: beside and behind the start too, any heading."""
+    return np.array([rng.uniform(-12.0, 12.0), rng.uniform(-12.0, 12.0), rng.uniform(-np.pi, np.pi)])
 
 
 def _objective(model, goal):
@@ -48,4 +51,10 @@ TRUCK_PARK = Task(
     goal_low=(-12.0, -12.0, -np.pi), goal_high=(12.0, 12.0, np.pi),
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
     tolerances={"position": 0.25, "heading": 0.1, "speed": 0.1}, paper_iterations=15,
+    # Behind the start and turned round: the truck must reverse and turn.
+    hard_goal=(-6.0, 3.0, 3.1),
+    # A descent from the zero controller cannot find the manoeuvres that goals beside and
+    # behind the start need; fixed random starts do (docs/design.md, Controller synthesis).
+    synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
+    emulator=EmulatorSettings(refine=RefineSettings()),
 )

@@ -1,0 +1,122 @@
+"""`bench fig12`'s fidelity measures: valid horizon, the physics' own floor, the lander's
+in-flight controls, and a tiny run end to end."""
+
+import json
+
+import numpy as np
+import pytest
+
+from neuroanimator.bench import BenchOptions, fig12_summary, run_fig12
+from neuroanimator.bench._fig12 import (
+    FLIGHT_BANDS,
+    VALID_THRESHOLDS,
+    flight_trials,
+    near_hover_controls,
+    physics_floor,
+    release_trials,
+    threshold,
+    valid_horizon,
+)
+from neuroanimator.bench._report import write_report
+from neuroanimator.control import get_task
+from neuroanimator.physics import load_model
+
+
+def test_thresholds_follow_the_unit_of_the_group_label():
+    assert threshold("position (m)") == threshold("orientation (rad)") == threshold("joint positions (rad)") == 0.1
+    assert threshold("velocity (m/s)") == 0.2
+    assert threshold("angular velocity (rad/s)") == threshold("joint velocities (rad/s)") == 0.5
+    assert threshold("no unit") is None
+    assert set(VALID_THRESHOLDS) == {"m", "rad", "m/s", "rad/s"}
+
+
+def test_valid_horizon_is_the_median_first_exceedance():
+    # 4 trials, 6 super steps from t = 0 (0.5 s apart), 3 variables: a position group (0, 1)
+    # and a velocity group (2). The group error is the largest of its variables.
+    error = np.zeros((4, 6, 3))
+    error[0, 2:, 0] = 0.2  # exceeds 0.1 m at step 2 (1.0 s)
+    error[1, 4:, 1] = 0.11  # the other variable of the group: step 4 (2.0 s)
+    error[2, :, 0] = 0.1  # equal to the threshold is not beyond it: never, the full 2.5 s
+    error[3, 1, 0] = 0.5  # step 1 (0.5 s), back below afterwards: the first time counts
+    error[:, 3:, 2] = 0.3  # within 0.5 rad/s in every trial: never exceeds
+    error[1, 5, 2] = 0.6  # except trial 1 at the last step (2.5 s, the full duration too)
+    groups = {"position (m)": [0, 1], "velocity (rad/s)": [2], "unitless": [0]}
+    horizon = valid_horizon(error, groups, 0.5)
+    assert horizon == {"position (m)": pytest.approx(np.median([1.0, 2.0, 2.5, 0.5])),
+                       "velocity (rad/s)": pytest.approx(2.5)}
+    assert horizon["position (m)"] == pytest.approx(1.5)
+
+
+def test_physics_floor_is_zero_unperturbed_and_small_perturbed():
+    model = load_model("pendulum-passive")
+    s0, u, f = release_trials(model, 3, 2.0, seed=0)
+    zero = physics_floor(model, s0, u, f, 50, np.random.default_rng(0), scale=0.0)
+    assert zero["mean_abs_error"] == 0.0 and all(max(c) == 0.0 for c in zero["group_curves"].values())
+    assert zero["valid_horizon"] == {g: 2.0 for g in zero["groups"]}
+    small = physics_floor(model, s0, u, f, 50, np.random.default_rng(0))
+    assert 0 < small["mean_abs_error"] < 1e-3
+    assert len(small["times"]) == len(small["group_curves"]["joint positions (rad)"]) == 5
+    assert small["n"] == 50 and small["perturbation"] == 1e-6
+
+
+def test_near_hover_controls_stay_in_their_bands_and_are_piecewise_linear():
+    layout = load_model("lander").layout
+    dt, steps = 0.01, 2000
+    u = near_hover_controls(layout, np.random.default_rng(0), 5, steps, dt)
+    assert u.shape == (5, steps, 4)
+    for i, name in enumerate(layout.control.names):
+        low, high = FLIGHT_BANDS[name]
+        assert np.all(u[..., i] >= low) and np.all(u[..., i] <= high)
+        assert u[..., i].max() - u[..., i].min() > 0.5 * (high - low)  # they do move about the band
+    # The slope changes only at the 2 s knots (every 200 steps).
+    bend = np.abs(np.diff(u, 2, axis=1)).max(axis=(0, 2))  # at step k + 1
+    knots = np.arange(199, steps - 2, 200)
+    assert np.all(np.delete(bend, knots) < 1e-12) and bend[knots].max() > 1e-6
+    assert np.allclose(u[:, ::200], np.random.default_rng(0).uniform(
+        [0.35, -0.15, -0.15, -0.15], [0.65, 0.15, 0.15, 0.15], (5, 11, 4))[:, :10])
+
+
+def test_flight_trials_start_at_the_landing_start():
+    model = load_model("lander")
+    start = get_task("lander-land").initial_state(model)
+    s0, u, f = flight_trials(model, start, 3, 4.0, seed=0)
+    assert s0.shape == (3, 13) and np.all(s0 == start) and s0[0, 2] == 8.0
+    assert u.shape == (3, 400, 4) and f.shape == (3, 400, 0)
+
+
+def test_fig12_tiny_end_to_end(tmp_path):
+    options = BenchOptions(models=("pendulum-passive",), super_steps=(50,), out=tmp_path / "out",
+                           cache=tmp_path / "cache", report=tmp_path / "BENCHMARKS.md",
+                           overrides={"examples": 2000, "max_epochs": 3}, command="test fig12", progress=False,
+                           multistep={"steps": 2, "max_epochs": 2, "window_runs": 6, "window_seconds": 3.0})
+    result = run_fig12(options, trials=3, seconds=5.0)
+    saved = json.loads((options.out / "fig12.json").read_text())
+    assert saved == json.loads(json.dumps(result))
+    v = saved["models"]["pendulum-passive"]["50"]
+    assert list(v["variants"]) == ["one-step", "multi-step"]  # pendulum-reach runs on the one-step emulator
+    one = v["variants"]["one-step"]
+    assert one["mean_abs_error"] == pytest.approx(v["mean_abs_error"]) and one["groups"] == pytest.approx(v["groups"])
+    groups = ["joint positions (rad)", "joint velocities (rad/s)"]
+    assert list(one["group_curves"]) == list(one["valid_horizon"]) == groups
+    assert all(len(c) == len(v["times"]) == 11 for c in one["group_curves"].values())
+    assert all(0 <= h <= 5.0 for h in one["valid_horizon"].values())
+    floor = saved["floor"]["pendulum-passive"]
+    assert 0 < floor["mean_abs_error"] < one["mean_abs_error"] and floor["n"] == 50
+    assert set(floor["valid_horizon"]) == set(groups)
+    assert "lander_flight" not in saved  # no lander in this run
+    assert (options.out / "fig12_groups.png").read_bytes()[:4] == b"\x89PNG"
+    report = (tmp_path / "BENCHMARKS.md").read_text()
+    assert "fig12_groups.png" in report and "| one-step N^50 |" in report and "| physics, 1e-06 apart |" in report
+    assert "floor" in fig12_summary(result)
+
+
+def test_report_renders_without_the_new_keys(tmp_path):
+    """An older fig12.json (no variants, floor or flight) still renders."""
+    out = tmp_path / "old"
+    out.mkdir()
+    old = {"command": "old", "machine": None, "trials": 3, "seconds": 5.0, "far_distance": 100.0, "plot": "fig12.png",
+           "models": {"pendulum-passive": {"50": {"command": "old", "groups": {}, "times": [0.0, 0.5],
+                                                  "curve": [0.0, 0.1], "mean_abs_error": 0.1, "per_variable": {}}}}}
+    (out / "fig12.json").write_text(json.dumps(old))
+    report = write_report(out, tmp_path / "R.md").read_text()
+    assert "## Fig. 12" in report and "valid horizon" not in report
