@@ -452,3 +452,26 @@ def test_refinement_adds_the_replays_transitions_and_never_the_benchmarks_goals(
     rng = np.random.default_rng(0 + GOAL_SEED_OFFSET)
     benchmark = {tuple(task.goal_sampler(rng).tolist()) for _ in range(20)} | {tuple(task.default_goal)}
     assert len(used) == 4 and not set(used) & benchmark
+
+
+def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, active_model):
+    """A run from zeros that misses the goal is followed by `restarts` runs from fixed random
+    starts (the same for every goal); iterations and seconds count all of them, the best run
+    is kept, and a run that meets the goal stops the search."""
+    emulator, _, _ = trained
+    task = dataclasses.replace(get_task("pendulum-reach"), name="pendulum-reach-restarts",
+                               synthesis=SynthesisSettings(iterations=2, restarts=3))
+    problem = TaskProblem(task, active_model, emulator, (0.4, 0.0, 0.0))
+    never = problem.synthesise(success=lambda states: False)
+    assert never.iterations == 8 and not never.succeeded and len(never.history) == 2
+    single = problem.synthesise(success=lambda states: False, iterations=2, initial_variables=np.zeros((20, 3)))
+    assert single.iterations == 2  # a warm start is a single run
+    calls = []
+
+    def second_start(states):
+        calls.append(1)
+        return len(calls) > 2  # met in the first iteration of the first restart
+    met = problem.synthesise(success=second_start)
+    assert met.succeeded and met.iterations == 3
+    again = problem.synthesise(success=lambda states: False)
+    assert again.history == never.history  # the same starts every time
