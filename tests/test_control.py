@@ -204,7 +204,9 @@ def test_task_settings_are_the_shipped_values():
     for name in ("truck-park", "lander-land"):
         assert get_task(name).synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0)
     for name in ("pendulum-reach", "truck-park", "lander-land"):
-        assert not get_task(name).emulator.regularise and get_task(name).emulator.refine == RefineSettings()
+        assert not get_task(name).emulator.regularise
+    assert get_task("pendulum-reach").emulator.refine == get_task("truck-park").emulator.refine == RefineSettings()
+    assert get_task("lander-land").emulator.refine is None
     assert get_task("truck-park").hard_goal == (-6.0, 3.0, 3.1) and get_task("lander-land").hard_goal == (-7.0, 6.0, -2.8)
     dolphin = get_task("dolphin-swim")
     assert dolphin.synthesis == SynthesisSettings("momentum", 10.0, 0.3, 20, 0.5, 0.01)

@@ -10,7 +10,6 @@ import numpy as np
 
 from ...rotations import yaw_numpy
 from .._objective import Objective, Squares, _active, effort
-from .._refine_settings import RefineSettings
 from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
 from ._rigid import angle_error, heading_term, tilt_angle, up_tilt
@@ -154,8 +153,9 @@ LANDER_LAND = Task(
     # flight's small attitude changes.
     emulator=EmulatorSettings(training={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3,
                                         "control_amplitude": (0.05, 1.0), "starts": "landing",
-                                        "normalisation": "robust", "loss": "huber"},
-                              refine=RefineSettings()),
+                                        "normalisation": "robust", "loss": "huber"}),
+    # Not refined by data aggregation: three rounds on landings raised its in-flight error
+    # from 0.61 to 0.99, and it met 2 of 20 random goals closed loop (docs/design.md).
     # Far off, turned round.
     hard_goal=(-7.0, 6.0, -2.8),
     synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
