@@ -152,6 +152,7 @@ def fidelity_emulators(options: BenchOptions, model_name: str, n: int) -> dict[s
         task = get_task(name)
         if task.model != model_name or task.n != n:
             continue
+        assert options.cache is not None  # BenchOptions.__post_init__ sets it
         emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
                                          retrain=options.retrain, progress=options.progress)
         if any(record["path"] == r["path"] for _, r in emulators.values()):
