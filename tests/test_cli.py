@@ -313,17 +313,20 @@ def test_control_refine_adds_replays_fine_tunes_and_writes_the_refined_emulator(
 @pytest.mark.parametrize("args, message", [
     (("--examples", -5), "at least 10 examples"),
     (("--n", 0), "at least 1 simulator step"),
-    (("--out", "{file}/x.npz"), "a file is in the way"),
-    (("--out", "{folder}"), "exists"),
+    (("--out", "{file}/x.npz"), "is a file, not a folder"),
+    (("--out", "{folder}"), "it is a folder"),
     (("--out", "{folder}", "--overwrite"), "it is a folder"),
     (("--windows", 3, "--window-runs", 1), "at least 2 runs"),
 ])
-def test_generate_bad_numbers_and_paths_are_one_line_errors(tmp_path, args, message):
+def test_generate_bad_numbers_and_paths_are_one_line_errors(tmp_path, args, message, capsys):
+    from neuroanimator.cli import main
+
     (tmp_path / "file").write_text("not a folder")
     (tmp_path / "folder").mkdir()
     args = [str(a).format(file=tmp_path / "file", folder=tmp_path / "folder") for a in args]
     if "--out" not in args:
         args += ["--out", str(tmp_path / "d.npz")]
-    result = run_cli("generate", "--model", "pendulum-passive", "--examples", 100, *args)
-    assert_one_line_error(result, message)
+    assert main(["generate", "--model", "pendulum-passive", "--examples", "100", *args]) == 2
+    err = capsys.readouterr().err.strip()  # checked before any work: no progress bar
+    assert err.startswith("neuroanimator: error:") and len(err.splitlines()) == 1 and message in err, err
     assert (tmp_path / "file").read_text() == "not a folder" and not (tmp_path / "d.npz").exists()

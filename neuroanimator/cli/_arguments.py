@@ -69,6 +69,21 @@ def refuse_existing(path: Path, flag="--overwrite"):
         raise NeuroAnimatorError(f"{path} exists; remove it or pass {flag}")
 
 
+def check_output_file(path: Path, overwrite: bool = False) -> None:
+    """Before any work: a one-line error if the output file `path` cannot be written (a file
+    where one of its folders should be, a folder at its place) or exists without
+    `overwrite`."""
+    if path.is_dir():
+        raise NeuroAnimatorError(f"cannot write {path}: it is a folder")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NeuroAnimatorError(f"cannot write {path}: {parent} is a file, not a folder")
+            break
+    if not overwrite:
+        refuse_existing(path)
+
+
 def csv(kind, cast=str):
     """An argparse type: comma-separated `kind`, each converted by `cast`."""
 

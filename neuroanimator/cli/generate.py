@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ._arguments import model_argument, refuse_existing
+from ._arguments import check_output_file, model_argument
 
 
 def add_parser(sub):
@@ -36,8 +36,7 @@ def run(args):
     from ..physics import load_model
 
     out = Path(args.out)
-    if not args.overwrite:
-        refuse_existing(out)
+    check_output_file(out, args.overwrite)
     model = load_model(args.model)
     t = time.perf_counter()
     ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds, windows=args.windows,
