@@ -276,19 +276,42 @@ def test_generate_windows_then_train_through_rollouts_and_resume(tmp_path):
                      "--rollout-noise", 0.05, "--resume")
     assert result.returncode == 0, result.stderr
     assert ckpt.read_bytes() == before
-    assert_one_line_error(run_cli("train", "--data", data, "--out", ckpt, "--rollout", 3), "exists")
-    # fine-tuning a checkpoint; windows longer than the dataset's, or none, are one-line errors
+    # fine-tuning a checkpoint through rollouts
     tuned = tmp_path / "t.npz"
     result = run_cli("train", "--data", data, "--out", tuned, "--rollout", 2, "--rollout-epochs", 1, "--init", ckpt)
     assert result.returncode == 0, result.stderr
-    assert_one_line_error(run_cli("train", "--data", data, "--out", tmp_path / "x.npz", "--rollout", 5),
-                          "hold 3 super steps", "--windows 5")
-    plain = tmp_path / "p.npz"
-    assert run_cli("generate", "--model", "pendulum-active", "--examples", 200, "--out", plain).returncode == 0
-    assert_one_line_error(run_cli("train", "--data", plain, "--out", tmp_path / "y.npz", "--rollout", 2),
-                          "no windows")
-    assert_one_line_error(run_cli("train", "--data", plain, "--out", tmp_path / "z.npz", "--init", ckpt), "--rollout")
-    assert not any((tmp_path / f).exists() for f in ("x.npz", "y.npz", "z.npz"))
+    assert load_checkpoint(tuned)[1]["training"]["steps"] == 2
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--out", "{ckpt}", "--rollout", 3), "exists"),
+    (("--out", "{x}", "--rollout", 5), "hold 3 super steps"),
+    (("--data", "{plain}", "--out", "{x}", "--rollout", 2), "no windows"),
+    (("--data", "{plain}", "--out", "{x}", "--init", "{ckpt}"), "--rollout"),
+])
+def test_bad_multistep_training_input_is_a_one_line_error(windows_file, trained, dataset_file, tmp_path, capsys,
+                                                          args, message):
+    from neuroanimator.cli import main
+
+    ckpt = tmp_path / "c.npz"
+    ckpt.write_bytes(trained[2].read_bytes())
+    names = {"ckpt": ckpt, "x": tmp_path / "x.npz", "plain": dataset_file}
+    args = [str(a).format(**names) for a in args]
+    if "--data" not in args:
+        args = ["--data", str(windows_file), *args]
+    assert main(["train", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("neuroanimator: error:") and message in err[-1], err
+    assert not (tmp_path / "x.npz").exists() and ckpt.read_bytes() == trained[2].read_bytes()
+
+
+@pytest.fixture(scope="module")
+def windows_file(tmp_path_factory, active_model):
+    from neuroanimator.data import generate
+
+    path = tmp_path_factory.mktemp("windows") / "w.npz"
+    generate(active_model, 50, 200, seed=0, windows=3, window_runs=4, window_seconds=3.0, progress=False).save(path)
+    return path
 
 
 def test_control_refine_adds_replays_fine_tunes_and_writes_the_refined_emulator(trained, dataset_file, tmp_path):
