@@ -19,14 +19,12 @@ from __future__ import annotations
 
 import re
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._errors import NeuroAnimatorError
 from ..data import smooth_random_inputs, typical_controls
-from ..emulate import compare
-from ..emulator import AbstractEmulator, TDelta
+from ..emulate import compare, state_error
+from ..emulator import AbstractEmulator
 from ..physics import (
     AbstractModel,
     Layout,
@@ -34,7 +32,6 @@ from ..physics import (
     check_inputs,
     every_super_step,
     hold,
-    wrap_angle_differences,
 )
 from ..rotations import normalise_numpy
 
@@ -197,26 +194,13 @@ def fidelity(layout: Layout, error: np.ndarray, step_seconds: float) -> dict:
     }
 
 
-def variant_fidelity(model: AbstractModel, emulator: AbstractEmulator, s0, u, f) -> tuple[dict, np.ndarray]:
+def variant_fidelity(model: AbstractModel, emulator: AbstractEmulator, s0, u, f, *,
+                     physical: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
     """An emulator's `fidelity` on trials (per-simulator-step inputs, sampled at the start
-    of each super step), and the physical model's super-step states `(trials, steps + 1, S)`."""
-    comparison = compare(model, emulator, s0, *super_step_inputs(u, f, emulator.n))
+    of each super step), and the physical model's super-step states `(trials, steps + 1, S)`;
+    `physical`: those states where already simulated for these trials and `n`."""
+    comparison = compare(model, emulator, s0, *super_step_inputs(u, f, emulator.n), physical=physical)
     return fidelity(model.layout, comparison.error, comparison.super_step_seconds), comparison.physical
-
-
-def layout_error(layout: Layout, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """`emulate.state_error` on a model's layout (no emulator needed): |other - reference|
-    per state-change entry, hinge angles wrapped, orientations as rotation vectors, a free
-    body's position and velocity in the reference's heading frame (computed in float32 where
-    there are quaternions, as for the emulators)."""
-    if layout.quaternion_indices:
-        ref, oth = (jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32) for a in (reference, other))
-        difference = jax.vmap(TDelta(layout.quaternion_indices))(ref, oth)
-        difference = jax.vmap(layout.frame.change_to_local)(ref, difference)
-        difference = np.asarray(difference, np.float64).reshape(reference.shape[:-1] + (-1,))
-    else:
-        difference = np.asarray(other, np.float64) - np.asarray(reference, np.float64)
-    return np.abs(wrap_angle_differences(layout, difference))
 
 
 def perturbed(layout: Layout, states: np.ndarray, scale: float, rng: np.random.Generator) -> np.ndarray:
@@ -247,7 +231,7 @@ def physics_floor(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generat
     s1 = perturbed(model.layout, s0, scale, rng)
     other = every_super_step(model.simulate(s1, hold(us, n), hold(fs, n)), n, s1)
     step_seconds = n * model.dt
-    error = layout_error(model.layout, np.asarray(reference), other)
+    error = state_error(model.layout, np.asarray(reference), other)
     return {**fidelity(model.layout, error, step_seconds), "times": (np.arange(error.shape[1]) * step_seconds).tolist(),
             "n": n, "perturbation": scale}
 

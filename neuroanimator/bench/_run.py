@@ -121,7 +121,8 @@ def _near_and_far(model, emulator, s0, u, f, seed: int) -> tuple[dict, dict]:
     far = _fig12.drift(model, emulator, far_states, u, f)
     frame = model.layout.frame
     deviation = {
-        f"{side}_far_vs_near": float(np.max(state_error(emulator, near[side], frame.into_frames(far[side], moves))))
+        f"{side}_far_vs_near": float(np.max(state_error(emulator.layout, near[side],
+                                                         frame.into_frames(far[side], moves))))
         for side in ("emulated", "physical")
     }
     return near, {**_summary(far), "emulator_far_vs_near": deviation["emulated_far_vs_near"],
@@ -238,8 +239,8 @@ def _lander_flight(options: BenchOptions, emulators: dict, n: int, trials: int, 
     model = load_model("lander")
     s0, u, f = _fig12.flight_trials(model, get_task(FLIGHT_TASK).initial_state(model), trials, seconds, options.seed)
     measured, reference = {}, None
-    for label, (emulator, _) in emulators.items():
-        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f)
+    for label, (emulator, _) in emulators.items():  # one physical run serves every variant
+        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference)
     floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed, flight=True), reference=reference)
     return {"command": options.command, "protocol": _fig12.FLIGHT_PROTOCOL, "trials": trials, "seconds": seconds,
             "n": n, "times": floor["times"], "floor": floor, "variants": measured}
@@ -276,7 +277,7 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
                         measured[label] = _fig12.fidelity(model.layout, error, e.dt)
                     else:
                         bar.set_postfix_str(f"{model_name} N^{n} {label}")
-                        measured[label], _ = _fig12.variant_fidelity(model, e, s0, u, f)
+                        measured[label], _ = _fig12.variant_fidelity(model, e, s0, u, f, physical=physical)
                 result["variants"] = measured
                 if n == steps[0]:
                     bar.set_postfix_str(f"{model_name} physics floor")

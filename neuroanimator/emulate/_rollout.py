@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..emulator import AbstractEmulator, TDelta
-from ..physics import AbstractModel, check_inputs, every_super_step, hold, wrap_angle_differences
+from ..physics import AbstractModel, Layout, check_inputs, every_super_step, hold, wrap_angle_differences
 
 
 def resample(states: np.ndarray, step_seconds: float, fps: float) -> np.ndarray:
@@ -48,27 +48,31 @@ class Comparison:
     super_step_seconds: float
 
 
-def compare(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls=None, forces=None, *, steps=None) -> Comparison:
+def compare(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls=None, forces=None, *, steps=None,
+            physical: np.ndarray | None = None) -> Comparison:
     """Drive the physical model and the emulator with the same super-step inputs.
 
     - `controls`: `(batch, super_steps, control_size)`, each held for `n` simulator steps on
       the physical model (as in the training data); `forces` likewise.
+    - `physical`: the physical run of these inputs where already simulated (a `Comparison`'s
+      `physical`, for another emulator of the same `n`), so it is not simulated again.
     """
     s0, u, f = check_inputs(emulator.layout, initial_states, controls, forces, steps)
     n = emulator.n
-    physical = every_super_step(model.simulate(s0, hold(u, n), hold(f, n)), n, s0)
+    if physical is None:
+        physical = every_super_step(model.simulate(s0, hold(u, n), hold(f, n)), n, s0)
     emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u, f)], axis=1)
-    return Comparison(physical, emulated, state_error(emulator, physical, emulated), emulator.dt)
+    return Comparison(physical, emulated, state_error(emulator.layout, physical, emulated), emulator.dt)
 
 
-def state_error(emulator: AbstractEmulator, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """|other - reference| per state-change entry (angles wrapped, orientations as rotation
-    vectors), for arrays `(..., state_size)`.
+def state_error(layout: Layout, reference: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """|other - reference| per state-change entry of `layout` (angles wrapped, orientations
+    as rotation vectors), for arrays `(..., state_size)`: an emulator's against the physics,
+    or the physics against itself.
 
     For a free body the position and velocity differences are taken in the reference's
     heading frame (along and across its heading), so the error does not depend on which way
     the world's axes point: the same motion turned about the vertical has the same error."""
-    layout = emulator.layout
     if layout.quaternion_indices:
         ref, oth = (jnp.asarray(a.reshape(-1, a.shape[-1]), jnp.float32) for a in (reference, other))
         difference = jax.vmap(TDelta(layout.quaternion_indices))(ref, oth)
@@ -76,7 +80,7 @@ def state_error(emulator: AbstractEmulator, reference: np.ndarray, other: np.nda
         difference = np.asarray(difference, np.float64).reshape(reference.shape[:-1] + (-1,))
     else:
         difference = other - reference
-    return np.abs(wrap_angle_differences(emulator.layout, difference))
+    return np.abs(wrap_angle_differences(layout, difference))
 
 
 def median_seconds(fn, repeats: int) -> float:
