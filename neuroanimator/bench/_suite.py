@@ -142,19 +142,31 @@ def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool 
     """The training data of `spec`, from the cache (`<model>-N<n>-data-<key>.npz`) or sampled
     now and cached; returns it and the seconds its sampling took (0 when cached)."""
     path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(model.cache_key)}.npz"
+    return _cached_data(path, lambda: generate(
+        model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
+        angle_range=spec.angle_range, velocity_range=spec.velocity_range, rest_fraction=spec.rest_fraction,
+        control_amplitude=spec.control_amplitude, starts=spec.starts, progress=progress), retrain=retrain)
+
+
+def _cached_data(path: Path, sample, *, retrain: bool) -> tuple[Dataset, float]:
+    """The dataset at `path`, or `sample()`d now and saved there (also when the file is
+    unreadable, or with `retrain`); returns it and the seconds sampling took (0 when cached)."""
     if path.exists() and not retrain:
         try:
             return Dataset.load(path), 0.0
         except (NeuroAnimatorError, KeyError, OSError, ValueError):
             pass  # unreadable: sample it again
     t = time.perf_counter()
-    dataset = generate(model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
-                       angle_range=spec.angle_range, velocity_range=spec.velocity_range,
-                       rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude,
-                       starts=spec.starts, progress=progress)
+    dataset = sample()
     seconds = time.perf_counter() - t
     dataset.save(path)
     return dataset, seconds
+
+
+def _trained_on() -> dict:
+    """Where and when an emulator is trained now (its record's `trained_on`)."""
+    machine = machine_info()
+    return {k: machine[k] for k in ("cpu", "cores", "date")}
 
 
 def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool = False,
@@ -182,9 +194,8 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     t = time.perf_counter()
     emulator, meta = train(dataset, scratch, spec.config, progress=progress)
     train_seconds = time.perf_counter() - t
-    machine = machine_info()
     record = {
-        "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},
+        "trained_on": _trained_on(),
         "data_seconds": data_seconds,
         "train_seconds": train_seconds,
         "validation_loss": meta["validation_loss"],
@@ -214,21 +225,11 @@ def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, 
                    "windows": rollout.steps, "window_runs": window_runs, "window_seconds": window_seconds}
     key = hashlib.sha256(json.dumps({**window_spec, "model_hash": model.cache_key}, sort_keys=True).encode()).hexdigest()[:12]
     data_path = cache_dir / f"{model.name}-N{spec.n}-windows-{key}.npz"
-    t = time.perf_counter()
-    windows = None
-    if data_path.exists() and not retrain:
-        try:
-            windows = Dataset.load(data_path)
-        except (NeuroAnimatorError, KeyError, OSError, ValueError):
-            windows = None  # unreadable: sample again
-    data_seconds = 0.0
-    if windows is None:
-        windows = generate(model, spec.n, 0, seed=spec.data_seed, angle_range=spec.angle_range,
-                           velocity_range=spec.velocity_range, rest_fraction=spec.rest_fraction,
-                           control_amplitude=spec.control_amplitude, starts=spec.starts, windows=rollout.steps,
-                           window_runs=window_runs, window_seconds=window_seconds, progress=progress)
-        windows.save(data_path)
-        data_seconds = time.perf_counter() - t
+    windows, data_seconds = _cached_data(data_path, lambda: generate(
+        model, spec.n, 0, seed=spec.data_seed, angle_range=spec.angle_range, velocity_range=spec.velocity_range,
+        rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude, starts=spec.starts,
+        windows=rollout.steps, window_runs=window_runs, window_seconds=window_seconds, progress=progress),
+        retrain=retrain)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()
@@ -236,9 +237,8 @@ def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, 
     emulator, meta = train_multistep(windows, scratch, spec.config, rollout, init=(base, base_meta),
                                      regulariser=regulariser, progress=progress)
     rollout_seconds = time.perf_counter() - t
-    machine = machine_info()
     record = {
-        "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},
+        "trained_on": _trained_on(),
         "data_seconds": base_record["data_seconds"] + data_seconds,
         "one_step_seconds": base_record["train_seconds"], "rollout_seconds": rollout_seconds,
         "train_seconds": base_record["train_seconds"] + rollout_seconds,
@@ -280,9 +280,8 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
             pass  # unreadable: refine again
     dataset, _ = cached_dataset(spec, Path(cache_dir), model, progress=progress)
     refined, refinement = refine(task, model, emulator, dataset, settings, config=spec.config, progress=progress)
-    machine = machine_info()
     refined_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")},
-                      "trained_on": {k: machine[k] for k in ("cpu", "cores", "date")},
+                      "trained_on": _trained_on(),
                       "one_step_seconds": record["train_seconds"], "refinement": refinement,
                       "train_seconds": record["train_seconds"] + refinement["seconds"],
                       "validation_loss": refinement["rounds"][-1]["validation_loss"]}
