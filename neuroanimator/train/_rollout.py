@@ -25,6 +25,7 @@ from .. import _io
 from .._errors import NeuroAnimatorError
 from ..emulator import AbstractEmulator, TDelta, load_checkpoint
 from ._loop import Budget, Checkpointer, Problem, adam_over_budget, run, trainable_partition
+from ._train import train
 
 
 def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
@@ -140,6 +141,16 @@ class RolloutConfig:
             raise NeuroAnimatorError(f"the rollout learning rate must be a positive number, got {self.learning_rate}")
 
 
+def _one_step_record(meta: dict) -> dict:
+    """What a multi-step checkpoint records of the one-step emulator it started from: model,
+    seed and dataset, and under `one_step` its training settings, loss and epochs."""
+    progress = meta.get("progress")
+    return {"model": meta["model"], "model_hash": meta["model_hash"], "seed": meta.get("seed"),
+            "dataset": meta.get("dataset"),
+            "one_step": {"training": meta.get("training"), "validation_loss": meta.get("validation_loss"),
+                         **({"epochs": progress["epoch"]} if progress else {})}}
+
+
 def train_multistep(dataset, checkpoint_path: str | Path | None, config, rollout: RolloutConfig, *,
                     init: tuple[AbstractEmulator, dict] | None = None, regulariser=None, resume: bool = False,
                     progress: bool = True) -> tuple[AbstractEmulator, dict]:
@@ -153,8 +164,6 @@ def train_multistep(dataset, checkpoint_path: str | Path | None, config, rollout
     (`model`, `dataset`, ...; its `training` under `one_step`) with the rollout's
     `training`, `progress` and `validation_loss`.
     """
-    from ._train import train
-
     if rollout.regularise and regulariser is None:
         raise NeuroAnimatorError("the model has no regularisation steps to train through")
     train_w, val_w = dataset.windows("train", rollout.steps), dataset.windows("validation", rollout.steps)
@@ -163,28 +172,23 @@ def train_multistep(dataset, checkpoint_path: str | Path | None, config, rollout
     path = None if checkpoint_path is None else Path(checkpoint_path)
     if path is not None and path.exists() and not resume:
         raise NeuroAnimatorError(f"{path} exists; pass --resume to continue it or choose another --out")
-    in_rollout = False
+    loaded = None
     if resume:
         if path is None or not path.exists():
             raise NeuroAnimatorError(f"nothing to resume: {path} does not exist")
-        _, meta, _ = load_checkpoint(path)
-        in_rollout = meta.get("training", {}).get("kind") == "rollout"
+        loaded = load_checkpoint(path)
+    in_rollout = loaded is not None and loaded[1].get("training", {}).get("kind") == "rollout"
     if in_rollout:
-        assert path is not None  # resume needs the file
-        emulator, meta, _ = load_checkpoint(path)
+        assert loaded is not None
+        emulator, meta, _ = loaded
         base = {k: v for k, v in meta.items() if k not in ("training", "progress", "validation_loss")}
-    elif init is not None:
-        emulator, meta = init
-        dataset.check_matches(meta["model"], meta["model_hash"], emulator.n)
-        base = {"model": meta["model"], "model_hash": meta["model_hash"], "seed": meta.get("seed"),
-                "dataset": meta.get("dataset"), "one_step": {"training": meta.get("training"),
-                                                             "validation_loss": meta.get("validation_loss")}}
     else:
-        emulator, meta = train(dataset, path, config, resume=resume, progress=progress)
-        base = {"model": meta["model"], "model_hash": meta["model_hash"], "seed": meta["seed"],
-                "dataset": meta["dataset"], "one_step": {"training": meta["training"],
-                                                         "validation_loss": meta["validation_loss"],
-                                                         "epochs": meta["progress"]["epoch"]}}
+        if init is not None:
+            emulator, meta = init
+            dataset.check_matches(meta["model"], meta["model_hash"], emulator.n)
+        else:
+            emulator, meta = train(dataset, path, config, resume=resume, progress=progress)
+        base = _one_step_record(meta)
     windows = {**dataset.metadata["windows"], "dataset_sha256": dataset.metadata.get("arrays_sha256")
                or _io.digest(dataset.arrays)}
     if in_rollout and meta.get("windows", {}).get("dataset_sha256") != windows["dataset_sha256"]:
