@@ -170,6 +170,19 @@ def generate(
     )
 
 
+def _super_step_runs(model: AbstractModel, s0: np.ndarray, u: np.ndarray, f: np.ndarray | None, n: int,
+                     progress: bool, chunk: int = 64) -> np.ndarray:
+    """Physical runs from `s0` under per-super-step controls `u` (and forces `f`; None:
+    none), each held over its super step of `n`, simulated `chunk` runs at a time: the
+    states at every super step from the start, `(runs, T + 1, S)`."""
+    states = []
+    for i in tqdm(range(0, len(s0), chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
+        part = slice(i, i + chunk)
+        forces = None if f is None else hold(f[part], n)
+        states.append(every_super_step(model.simulate(s0[part], hold(u[part], n), forces), n))
+    return np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
+
+
 def _cut_windows(trajectory: np.ndarray, inputs: list[np.ndarray], steps: int) -> tuple[np.ndarray, list[np.ndarray]]:
     """Every window of `steps` super steps of runs: states `(runs, T + 1, S)` ->
     `(runs * (T - steps + 1), steps + 1, S)`, per-super-step inputs `(runs, T, size)` ->
@@ -199,11 +212,7 @@ def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, sec
         s0[rng.uniform(size=runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
     u = typical_controls(model, rng, runs, super_steps, model.dt * n, amplitude_range=sampling["control_amplitude"])
     f = smooth_random_inputs(rng, layout.force, runs, super_steps, model.dt * n)
-    chunk, states = 64, []
-    for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
-        part = slice(i, i + chunk)
-        states.append(every_super_step(model.simulate(s0[part], hold(u[part], n), hold(f[part], n)), n))
-    trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
+    trajectory = _super_step_runs(model, s0, u, f, n, progress)
     window_states, (window_controls, window_forces) = _cut_windows(trajectory, [u, f], steps)
     per_run = super_steps - steps + 1
     validation_runs = max(1, round(runs * fractions[1] / (fractions[0] + fractions[1])))
@@ -230,10 +239,7 @@ def sample_windows(model: AbstractModel, n: int, runs: int, seconds: float, step
         raise ValueError(f"runs of {seconds} s hold fewer than {steps} super steps of {model.dt * n} s")
     s0 = model.sample_release_states(rng, runs)
     u = typical_controls(model, rng, runs, super_steps, model.dt * n)
-    states, chunk = [], 64
-    for i in tqdm(range(0, runs, chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
-        states.append(every_super_step(model.simulate(s0[i : i + chunk], hold(u[i : i + chunk], n)), n))
-    trajectory = np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
+    trajectory = _super_step_runs(model, s0, u, None, n, progress)
     window_states, (window_controls,) = _cut_windows(trajectory, [u], steps)
     return {"states": window_states.astype(np.float32), "controls": window_controls.astype(np.float32),
             "run_states": trajectory.astype(np.float32), "run_controls": u.astype(np.float32)}
