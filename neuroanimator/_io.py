@@ -44,22 +44,24 @@ def atomic_path(path: str | Path, *, suffix: str = "") -> Iterator[Path]:
     renamed over `path` when the block ends, removed when it raises, so that a reader sees the
     old file or the new, never half of one."""
     path = Path(path)
+    tmp = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=suffix)
-    except (FileExistsError, NotADirectoryError):
-        raise NeuroAnimatorError(f"cannot write {path}: a file is in the way of its folder") from None
-    except PermissionError:
-        raise NeuroAnimatorError(f"cannot write {path}: permission denied") from None
-    if path.is_dir():
-        os.unlink(tmp)
-        raise NeuroAnimatorError(f"cannot write {path}: it is a folder")
-    os.close(fd)
-    try:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=suffix)
+        except (FileExistsError, NotADirectoryError):
+            raise NeuroAnimatorError(f"cannot write {path}: a file is in the way of its folder") from None
+        except PermissionError:
+            raise NeuroAnimatorError(f"cannot write {path}: permission denied") from None
+        os.close(fd)
+        if path.is_dir():
+            raise NeuroAnimatorError(f"cannot write {path}: it is a folder")
         yield Path(tmp)
         os.replace(tmp, path)
+    except OSError as e:  # a full disk, a quota: the earlier file, if any, is left as it was
+        raise NeuroAnimatorError(f"cannot write {path}: {e.strerror or e}") from e
     finally:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
 
 

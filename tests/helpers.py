@@ -1,5 +1,8 @@
 """Plain helpers shared by several test files: a small emulator trained in one call, the dolphin's wave."""
 
+import contextlib
+import signal
+
 import numpy as np
 
 from neuroanimator.data import generate
@@ -23,3 +26,20 @@ def travelling_wave(model, seconds, frequency=0.5, lag=1.2):
         u[:, 3 * half] = 0.5 * (1 + wave)
         u[:, 3 * half + 1] = u[:, 3 * half + 2] = 0.5 * (1 - wave)
     return u[None]
+
+
+@contextlib.contextmanager
+def interrupt_after(seconds: float):
+    """Interrupt the block as a user's Ctrl-C would (KeyboardInterrupt) once it has run
+    `seconds`, if it is still running."""
+
+    def interrupt(*_):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, interrupt)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)

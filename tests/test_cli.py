@@ -249,7 +249,7 @@ def test_bench_cli_tiny(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (("--models", "nonesuch"), "unknown model"),
-    (("--n", "0"), "super timesteps must be positive"),
+    (("--n", "0"), "--n: each of the comma-separated integers must be an integer >= 1, got 0"),
 ])
 def test_bench_cli_bad_input(tmp_path, args, message):
     r = run_cli("bench", "table2", *args, "--out", tmp_path / "b", "--no-report")
@@ -334,12 +334,16 @@ def test_control_refine_adds_replays_fine_tunes_and_writes_the_refined_emulator(
 
 
 @pytest.mark.parametrize("args, message", [
-    (("--examples", -5), "at least 10 examples"),
-    (("--n", 0), "at least 1 simulator step"),
+    (("--examples", -5), "--examples: must be an integer >= 0, got -5"),
+    (("--examples", 5), "need at least 10 examples"),
+    (("--n", 0), "--n: must be an integer >= 1, got 0"),
     (("--out", "{file}/x.npz"), "is a file, not a folder"),
     (("--out", "{folder}"), "it is a folder"),
     (("--out", "{folder}", "--overwrite"), "it is a folder"),
-    (("--windows", 3, "--window-runs", 1), "at least 2 runs"),
+    (("--windows", 3, "--window-runs", 1), "--window-runs: must be an integer >= 2, got 1"),
+    (("--run-seconds", "nan"), "--run-seconds: must be a number > 0, got nan"),
+    (("--examples", 10**12), "at most 2147483647"),
+    (("--examples", 2_000_000_000), "would need about"),
 ])
 def test_generate_bad_numbers_and_paths_are_one_line_errors(tmp_path, args, message, capsys):
     from neuroanimator.cli import main

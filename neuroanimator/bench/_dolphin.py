@@ -28,6 +28,8 @@ import jax
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._checks import COUNT, NON_NEGATIVE, SECONDS, Range, check_fields
+from .._errors import NeuroAnimatorError
 from ..data import Dataset, sample_windows, typical_controls
 from ..emulate import compare, time_against_physics
 from ..emulator import HierarchicalEmulator, load_checkpoint
@@ -223,22 +225,27 @@ class DolphinSettings:
       median of `repeats`; `video` renders the swim.
     """
 
-    examples: int = 40_000
-    train_seconds: float = 240.0
-    trial_count: int = 30
-    seconds: float = 60.0
-    repeats: int = 5
-    monolithic_hidden: int = 128
+    examples: int = dataclasses.field(default=40_000, metadata=Range(100, integer=True).field())
+    train_seconds: float = dataclasses.field(default=240.0, metadata=SECONDS.field())
+    trial_count: int = dataclasses.field(default=30, metadata=COUNT.field())
+    seconds: float = dataclasses.field(default=60.0, metadata=SECONDS.field())
+    repeats: int = dataclasses.field(default=5, metadata=COUNT.field())
+    monolithic_hidden: int = dataclasses.field(default=128, metadata=COUNT.field())
     video: bool = True
-    physical_steps: int = 20_000
-    input_noise: float = 0.03
-    rollout_steps: int = 4
-    rollout_share: float = 0.6
-    window_runs: int = 200
-    window_seconds: float = 40.0
-    validation_runs: int = 60
+    physical_steps: int = dataclasses.field(default=20_000, metadata=COUNT.field())
+    input_noise: float = dataclasses.field(default=0.03, metadata=NON_NEGATIVE.field())
+    rollout_steps: int = dataclasses.field(default=4, metadata=COUNT.field())
+    rollout_share: float = dataclasses.field(default=0.6, metadata=Range(0, 1, above=True, below=True).field())
+    window_runs: int = dataclasses.field(default=200, metadata=Range(2, integer=True).field())
+    window_seconds: float = dataclasses.field(default=40.0, metadata=SECONDS.field())
+    validation_runs: int = dataclasses.field(default=60, metadata=COUNT.field())
     select: str | None = "targets"
-    tuned_seeds: int = 3
+    tuned_seeds: int = dataclasses.field(default=3, metadata=COUNT.field())
+
+    def __post_init__(self):
+        check_fields(self)
+        if self.select is not None and self.select not in SCORES:
+            raise NeuroAnimatorError(f"select is one of {', '.join(SCORES)} or None, not {self.select!r}")
 
 
 def run_dolphin(options, settings: DolphinSettings = DolphinSettings()) -> dict:
@@ -253,10 +260,6 @@ def run_dolphin(options, settings: DolphinSettings = DolphinSettings()) -> dict:
     input_noise, rollout_steps, rollout_share = c.input_noise, c.rollout_steps, c.rollout_share
     window_runs, window_seconds, validation_runs = c.window_runs, c.window_seconds, c.validation_runs
     select, tuned_seeds = c.select, c.tuned_seeds
-    if tuned_seeds < 1:
-        raise ValueError("tuned_seeds >= 1 is needed")
-    if select is not None and select not in SCORES:
-        raise ValueError(f"select is one of {', '.join(SCORES)} or None, not {select!r}")
     model = load_model("dolphin")
     ds, data_record = dataset(options, examples, options.progress)
     train_split, validation = ds.split("train"), ds.split("validation")

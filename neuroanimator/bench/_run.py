@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._checks import COUNT, check, check_memory
 from ..control import get_task, task_names
 from ..emulate import state_error
 from ..emulator import AbstractEmulator
@@ -42,12 +43,24 @@ def _merged_rows(options: BenchOptions, name: str, rows: list[dict], key: str = 
     return kept + [{"command": options.command, **r} for r in rows]
 
 
+# `run_table2`'s numeric arguments, checked by it and used by `neuroanimator bench table2`.
+TABLE2_RANGES = {name: COUNT for name in ("physical_steps", "repeats", "batch", "batch_physical_steps", "batch_repeats")}
+
+
 def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_STEPS, repeats: int = 21,
                batch: int = _table2.BATCH, batch_physical_steps: int = _table2.BATCH_PHYSICAL_STEPS,
                batch_repeats: int = 3) -> dict:
     """Table 2 for every model and super timestep (the dolphin also with regularisation),
     plus a batched line per rigid-body model at the super timestep nearest 50. Rows of the
     models not run now are kept from the earlier result."""
+    check(TABLE2_RANGES, physical_steps=physical_steps, repeats=repeats, batch=batch,
+          batch_physical_steps=batch_physical_steps, batch_repeats=batch_repeats)
+    for name in options.models:  # MuJoCo's states, controls and forces at every step, twice
+        layout = load_model(name).layout
+        row = layout.state.size + layout.control.size + layout.force.size
+        check_memory(8 * 2 * row * max(physical_steps, batch * batch_physical_steps),
+                     f"timing {physical_steps} steps and a batch of {batch} x {batch_physical_steps} steps of {name}",
+                     "ask for fewer --steps, --batch or --batch-steps")
     rows, batched = [], []
     tasks = options.tasks()
     with _bar(options, len(tasks) + len(options.models), "bench table2") as bar:

@@ -9,9 +9,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
 from ..control import refine
@@ -148,14 +151,21 @@ def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool 
         control_amplitude=spec.control_amplitude, starts=spec.starts, progress=progress), retrain=retrain)
 
 
+def _warn_unreadable(path: Path, error: Exception, remedy: str) -> None:
+    """One line on stderr (on a line of its own beside progress bars): a cache entry could
+    not be used and is made again."""
+    reason = str(error).replace(str(path), "").strip(" :") if isinstance(error, NeuroAnimatorError) else repr(error)
+    tqdm.write(f"neuroanimator: warning: cache entry {path} is unusable ({reason}); {remedy}", file=sys.stderr)
+
+
 def _cached_data(path: Path, sample, *, retrain: bool) -> tuple[Dataset, float]:
     """The dataset at `path`, or `sample()`d now and saved there (also when the file is
     unreadable, or with `retrain`); returns it and the seconds sampling took (0 when cached)."""
     if path.exists() and not retrain:
         try:
             return Dataset.load(path), 0.0
-        except (NeuroAnimatorError, KeyError, OSError, ValueError):
-            pass  # unreadable: sample it again
+        except (NeuroAnimatorError, KeyError, OSError, ValueError) as e:
+            _warn_unreadable(path, e, "sampling it again")
     t = time.perf_counter()
     dataset = sample()
     seconds = time.perf_counter() - t
@@ -183,8 +193,8 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
         try:
             emulator, meta, _ = load_checkpoint(path)
             return emulator, {**meta["benchmark"], "cached": True, "path": str(path)}
-        except (NeuroAnimatorError, KeyError):
-            pass  # unreadable or from an older layout: train it again
+        except (NeuroAnimatorError, KeyError) as e:  # unreadable, or from an older layout
+            _warn_unreadable(path, e, "training it again")
     cache_dir.mkdir(parents=True, exist_ok=True)
     if spec.rollout is not None:
         return _multistep_emulator(spec, model, cache_dir, path, retrain=retrain, progress=progress)
@@ -276,8 +286,8 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
         try:
             refined, meta, _ = load_checkpoint(path)
             return refined, {**meta["benchmark"], "cached": True, "path": str(path)}
-        except (NeuroAnimatorError, KeyError):
-            pass  # unreadable: refine again
+        except (NeuroAnimatorError, KeyError) as e:
+            _warn_unreadable(path, e, "refining it again")
     dataset, _ = cached_dataset(spec, Path(cache_dir), model, progress=progress)
     refined, refinement = refine(task, model, emulator, dataset, settings, config=spec.config, progress=progress)
     refined_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")},

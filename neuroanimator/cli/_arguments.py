@@ -5,7 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .._checks import field_range
 from .._errors import NeuroAnimatorError
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse's parser with its errors on one line, `neuroanimator: error: ...`, as every
+    other error of the command line (argparse prints the usage first, over several lines)."""
+
+    def error(self, message):
+        self.exit(2, f"neuroanimator: error: {message} (see `{self.prog} --help`)\n")
 
 
 def model_argument(parser, default="pendulum-active", required=False):
@@ -22,21 +31,25 @@ def train_arguments(p, **defaults):
     from ..train import METHODS, TrainConfig
 
     d = TrainConfig(**defaults)
+
+    def kind(name):  # the option's type: the range that TrainConfig declares for the field
+        return field_range(TrainConfig, name).argument()
+
     g = p.add_argument_group("network and training")
-    g.add_argument("--hidden", type=int, default=d.hidden, help=f"hidden units (paper: 20 for the pendulum; default {d.hidden})")
-    g.add_argument("--depth", type=int, default=d.depth, help=f"hidden layers (paper: 1; default {d.depth})")
+    g.add_argument("--hidden", type=kind("hidden"), default=d.hidden, help=f"hidden units (paper: 20 for the pendulum; default {d.hidden})")
+    g.add_argument("--depth", type=kind("depth"), default=d.depth, help=f"hidden layers (paper: 1; default {d.depth})")
     g.add_argument("--activation", default=d.activation, choices=["sigmoid", "tanh", "relu", "silu"],
                    help="hidden-unit activation (paper: logistic sigmoid)")
     g.add_argument("--method", default=d.method, choices=METHODS,
                    help="adam (default, cosine-decayed), sgd-momentum (paper: mini-batch ~30 with momentum), "
                         "lbfgs (full batch, second order; the paper used conjugate gradient)")
-    g.add_argument("--lr", type=float, default=None, help="learning rate (default: 3e-3 adam, 0.02 sgd-momentum, 1.0 lbfgs)")
-    g.add_argument("--momentum", type=float, default=d.momentum, help=f"momentum for sgd-momentum (default {d.momentum})")
-    g.add_argument("--batch-size", type=int, default=None, help="mini-batch size (default: 64 adam, 30 sgd-momentum)")
-    g.add_argument("--max-epochs", type=int, default=d.max_epochs, help=f"epoch budget (default {d.max_epochs})")
-    g.add_argument("--patience", type=int, default=d.patience,
+    g.add_argument("--lr", type=kind("learning_rate"), default=None, help="learning rate (default: 3e-3 adam, 0.02 sgd-momentum, 1.0 lbfgs)")
+    g.add_argument("--momentum", type=kind("momentum"), default=d.momentum, help=f"momentum for sgd-momentum (default {d.momentum})")
+    g.add_argument("--batch-size", type=kind("batch_size"), default=None, help="mini-batch size (default: 64 adam, 30 sgd-momentum)")
+    g.add_argument("--max-epochs", type=kind("max_epochs"), default=d.max_epochs, help=f"epoch budget (default {d.max_epochs})")
+    g.add_argument("--patience", type=kind("patience"), default=d.patience,
                    help=f"stop after this many epochs without validation improvement (default {d.patience})")
-    g.add_argument("--max-seconds", type=float, default=None,
+    g.add_argument("--max-seconds", type=kind("max_seconds"), default=None,
                    help="stop training after this wall time (adam then anneals its learning rate over this budget)")
     g.add_argument("--normalisation", default=d.normalisation, choices=["per-variable", "pooled", "robust"],
                    help="T_sigma per variable (default), pooled per group (paper Appendix A), or robust: outputs "
@@ -45,10 +58,10 @@ def train_arguments(p, **defaults):
     g.add_argument("--loss", default=d.loss, choices=["mse", "huber"],
                    help="training loss on the normalised state change: mse (paper) or huber (squared within one "
                         "normalised unit, linear beyond: unfittable outliers pull less; beyond the paper)")
-    g.add_argument("--input-noise", type=float, default=d.input_noise,
+    g.add_argument("--input-noise", type=kind("input_noise"), default=d.input_noise,
                    help="train on input states perturbed by this many standard deviations of each variable's "
                         "one-step change, targets to the true next state (beyond the paper; default 0: off)")
-    g.add_argument("--train-seed", type=int, default=d.seed, help="seed for weights and mini-batch order")
+    g.add_argument("--train-seed", type=kind("seed"), default=d.seed, help="seed for weights and mini-batch order")
 
 
 def train_config(args):
@@ -92,6 +105,8 @@ def csv(kind, cast=str):
             items = tuple(cast(x.strip()) for x in text.split(",") if x.strip())
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected comma-separated {kind}, got {text!r}") from None
+        except argparse.ArgumentTypeError as e:
+            raise argparse.ArgumentTypeError(f"each of the comma-separated {kind} {e}") from None
         if not items:
             raise argparse.ArgumentTypeError(f"expected at least one {kind}")
         return items

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _io
+from .._checks import check_memory
 from .._errors import NeuroAnimatorError
 from ..data import smooth_random_inputs, typical_controls
 from ..emulate import compare, resample, time_against_physics
@@ -68,6 +69,11 @@ def run_emulation(
     super_steps = round(seconds / emulator.dt)
     if super_steps < 1:
         raise NeuroAnimatorError(f"--seconds must cover at least one super timestep ({emulator.dt} s)")
+    layout = emulator.layout
+    row = 2 * layout.state.size + layout.control.size + layout.force.size
+    # The physical run at every simulator step, the two animations' frames, and their copies.
+    check_memory(8 * 4 * (super_steps * emulator.n * row + seconds * fps * 2 * layout.state.size),
+                 f"an emulation of {seconds:g} s at {fps:g} fps", "ask for fewer --seconds")
     rng = np.random.default_rng(seed)
     s0, u, f = fresh_inputs(model, emulator, super_steps, rng)
     if initial_state is not None:

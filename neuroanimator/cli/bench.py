@@ -3,15 +3,23 @@ time, the dolphin and controller synthesis, written to <out>/<benchmark>.json an
 
 from __future__ import annotations
 
-import sys
+import dataclasses
 from pathlib import Path
 
-from .._errors import NeuroAnimatorError
+from .._checks import COUNT, SECONDS, SEED, Range, field_range
 from ._arguments import csv
 
 
 def add_parser(sub):
-    from ..bench import MODELS
+    from ..bench import MODELS, DolphinSettings
+    from ..control import SOLVE_RANGES
+    from ..train import TrainConfig
+
+    def dolphin(name):  # the range that DolphinSettings declares, as the option's type
+        return field_range(DolphinSettings, name).argument()
+
+    def training(name):
+        return dataclasses.replace(field_range(TrainConfig, name), optional=True).argument()
 
     p = sub.add_parser("bench", help="benchmarks: the paper's Table 2 (speed), Fig. 12 (fidelity), training time",
                        description="Run a benchmark, write <out>/<benchmark>.json and regenerate the report "
@@ -33,7 +41,7 @@ def add_parser(sub):
         b = benches.add_parser(name, help=text, description=text)
         b.add_argument("--models", type=csv("model names"), default=MODELS,
                        help=f"comma-separated models (default {','.join(MODELS)})")
-        b.add_argument("--n", dest="super_steps", type=csv("integers", int), default=None,
+        b.add_argument("--n", dest="super_steps", type=csv("integers", COUNT.argument()), default=None,
                        help="comma-separated super timesteps (default: the paper's Table 2 rows, "
                             "25,50,100 for the pendulums and 50 for the lander and truck)")
         b.add_argument("--out", default="benchmarks", help="folder for results, plots and the cache (default benchmarks)")
@@ -41,47 +49,47 @@ def add_parser(sub):
         b.add_argument("--no-report", action="store_true", help="write the results only")
         b.add_argument("--cache", default=None, help="folder of cached emulators (default <out>/cache)")
         b.add_argument("--retrain", action="store_true", help="train the emulators again even if cached")
-        b.add_argument("--seed", type=int, default=0, help="seed for data, training and trials (default 0)")
+        b.add_argument("--seed", type=SEED.argument(), default=0, help="seed for data, training and trials (default 0)")
         g = b.add_argument_group("emulator settings (defaults: the benchmark's, see BENCHMARKS.md)")
-        g.add_argument("--examples", type=int, default=None, help="training examples per emulator")
-        g.add_argument("--hidden", type=int, default=None, help="hidden units")
-        g.add_argument("--max-epochs", type=int, default=None, help="training epoch budget")
-        g.add_argument("--input-noise", type=float, default=None,
+        g.add_argument("--examples", type=Range(10, integer=True).argument(), default=None, help="training examples per emulator")
+        g.add_argument("--hidden", type=training("hidden"), default=None, help="hidden units")
+        g.add_argument("--max-epochs", type=training("max_epochs"), default=None, help="training epoch budget")
+        g.add_argument("--input-noise", type=training("input_noise"), default=None,
                        help="noise injection during training, in standard deviations of the one-step change")
         if name == "table2":
-            b.add_argument("--steps", type=int, default=20000, help="physical timesteps timed (default 20000, paper)")
-            b.add_argument("--repeats", type=int, default=21, help="timing repeats, median reported (default 21)")
-            b.add_argument("--batch", type=int, default=1024, help="trajectories in the batched line (default 1024)")
-            b.add_argument("--batch-steps", type=int, default=2000,
+            b.add_argument("--steps", type=COUNT.argument(), default=20000, help="physical timesteps timed (default 20000, paper)")
+            b.add_argument("--repeats", type=COUNT.argument(), default=21, help="timing repeats, median reported (default 21)")
+            b.add_argument("--batch", type=COUNT.argument(), default=1024, help="trajectories in the batched line (default 1024)")
+            b.add_argument("--batch-steps", type=COUNT.argument(), default=2000,
                            help="physical timesteps per trajectory in the batched line (default 2000)")
         if name == "control":
             from ..control import TASKS
 
             b.add_argument("--tasks", type=csv("task names"), default=tuple(TASKS),
                            help=f"comma-separated tasks (default {','.join(TASKS)})")
-            b.add_argument("--goals", type=int, default=20, help="random goals per task (default 20)")
-            b.add_argument("--replan-every", type=int, default=1,
+            b.add_argument("--goals", type=COUNT.argument(), default=20, help="random goals per task (default 20)")
+            b.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=1,
                            help="closed loop: re-plan every this many super steps (default 1; 0: open loop only)")
-            b.add_argument("--replan-iterations", type=int, default=5, help="iterations per re-plan (default 5)")
-            b.add_argument("--baseline-evaluations", type=int, default=20_000,
+            b.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
+            b.add_argument("--baseline-evaluations", type=COUNT.argument(), default=20_000,
                            help="evaluation budget of each gradient-free baseline (default 20000; the 120 s time budget "
                                 "usually ends them first)")
-            b.add_argument("--baseline-seconds", type=float, default=120.0,
+            b.add_argument("--baseline-seconds", type=SECONDS.argument(), default=120.0,
                            help="time budget of each gradient-free baseline (default 120)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4 of each task")
         if name == "dolphin":
-            b.add_argument("--dolphin-examples", dest="examples_dolphin", type=int, default=40000,
+            b.add_argument("--dolphin-examples", dest="examples_dolphin", type=dolphin("examples"), default=40000,
                            help="training examples (default 40000; paper Table 1: 64,000 global, 32,000 local)")
-            b.add_argument("--train-seconds", type=float, default=240.0,
+            b.add_argument("--train-seconds", type=dolphin("train_seconds"), default=240.0,
                            help="training wall time of each emulator (equal for all; default 240)")
-            b.add_argument("--trials", type=int, default=30, help="swimming trials for fidelity (default 30)")
-            b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60)")
-            b.add_argument("--repeats", type=int, default=5, help="timing repeats, median reported (default 5)")
-            b.add_argument("--rollout-steps", type=int, default=4,
+            b.add_argument("--trials", type=dolphin("trial_count"), default=30, help="swimming trials for fidelity (default 30)")
+            b.add_argument("--seconds", type=dolphin("seconds"), default=60.0, help="seconds per trial (default 60)")
+            b.add_argument("--repeats", type=dolphin("repeats"), default=5, help="timing repeats, median reported (default 5)")
+            b.add_argument("--rollout-steps", type=dolphin("rollout_steps"), default=4,
                            help="super steps per window of the rollout-trained emulators (default 4)")
-            b.add_argument("--tuned-seeds", type=int, default=3,
+            b.add_argument("--tuned-seeds", type=dolphin("tuned_seeds"), default=3,
                            help="training seeds of the rollout-trained hierarchy, to show its spread (default 3)")
-            b.add_argument("--rollout-share", type=float, default=0.6,
+            b.add_argument("--rollout-share", type=dolphin("rollout_share"), default=0.6,
                            help="share of --train-seconds the rollout-trained emulators spend on rollouts, after "
                                 "one-step training for the rest (default 0.6)")
             b.add_argument("--select", choices=("targets", "swim", "windows"), default="targets",
@@ -90,7 +98,7 @@ def add_parser(sub):
                                 "max(|distance ratio - 1| / 0.1, shape error / 0.02 m) (default); 'swim' the one whose "
                                 "distance swum is nearest the physical one; 'windows' the one of the lowest validation "
                                 "loss on the short windows")
-            b.add_argument("--validation-runs", type=int, default=60,
+            b.add_argument("--validation-runs", type=dolphin("validation_runs"), default=60,
                            help="validation runs for rollout training and --select targets|swim (default 60)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
         if name in ("fig12", "train"):
@@ -98,8 +106,8 @@ def add_parser(sub):
                            help="leave out the multi-step variant of each emulator (its one-step emulator trained on "
                                 "through 4-step rollouts on windows of physical runs)")
         if name == "fig12":
-            b.add_argument("--trials", type=int, default=30, help="trials (default 30, paper)")
-            b.add_argument("--seconds", type=float, default=60.0, help="seconds per trial (default 60, paper)")
+            b.add_argument("--trials", type=COUNT.argument(), default=30, help="trials (default 30, paper)")
+            b.add_argument("--seconds", type=SECONDS.argument(), default=60.0, help="seconds per trial (default 60, paper)")
         b.set_defaults(func=run)
 
 
@@ -111,7 +119,7 @@ def _bench_options(args):
     return BenchOptions(
         models=args.models, super_steps=args.super_steps, out=Path(args.out),
         report=None if args.no_report else Path(args.report), cache=args.cache, retrain=args.retrain,
-        seed=args.seed, overrides=overrides, command="neuroanimator " + " ".join(sys.argv[1:]),
+        seed=args.seed, overrides=overrides, command="neuroanimator " + " ".join(args.argv),
         **({"multistep": None} if getattr(args, "no_multistep", False) else {}),
     )
 
@@ -132,20 +140,12 @@ def run(args):
 
         for t in args.tasks:
             get_task(t)
-        if args.goals < 1 or args.replan_every < 0 or args.baseline_evaluations < 1:
-            raise NeuroAnimatorError("--goals and --baseline-evaluations must be positive, --replan-every >= 0")
         result = bench.run_control(options, tasks=args.tasks, goals=args.goals, replan_every=args.replan_every,
                                    replan_iterations=args.replan_iterations,
                                    baseline_evaluations=args.baseline_evaluations,
                                    baseline_seconds=args.baseline_seconds, video=not args.no_video)
         table = bench.control_summary(result)
     elif args.benchmark == "dolphin":
-        if args.examples_dolphin < 100 or args.train_seconds <= 0 or args.trials < 1:
-            raise NeuroAnimatorError("--dolphin-examples >= 100, --train-seconds > 0 and --trials >= 1 are needed")
-        if (args.rollout_steps < 1 or not 0 < args.rollout_share < 1 or args.tuned_seeds < 1
-                or args.validation_runs < 1):
-            raise NeuroAnimatorError("--rollout-steps >= 1, --rollout-share between 0 and 1, --tuned-seeds >= 1 and "
-                                     "--validation-runs >= 1 are needed")
         result = bench.run_dolphin(options, bench.DolphinSettings(
             examples=args.examples_dolphin, train_seconds=args.train_seconds, trial_count=args.trials,
             seconds=args.seconds, repeats=args.repeats, video=not args.no_video, rollout_steps=args.rollout_steps,

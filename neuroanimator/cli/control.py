@@ -6,12 +6,19 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from .._checks import FPS, SEED, Range, field_range
 from .._errors import NeuroAnimatorError
 from ._arguments import csv, refuse_existing
 
 
 def add_parser(sub):
-    from ..control import METHODS, TASKS
+    from ..control import METHODS, SOLVE_RANGES, TASKS, RefineSettings, SynthesisSettings
+
+    def synthesis(name):  # the range that SynthesisSettings declares, as the option's type
+        return dataclasses.replace(field_range(SynthesisSettings, name), optional=True).argument()
+
+    def refinement(name):
+        return field_range(RefineSettings, name).argument()
 
     lines = "; ".join(f"{t.name}: {t.description}, goal {','.join(t.goal_names)} (e.g. "
                       f"{','.join(f'{g:g}' for g in t.default_goal)})" for t in TASKS.values())
@@ -30,15 +37,15 @@ def add_parser(sub):
                    help="update rule: gradient-descent (paper eq. 13), momentum (eq. 14-15), adam, or "
                         "levenberg-marquardt (Gauss-Newton steps on a sum-of-squares objective). Default: the "
                         "task's, levenberg-marquardt except dolphin-swim's momentum")
-    p.add_argument("--lr", type=float, default=None,
+    p.add_argument("--lr", type=synthesis("learning_rate"), default=None,
                    help="learning rate eta for gradient-descent, momentum and adam (default: the task's)")
-    p.add_argument("--momentum", type=float, default=None,
+    p.add_argument("--momentum", type=synthesis("momentum"), default=None,
                    help="momentum alpha (paper: 0.5; default: the task's, 0.5 except dolphin-swim's 0.3)")
-    p.add_argument("--iterations", type=int, default=None, help="iteration budget (default: the task's, 30)")
-    p.add_argument("--replan-every", type=int, default=0,
+    p.add_argument("--iterations", type=synthesis("iterations"), default=None, help="iteration budget (default: the task's, 30)")
+    p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper)")
-    p.add_argument("--replan-iterations", type=int, default=5, help="iterations per re-plan (default 5)")
+    p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
     g = p.add_argument_group(
         "refinement by data aggregation (beyond the paper)",
@@ -47,15 +54,15 @@ def add_parser(sub):
         "random goals (from a seed stream of their own), replays them and perturbed copies on the physical "
         "model, adds those transitions to the training data and fine-tunes the emulator; then the goal is "
         "solved on the refined emulator, which is written to --out/emulator.npz.")
-    g.add_argument("--refine", type=int, default=0, metavar="R", help="refinement rounds (default 0: none)")
-    g.add_argument("--refine-goals", type=int, default=8, help="random goals per round beside --goal (default 8)")
-    g.add_argument("--refine-epochs", type=int, default=30, help="fine-tuning epochs per round (default 30)")
+    g.add_argument("--refine", type=Range(0, integer=True).argument(), default=0, metavar="R", help="refinement rounds (default 0: none)")
+    g.add_argument("--refine-goals", type=refinement("goals"), default=8, help="random goals per round beside --goal (default 8)")
+    g.add_argument("--refine-epochs", type=refinement("epochs"), default=30, help="fine-tuning epochs per round (default 30)")
     g.add_argument("--data", default=None,
                    help="the dataset --checkpoint was trained on, which refinement adds to (the benchmark "
                         "emulator's comes from --cache)")
     p.add_argument("--cache", default="benchmarks/cache", help="folder of cached benchmark emulators (default benchmarks/cache)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the benchmark emulator's data and training (default 0)")
-    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--seed", type=SEED.argument(), default=0, help="seed of the benchmark emulator's data and training (default 0)")
+    p.add_argument("--fps", type=FPS.argument(), default=30.0, help="video frame rate (default 30)")
     p.add_argument("--no-video", action="store_true", help="skip rendering the mp4")
     p.add_argument("--no-compilation-cache", action="store_true",
                    help="compile from scratch: by default the compiled synthesis function is kept in --cache/xla "
@@ -135,8 +142,6 @@ def run(args):
     out = Path(args.out)
     if not args.overwrite:
         refuse_existing(out / "summary.json")
-    if args.refine < 0:
-        raise NeuroAnimatorError(f"--refine takes a number of rounds (0 or more), got {args.refine}")
     if args.data and not args.refine:
         raise NeuroAnimatorError("--data is the dataset that refinement adds to: add --refine R")
     model, emulator, source, origin = _control_emulator(task, args)

@@ -6,19 +6,22 @@ import json
 import time
 from pathlib import Path
 
+from .._checks import FPS, SECONDS, Range
 from ._arguments import model_argument, train_arguments, train_config
 
 
 def add_parser(sub):
+    from ..data import GENERATE_RANGES as R
+
     p = sub.add_parser("demo", help="the whole pipeline on pendulum-active: data, training, emulation, video",
                        description="Generate data, train an N^50 emulator from scratch, emulate 20 s next to "
                                    "MuJoCo, and write the video, the error plot and summary.json.")
     model_argument(p)
-    p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps (default 50)")
-    p.add_argument("--examples", type=int, default=100000, help="training examples (default 100000)")
-    p.add_argument("--seconds", type=float, default=20.0, help="emulated duration (default 20)")
-    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="seed for data (the emulation uses seed + 1000)")
+    p.add_argument("--n", type=R["n"].argument(), default=50, help="super timestep in simulator steps (default 50)")
+    p.add_argument("--examples", type=Range(10, integer=True).argument(), default=100000, help="training examples (default 100000)")
+    p.add_argument("--seconds", type=SECONDS.argument(), default=20.0, help="emulated duration (default 20)")
+    p.add_argument("--fps", type=FPS.argument(), default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--seed", type=R["seed"].argument(), default=0, help="seed for data (the emulation uses seed + 1000)")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     # The paper's network shape (one sigmoid hidden layer), wider than its 20 units: on this
     # energetic pendulum 64 units emulate far more faithfully for the same training time

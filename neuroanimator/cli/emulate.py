@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .._checks import COUNT, FPS, SECONDS, SEED
 from ._arguments import refuse_existing
 
 
@@ -14,10 +15,10 @@ def add_parser(sub):
                                    "smooth random controls (or --controls), next to MuJoCo driven by the same inputs.")
     p.add_argument("--checkpoint", required=True, help="trained emulator from `neuroanimator train`")
     p.add_argument("--model", default=None, help="physical model (default: the checkpoint's)")
-    p.add_argument("--n", type=int, default=None, help="check that the checkpoint has this super timestep")
-    p.add_argument("--seconds", type=float, default=20.0, help="duration of the animation (default 20)")
-    p.add_argument("--fps", type=float, default=30.0, help="animation frame rate for resampling (default 30)")
-    p.add_argument("--seed", type=int, default=1000, help="seed for the fresh initial state and controls (default 1000)")
+    p.add_argument("--n", type=COUNT.argument(), default=None, help="check that the checkpoint has this super timestep")
+    p.add_argument("--seconds", type=SECONDS.argument(), default=20.0, help="duration of the animation (default 20)")
+    p.add_argument("--fps", type=FPS.argument(), default=30.0, help="animation frame rate for resampling (default 30)")
+    p.add_argument("--seed", type=SEED.argument(), default=1000, help="seed for the fresh initial state and controls (default 1000)")
     p.add_argument("--initial-state", default=None, help="comma-separated initial state (angles, then velocities)")
     p.add_argument("--controls", default=None, help=".npy or .csv file, shape (super steps, control size)")
     p.add_argument("--forces", default=None, help=".npy or .csv file, shape (super steps, force size)")

@@ -9,22 +9,24 @@ from ._arguments import check_output_file, model_argument
 
 
 def add_parser(sub):
+    from ..data import GENERATE_RANGES as R
+
     p = sub.add_parser("generate", help="sample training transitions from a physical model (paper sec. 3.4)",
                        description="Simulate long runs under smooth random controls and record examples "
                                    "([s, f, u] at t, s at t + DT) at lags uniform in [DT, 5 DT].")
     model_argument(p)
-    p.add_argument("--n", type=int, default=50, help="super timestep in simulator steps, DT = n dt (default 50)")
-    p.add_argument("--examples", type=int, default=30000, help="number of examples (default 30000)")
-    p.add_argument("--run-seconds", type=float, default=5.0, help="length of each run before a restart from a fresh state (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--n", type=R["n"].argument(), default=50, help="super timestep in simulator steps, DT = n dt (default 50)")
+    p.add_argument("--examples", type=R["examples"].argument(), default=30000, help="number of examples (default 30000)")
+    p.add_argument("--run-seconds", type=R["run_seconds"].argument(), default=5.0, help="length of each run before a restart from a fresh state (default 5)")
+    p.add_argument("--seed", type=R["seed"].argument(), default=0, help="random seed (default 0)")
     g = p.add_argument_group("windows for multi-step training (`neuroanimator train --rollout K`)")
-    g.add_argument("--windows", type=int, default=0, metavar="K",
+    g.add_argument("--windows", type=R["windows"].argument(), default=0, metavar="K",
                    help="also record every window of K consecutive super steps of physical runs from the same "
                         "starts, inputs held over each super step (default 0: none). With --examples 0 the "
                         "one-step examples are the windows' first steps")
-    g.add_argument("--window-runs", type=int, default=500,
+    g.add_argument("--window-runs", type=R["window_runs"].argument(), default=500,
                    help="physical runs cut into windows, a tenth of them for validation (default 500)")
-    g.add_argument("--window-seconds", type=float, default=10.0,
+    g.add_argument("--window-seconds", type=R["window_seconds"].argument(), default=10.0,
                    help="length of each window run in seconds (default 10)")
     p.add_argument("--out", required=True, help="dataset file to write (.npz)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")

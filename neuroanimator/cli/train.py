@@ -3,19 +3,26 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
+from .._checks import COUNT, Range, field_range
 from .._errors import NeuroAnimatorError
-from ._arguments import train_arguments, train_config
+from ._arguments import check_output_file, train_arguments, train_config
 
 
 def add_parser(sub):
+    from ..train import RolloutConfig
+
+    def kind(name):  # the option's type: the range that RolloutConfig declares for the field
+        return field_range(RolloutConfig, name).argument()
+
     p = sub.add_parser("train", help="train an emulator on a dataset (paper sec. 3.5)",
                        description="Train the network inside the emulator on one-step transitions; checkpoints "
                                    "are written atomically, and --resume continues a killed run.")
     p.add_argument("--data", required=True, help="dataset file from `neuroanimator generate`")
     p.add_argument("--out", required=True, help="checkpoint file to write (.npz)")
     p.add_argument("--model", default=None, help="check that the dataset was made from this model (name or MJCF path)")
-    p.add_argument("--n", type=int, default=None, help="check that the dataset has this super timestep")
+    p.add_argument("--n", type=COUNT.argument(), default=None, help="check that the dataset has this super timestep")
     p.add_argument("--resume", action="store_true", help="continue the training run recorded in --out")
     train_arguments(p)
     g = p.add_argument_group("multi-step training (beyond the paper)",
@@ -23,16 +30,16 @@ def add_parser(sub):
                              "composed steps on the dataset's windows (`generate --windows K`), so that it learns "
                              "the error of a free-running emulation, not of one step from the true state. Both "
                              "stages are checkpointed to --out; --resume continues either.")
-    g.add_argument("--rollout", type=int, default=0, metavar="K",
+    g.add_argument("--rollout", type=Range(0, integer=True).argument(), default=0, metavar="K",
                    help="super steps per training window (default 0: one-step training only, the paper's)")
     g.add_argument("--init", default=None, metavar="CHECKPOINT",
                    help="fine-tune this checkpoint through rollouts instead of training one-step first")
-    g.add_argument("--rollout-epochs", type=int, default=20, help="epoch budget of the rollout stage (default 20)")
-    g.add_argument("--rollout-seconds", type=float, default=None, help="time budget of the rollout stage")
-    g.add_argument("--rollout-lr", type=float, default=3e-4,
+    g.add_argument("--rollout-epochs", type=kind("max_epochs"), default=20, help="epoch budget of the rollout stage (default 20)")
+    g.add_argument("--rollout-seconds", type=kind("max_seconds"), default=None, help="time budget of the rollout stage")
+    g.add_argument("--rollout-lr", type=kind("learning_rate"), default=3e-4,
                    help="Adam's learning rate in the rollout stage, annealed over its budget (default 3e-4)")
-    g.add_argument("--rollout-batch-size", type=int, default=32, help="windows per mini-batch (default 32)")
-    g.add_argument("--rollout-noise", type=float, default=0.0,
+    g.add_argument("--rollout-batch-size", type=kind("batch_size"), default=32, help="windows per mini-batch (default 32)")
+    g.add_argument("--rollout-noise", type=kind("input_noise"), default=0.0,
                    help="noise injection on the windows' start states, in standard deviations of each variable's "
                         "one-step change (default 0: off)")
     g.add_argument("--regularise", action="store_true",
@@ -46,6 +53,9 @@ def run(args):
     from ..physics import load_model
     from ..train import train
 
+    # Before any work: --out must be writable (its existence is refused by training itself
+    # unless --resume continues the run recorded there).
+    check_output_file(Path(args.out), overwrite=True)
     ds = Dataset.load(args.data)
     if args.model is not None:
         model = load_model(args.model)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .._errors import NeuroAnimatorError
+from .._checks import COUNT, NON_NEGATIVE, POSITIVE, SEED, Range, check_fields
 
 REFINE_STREAM = 31  # refinement goals and perturbations: `default_rng([seed, REFINE_STREAM])`
 
@@ -18,23 +18,17 @@ class RefineSettings:
     transitions added, repeated so that they make up `share` of the training set; then
     `epochs` epochs of fine-tuning (Adam at `learning_rate`, annealed) on the union."""
 
-    rounds: int = 3
-    goals: int = 8
-    perturbed: int = 4
-    perturbation: float = 0.3
-    share: float = 0.3
-    epochs: int = 30
-    learning_rate: float = 1e-3
-    seed: int = 0
+    rounds: int = dataclasses.field(default=3, metadata=COUNT.field())
+    goals: int = dataclasses.field(default=8, metadata=COUNT.field())
+    perturbed: int = dataclasses.field(default=4, metadata=Range(0, integer=True).field())
+    perturbation: float = dataclasses.field(default=0.3, metadata=NON_NEGATIVE.field())
+    share: float = dataclasses.field(default=0.3, metadata=Range(0, 1, above=True, below=True).field())
+    epochs: int = dataclasses.field(default=30, metadata=COUNT.field())
+    learning_rate: float = dataclasses.field(default=1e-3, metadata=POSITIVE.field())
+    seed: int = dataclasses.field(default=0, metadata=SEED.field())
 
     def __post_init__(self):
-        for name in ("rounds", "goals", "epochs"):
-            if getattr(self, name) < 1:
-                raise NeuroAnimatorError(f"refinement {name} must be at least 1, got {getattr(self, name)}")
-        if self.perturbed < 0 or not self.perturbation >= 0:
-            raise NeuroAnimatorError("refinement perturbations must be non-negative")
-        if not 0 < self.share < 1:
-            raise NeuroAnimatorError(f"the refinement data's share must be between 0 and 1, got {self.share}")
+        check_fields(self)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)

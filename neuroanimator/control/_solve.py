@@ -12,11 +12,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import Range, check
 from .._errors import NeuroAnimatorError
 from ..emulator import AbstractEmulator
 from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
-from ._synthesis import Synthesis, SynthesisSettings, compile_synthesis, synthesise
+from ._synthesis import ITERATIONS, Synthesis, SynthesisSettings, compile_synthesis, synthesise
 from ._task import Task
 
 
@@ -184,11 +185,17 @@ class TaskProblem:
         return self.replay(controls, time.perf_counter() - t, total, planned)
 
 
+# `solve`'s numeric arguments beside the synthesis settings, checked by it and used by
+# `neuroanimator control`'s options.
+SOLVE_RANGES = {"replan_every": Range(0, 10**6, integer=True), "replan_iterations": ITERATIONS}
+
+
 def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
           iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3,
           progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop and (with `replan_every`)
     closed loop."""
+    check(SOLVE_RANGES, replan_every=replan_every, replan_iterations=replan_iterations)
     task = problem.task
     result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
                                 progress=progress)

@@ -26,12 +26,16 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
+from .._checks import NON_NEGATIVE, POSITIVE, Range, check_fields
 from .._errors import NeuroAnimatorError
 from ..emulator import AbstractEmulator
 from ._controller import Controller
 from ._objective import Objective
 
 METHODS = ("gradient-descent", "momentum", "adam", "levenberg-marquardt")
+
+
+ITERATIONS = Range(1, 10**6, integer=True)  # an iteration budget
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,19 +52,20 @@ class SynthesisSettings:
     """
 
     method: str = "levenberg-marquardt"
-    learning_rate: float = 1.0
-    momentum: float = 0.5
-    iterations: int = 30
-    emulator_margin: float = 0.5
-    converged_below: float | None = None
+    learning_rate: float = dataclasses.field(default=1.0, metadata=POSITIVE.field())
+    momentum: float = dataclasses.field(default=0.5, metadata=Range(0, 1).field())
+    iterations: int = dataclasses.field(default=30, metadata=ITERATIONS.field())
+    emulator_margin: float = dataclasses.field(default=0.5, metadata=NON_NEGATIVE.field())
+    converged_below: float | None = dataclasses.field(default=None, metadata=Range(0, optional=True).field())
     # Multiple starts, for goals a descent from the zero controller cannot reach (a truck that
     # must reverse and turn): when the run from zeros ends without meeting the goal, up to
     # `restarts` more runs start from fixed random variables (normal, standard deviation
     # `restart_scale`; the same starts for every goal), and the best is kept.
-    restarts: int = 0
-    restart_scale: float = 1.5
+    restarts: int = dataclasses.field(default=0, metadata=Range(0, 1000, integer=True).field())
+    restart_scale: float = dataclasses.field(default=1.5, metadata=POSITIVE.field())
 
     def __post_init__(self):
+        check_fields(self)
         if self.method not in METHODS:
             raise NeuroAnimatorError(f"unknown synthesis method {self.method!r}: use one of {', '.join(METHODS)}")
 
@@ -220,39 +225,38 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     best: tuple[float, np.ndarray, np.ndarray | None] = (np.inf, v, None)
     message, succeeded = f"stopped after {iterations} iterations", False
     started = time.perf_counter()
-    bar = tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress)
-    for i in range(iterations):
-        (value, states), grad = value_and_grad(v, s0, start_index, goal)
-        value, states = float(value), np.asarray(states)[: end + 1]
-        grad = jax.tree.map(np.asarray, grad)
-        if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
-            message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
-            break
-        history.append(value)
-        if value < best[0]:
-            best = (value, v, states)
-        bar.update(1)
-        bar.set_postfix(objective=f"{value:.4g}")
-        if success is not None and success(states):
-            succeeded, message = True, f"goal met at iteration {i + 1}"
-            best = (value, v, states)
-            break
-        if converged_below is not None and len(history) > 3 and \
-                history[-4] - best[0] <= converged_below * abs(history[-4]):
-            succeeded, message = True, f"converged at iteration {i + 1} (under {converged_below:.0%} in 3 iterations)"
-            break
-        if method == "levenberg-marquardt":
-            v = marquardt.next(value, v, *grad)
-        elif method == "gradient-descent":
-            v = v - learning_rate * grad  # eq. 13
-        elif method == "momentum":
-            step = -learning_rate * grad + momentum * step  # eq. 14
-            v = v + step  # eq. 15
-        else:
-            assert optimizer is not None  # adam
-            updates, opt_state = optimizer.update(grad, opt_state, v)
-            v = np.asarray(optax.apply_updates(v, updates))
-    bar.close()
+    with tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress) as bar:
+        for i in range(iterations):
+            (value, states), grad = value_and_grad(v, s0, start_index, goal)
+            value, states = float(value), np.asarray(states)[: end + 1]
+            grad = jax.tree.map(np.asarray, grad)
+            if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
+                message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
+                break
+            history.append(value)
+            if value < best[0]:
+                best = (value, v, states)
+            bar.update(1)
+            bar.set_postfix(objective=f"{value:.4g}")
+            if success is not None and success(states):
+                succeeded, message = True, f"goal met at iteration {i + 1}"
+                best = (value, v, states)
+                break
+            if converged_below is not None and len(history) > 3 and \
+                    history[-4] - best[0] <= converged_below * abs(history[-4]):
+                succeeded, message = True, f"converged at iteration {i + 1} (under {converged_below:.0%} in 3 iterations)"
+                break
+            if method == "levenberg-marquardt":
+                v = marquardt.next(value, v, *grad)
+            elif method == "gradient-descent":
+                v = v - learning_rate * grad  # eq. 13
+            elif method == "momentum":
+                step = -learning_rate * grad + momentum * step  # eq. 14
+                v = v + step  # eq. 15
+            else:
+                assert optimizer is not None  # adam
+                updates, opt_state = optimizer.update(grad, opt_state, v)
+                v = np.asarray(optax.apply_updates(v, updates))
     seconds = time.perf_counter() - started
     _, variables, states = best
     if states is None:

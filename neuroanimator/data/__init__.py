@@ -2,6 +2,7 @@
 
 from ..physics import smooth_random_inputs as smooth_random_inputs
 from ._dataset import Dataset as Dataset
+from ._sampling import GENERATE_RANGES as GENERATE_RANGES
 from ._sampling import generate as generate
 from ._sampling import sample_windows as sample_windows
 from ._sampling import typical_controls as typical_controls

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._checks import COUNT, SECONDS, SEED, Range, check, check_memory
 from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, every_super_step, hold, smooth_random_inputs
 from ._dataset import Dataset
@@ -22,6 +23,17 @@ LAG_RANGE = (1, 5)
 # The windows' generator is `default_rng([seed, _WINDOW_STREAM])`; the one-step examples'
 # is `default_rng(seed)`.
 _WINDOW_STREAM = 78
+
+# `generate`'s numeric arguments, checked by it and used by `neuroanimator generate`'s options.
+GENERATE_RANGES = {
+    "n": COUNT,
+    "examples": Range(0, integer=True),
+    "seed": SEED,
+    "run_seconds": SECONDS,
+    "windows": Range(0, integer=True),
+    "window_runs": Range(2, integer=True),
+    "window_seconds": SECONDS,
+}
 
 
 def typical_controls(model: AbstractModel, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
@@ -50,6 +62,23 @@ def _hold_windows(inputs: np.ndarray, times: np.ndarray, n: int) -> np.ndarray:
     window = t[:, None] + np.arange(n)[None, :]
     source[r[:, None], window] = t[:, None]
     return np.take_along_axis(inputs, source[..., None], axis=1)
+
+
+def _check_generate_memory(model: AbstractModel, n: int, examples: int, run_seconds: float, chunk_runs: int,
+                           windows: int, window_runs: int, window_seconds: float) -> None:
+    """Refuse, before any simulation, a dataset (or a chunk of runs) larger than the memory
+    this machine has."""
+    layout = model.layout
+    row = 2 * layout.state.size + layout.control.size + layout.force.size
+    needed = 8 * 2 * examples * row  # the float64 examples, and their float32 copies with the splits
+    if examples:  # one chunk of runs, simulated at every simulator step
+        needed += 8 * 2 * min(chunk_runs, examples) * round(run_seconds / model.dt) * row
+    if windows:
+        per_run = max(0, round(window_seconds / (model.dt * n)) - windows + 1)
+        needed += 4 * 2 * window_runs * per_run * (windows + 1) * row
+        needed += 8 * 2 * window_runs * round(window_seconds / model.dt) * row
+    check_memory(needed, f"a dataset of {examples} examples" + (f" and windows of {windows} steps" if windows else ""),
+                 "ask for fewer examples or windows")
 
 
 def generate(
@@ -87,15 +116,14 @@ def generate(
     their own, so the one-step examples are the same with or without them. With
     `examples` 0, the one-step examples are the windows' first steps.
     """
+    check(GENERATE_RANGES, n=n, examples=examples, seed=seed, run_seconds=run_seconds, windows=windows,
+          window_runs=window_runs, window_seconds=window_seconds)
     a_low, a_high = angle_range or model.initial_angle_range
     v_low, v_high = velocity_range or model.initial_velocity_range
     angle_range, velocity_range = (a_low, a_high), (v_low, v_high)
-    if n < 1:
-        raise NeuroAnimatorError(f"the super timestep must be at least 1 simulator step, got {n}")
-    if windows < 0:
-        raise NeuroAnimatorError(f"windows must be 0 (none) or a number of super steps, got {windows}")
     if examples < 10 and not (examples == 0 and windows):
         raise NeuroAnimatorError(f"need at least 10 examples (or 0 with windows), got {examples}")
+    _check_generate_memory(model, n, examples, run_seconds, chunk_runs, windows, window_runs, window_seconds)
     rng = np.random.default_rng(seed)
     layout = model.layout
     run_steps = round(run_seconds / model.dt)

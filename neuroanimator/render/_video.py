@@ -4,6 +4,7 @@ emulator on the right with its moving parts tinted blue, rendered from the same 
 from __future__ import annotations
 
 import copy
+import time
 import warnings
 from pathlib import Path
 
@@ -53,10 +54,17 @@ def write_mp4(path: str | Path, frames, *, fps: float) -> Path:
         writer = imageio.get_writer(str(tmp), fps=fps, codec="libx264", quality=7, macro_block_size=8,
                                     ffmpeg_log_level="error")
         try:
-            for image in frames:
-                writer.append_data(image)
-        finally:
-            writer.close()
+            try:
+                for image in frames:
+                    writer.append_data(image)
+            finally:
+                writer.close()
+        except BaseException:
+            # Interrupted (Ctrl-C), imageio kills ffmpeg without waiting for it; a process
+            # being killed finishes the call it is in, which may create the file once more.
+            # Give it time to exit before the temporary file is removed.
+            time.sleep(0.2)
+            raise
     return path
 
 

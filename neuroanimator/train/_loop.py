@@ -205,46 +205,44 @@ def run(problem: Problem, params, optimizer: optax.GradientTransformation, budge
         p["best_validation"] = p["initial_validation"]
     run_epoch = _make_epoch(problem, optimizer, budget)
     started = time.perf_counter() - p["elapsed"]
-    bar = tqdm(total=budget.max_epochs, initial=p["epoch"], desc=desc, unit="epoch", disable=not progress)
-    data = problem.data
-    while not p["finished"]:
-        epoch = p["epoch"]
-        epoch_key = jax.random.fold_in(key, epoch)
-        if problem.refresh is not None:
-            data = problem.refresh(epoch_key)
-        time_progress = budget.progress(0, time.perf_counter() - started)
-        params, opt_state, train_loss = run_epoch(state.params, state.opt_state, epoch_key, data,
-                                                  jnp.asarray(epoch, jnp.float32), jnp.asarray(time_progress, jnp.float32))
-        val, train_loss = float(validate(params, problem.validation)), float(train_loss)
-        if not (np.isfinite(train_loss) and np.isfinite(val)):
-            if divergence == "raise":
-                bar.close()
-                raise NeuroAnimatorError(f"training diverged at epoch {epoch} (loss {train_loss}); lower the learning rate")
-            p["finished"] = True
+    with tqdm(total=budget.max_epochs, initial=p["epoch"], desc=desc, unit="epoch", disable=not progress) as bar:
+        data = problem.data
+        while not p["finished"]:
+            epoch = p["epoch"]
+            epoch_key = jax.random.fold_in(key, epoch)
+            if problem.refresh is not None:
+                data = problem.refresh(epoch_key)
+            time_progress = budget.progress(0, time.perf_counter() - started)
+            params, opt_state, train_loss = run_epoch(state.params, state.opt_state, epoch_key, data,
+                                                      jnp.asarray(epoch, jnp.float32), jnp.asarray(time_progress, jnp.float32))
+            val, train_loss = float(validate(params, problem.validation)), float(train_loss)
+            if not (np.isfinite(train_loss) and np.isfinite(val)):
+                if divergence == "raise":
+                    raise NeuroAnimatorError(f"training diverged at epoch {epoch} (loss {train_loss}); lower the learning rate")
+                p["finished"] = True
+                if checkpoint is not None:
+                    checkpoint.write(state)
+                break
+            state.params, state.opt_state = params, opt_state
+            p["epoch"] = epoch + 1
+            p["history"].append([train_loss, val])
+            criterion, best = val, p["best_validation"]
+            if select is not None:
+                p["scores"].append(float(select(params)))
+                criterion, best = p["scores"][-1], p["best_score"]
+            if criterion < best * (1 - budget.min_improvement):
+                p["best_epoch"], p["best_validation"] = epoch + 1, val
+                if select is not None:
+                    p["best_score"] = criterion
+                state.best_params = params
+            p["elapsed"] = time.perf_counter() - started
+            stalled = budget.patience is not None and p["epoch"] - p["best_epoch"] >= budget.patience
+            out_of_time = budget.max_seconds is not None and p["elapsed"] >= budget.max_seconds
+            p["finished"] = bool(stalled or out_of_time or p["epoch"] >= budget.max_epochs)
+            bar.update(1)
+            bar.set_postfix(train=f"{train_loss:.2e}", val=f"{val:.2e}", best=f"{p['best_validation']:.2e}")
             if checkpoint is not None:
                 checkpoint.write(state)
-            break
-        state.params, state.opt_state = params, opt_state
-        p["epoch"] = epoch + 1
-        p["history"].append([train_loss, val])
-        criterion, best = val, p["best_validation"]
-        if select is not None:
-            p["scores"].append(float(select(params)))
-            criterion, best = p["scores"][-1], p["best_score"]
-        if criterion < best * (1 - budget.min_improvement):
-            p["best_epoch"], p["best_validation"] = epoch + 1, val
-            if select is not None:
-                p["best_score"] = criterion
-            state.best_params = params
-        p["elapsed"] = time.perf_counter() - started
-        stalled = budget.patience is not None and p["epoch"] - p["best_epoch"] >= budget.patience
-        out_of_time = budget.max_seconds is not None and p["elapsed"] >= budget.max_seconds
-        p["finished"] = bool(stalled or out_of_time or p["epoch"] >= budget.max_epochs)
-        bar.update(1)
-        bar.set_postfix(train=f"{train_loss:.2e}", val=f"{val:.2e}", best=f"{p['best_validation']:.2e}")
-        if checkpoint is not None:
-            checkpoint.write(state)
-    bar.close()
     if checkpoint is not None and not resume and p["epoch"] == 0:
         checkpoint.write(state)
     return state

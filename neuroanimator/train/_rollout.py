@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .. import _io
+from .._checks import COUNT, NON_NEGATIVE, OPTIONAL_SECONDS, POSITIVE, SEED, check_fields
 from .._errors import NeuroAnimatorError
 from ..emulator import AbstractEmulator, TDelta, load_checkpoint
 from ._loop import Budget, Checkpointer, Problem, adam_over_budget, run, trainable_partition
@@ -123,22 +124,17 @@ class RolloutConfig:
     over it, `batch_size` windows, `input_noise` (see `train_rollout`), and `regularise`:
     through the model's regularisation steps (deformable models, paper sec. 5.3)."""
 
-    steps: int = 4
-    max_epochs: int = 20
-    max_seconds: float | None = None
-    batch_size: int = 32
-    learning_rate: float = 3e-4
-    input_noise: float = 0.0
+    steps: int = dataclasses.field(default=4, metadata=COUNT.field())
+    max_epochs: int = dataclasses.field(default=20, metadata=COUNT.field())
+    max_seconds: float | None = dataclasses.field(default=None, metadata=OPTIONAL_SECONDS.field())
+    batch_size: int = dataclasses.field(default=32, metadata=COUNT.field())
+    learning_rate: float = dataclasses.field(default=3e-4, metadata=POSITIVE.field())
+    input_noise: float = dataclasses.field(default=0.0, metadata=NON_NEGATIVE.field())
     regularise: bool = False
-    seed: int = 0
+    seed: int = dataclasses.field(default=0, metadata=SEED.field())
 
     def __post_init__(self):
-        if self.steps < 1:
-            raise NeuroAnimatorError(f"rollout steps must be at least 1, got {self.steps}")
-        if self.max_epochs < 1 or self.batch_size < 1:
-            raise NeuroAnimatorError("rollout epochs and batch size must be at least 1")
-        if not (self.learning_rate > 0 and np.isfinite(self.learning_rate)):
-            raise NeuroAnimatorError(f"the rollout learning rate must be a positive number, got {self.learning_rate}")
+        check_fields(self)
 
 
 def _one_step_record(meta: dict) -> dict:

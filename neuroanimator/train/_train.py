@@ -28,6 +28,7 @@ import numpy as np
 import optax
 
 from .. import _io
+from .._checks import COUNT, NON_NEGATIVE, OPTIONAL_SECONDS, SEED, Range, check_fields, check_memory
 from .._errors import NeuroAnimatorError
 from ..data import Dataset
 from ..emulator import Emulator, emulator_metadata
@@ -45,16 +46,17 @@ class TrainConfig:
     """How to train. `None` picks the method's default (learning rate, batch size)."""
 
     method: str = "adam"
-    hidden: int = 20
-    depth: int = 1
+    hidden: int = dataclasses.field(default=20, metadata=COUNT.field())
+    depth: int = dataclasses.field(default=1, metadata=Range(1, 64, integer=True).field())
     activation: str = "sigmoid"
-    learning_rate: float | None = None
-    momentum: float = 0.9
-    batch_size: int | None = None
-    max_epochs: int = 300
-    patience: int = 30
-    min_improvement: float = 1e-3  # relative drop in validation loss that counts as progress
-    max_seconds: float | None = None
+    learning_rate: float | None = dataclasses.field(default=None, metadata=Range(0, above=True, optional=True).field())
+    momentum: float = dataclasses.field(default=0.9, metadata=Range(0, 1).field())
+    batch_size: int | None = dataclasses.field(default=None, metadata=Range(1, integer=True, optional=True).field())
+    max_epochs: int = dataclasses.field(default=300, metadata=COUNT.field())
+    patience: int = dataclasses.field(default=30, metadata=COUNT.field())
+    # relative drop in validation loss that counts as progress
+    min_improvement: float = dataclasses.field(default=1e-3, metadata=NON_NEGATIVE.field())
+    max_seconds: float | None = dataclasses.field(default=None, metadata=OPTIONAL_SECONDS.field())
     normalisation: str = "per-variable"  # or "pooled" (paper Appendix A), or "robust" (outputs by median/MAD)
     # The loss on the normalised state change: the paper's squared error ("mse"), or the Huber
     # loss ("huber": squared within one normalised unit, linear beyond), an option beyond the
@@ -65,17 +67,18 @@ class TrainConfig:
     # input states are perturbed by Gaussian noise of `input_noise` times the spread of each
     # variable's one-step change, and the target becomes the change from the perturbed state
     # to the true next state, so the network learns to pull a drifting emulation back.
-    input_noise: float = 0.0
+    input_noise: float = dataclasses.field(default=0.0, metadata=NON_NEGATIVE.field())
     # T_0: emulate a free body in its local frame (paper sec. 3.2); False keeps world
     # coordinates, to measure what the frame buys. No effect on models fixed in the world.
     local_frame: bool = True
-    seed: int = 0
+    seed: int = dataclasses.field(default=0, metadata=SEED.field())
+
+    def __post_init__(self):
+        check_fields(self)
 
     def resolved(self) -> TrainConfig:
         if self.method not in METHODS:
             raise NeuroAnimatorError(f"unknown training method {self.method!r}: use one of {', '.join(METHODS)}")
-        if not (self.input_noise >= 0):
-            raise NeuroAnimatorError("input noise must be a non-negative number")
         if self.normalisation not in NORMALISATIONS:
             raise NeuroAnimatorError(f"normalisation must be one of {', '.join(NORMALISATIONS)}")
         if self.loss not in LOSSES:
@@ -131,6 +134,18 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
     return float(eqx.filter_jit(_loss)(params, static, x, y))
 
 
+def _check_network_memory(dataset: Dataset, config: TrainConfig) -> None:
+    """Refuse, before any work, a network whose weights, gradients, optimiser state and
+    activations would not fit in this machine's memory."""
+    layout = dataset.layout
+    inputs, outputs = 2 * layout.state.size + layout.control.size + layout.force.size, layout.state.size
+    weights = config.hidden * (inputs + outputs + 2) + (config.depth - 1) * config.hidden * (config.hidden + 1)
+    batch = config.batch_size or len(dataset.split("train")["states"])  # lbfgs: the whole training set
+    activations = 3 * batch * config.hidden * config.depth
+    check_memory(4 * (6 * weights + activations), f"a network of {config.depth} x {config.hidden} hidden units",
+                 "ask for fewer --hidden units or layers, or a smaller --batch-size")
+
+
 def train(
     dataset: Dataset,
     checkpoint_path: str | Path | None = None,
@@ -157,6 +172,8 @@ def train(
     train_split, val_split = dataset.split("train"), dataset.split("validation")
     if len(train_split["states"]) < max(config.batch_size, 1) or len(val_split["states"]) == 0:
         raise NeuroAnimatorError("the dataset is too small for its batch size and validation split")
+    if init is None:
+        _check_network_memory(dataset, config)
 
     if init is not None:
         if not isinstance(init, Emulator):
