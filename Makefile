@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export]"
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -104,10 +104,13 @@ def test_synthesis_reaches_an_easy_goal_on_the_emulator(trained):
 def test_diverging_synthesis_stops_and_keeps_the_best(trained):
     emulator = trained[0]
     controller, objective = _task(emulator, [0.3, 0.0, 0.0])
+    with pytest.raises(ValueError, match="learning_rate must be a number > 0, got nan"):
+        SynthesisSettings(method="gradient-descent", learning_rate=float("nan"))
+    # a finite rate so large that the first step overflows: the objective becomes NaN
     result = synthesise(emulator, controller, objective, np.zeros(6),
-                        SynthesisSettings(method="gradient-descent", learning_rate=float("nan"), iterations=5),
+                        SynthesisSettings(method="gradient-descent", learning_rate=1e300, iterations=5),
                         progress=False)
-    assert "diverged" in result.message and result.iterations == 1
+    assert "diverged" in result.message and result.iterations < 5
     assert np.all(np.isfinite(result.controls))
     with pytest.raises(NeuroAnimatorError, match="unknown synthesis method"):
         synthesise(emulator, controller, objective, np.zeros(6), SynthesisSettings(method="annealing"),

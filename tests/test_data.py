@@ -75,9 +75,9 @@ def test_windows_alone_give_their_first_steps_as_one_step_examples(active_model)
 @pytest.mark.parametrize("kwargs, message", [
     ({"windows": -1}, "windows must be"),
     ({"windows": 9, "window_seconds": 3.0}, "fewer than the 9"),
-    ({"windows": 2, "window_runs": 1}, "at least 2 runs"),
+    ({"windows": 2, "window_runs": 1}, "window_runs must be an integer >= 2, got 1"),
     ({"examples": 0}, "at least 10 examples"),
-    ({"n": 0}, "at least 1 simulator step"),
+    ({"n": 0}, "n must be an integer >= 1, got 0"),
 ])
 def test_bad_sampling_settings_are_one_line_errors(active_model, kwargs, message):
     from neuroanimator.data import generate

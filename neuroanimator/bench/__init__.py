@@ -5,6 +5,9 @@ from ._control import run_control as run_control
 from ._dolphin import DolphinSettings as DolphinSettings
 from ._dolphin import dolphin_summary as dolphin_summary
 from ._dolphin import run_dolphin as run_dolphin
+from ._ecosystem import ECOSYSTEM_MODELS as ECOSYSTEM_MODELS
+from ._ecosystem import ecosystem_summary as ecosystem_summary
+from ._ecosystem import run_ecosystem as run_ecosystem
 from ._fig12 import fig12_summary as fig12_summary
 from ._run import BenchOptions as BenchOptions
 from ._run import run_fig12 as run_fig12

@@ -11,7 +11,7 @@ from ._arguments import csv
 
 
 def add_parser(sub):
-    from ..bench import MODELS, DolphinSettings
+    from ..bench import ECOSYSTEM_MODELS, MODELS, DolphinSettings
     from ..control import SOLVE_RANGES
     from ..train import TrainConfig
 
@@ -36,11 +36,15 @@ def add_parser(sub):
                    "without regularisation: speed against our simulator, 60 s fidelity and shape",
         "control": "controller synthesis per task: BPTT iterations and time, replay on physics (open and "
                    "closed loop), random goals, gradient-free baselines on physics, Fig. 14",
+        "ecosystem": "the benchmark emulators as gymnasium environments (steps per second, one and a vector, "
+                     "against mujoco.rollout) and as ONNX steps (agreement with JAX, latency); needs the gym and "
+                     "export extras",
     }
     for name, text in helps.items():
         b = benches.add_parser(name, help=text, description=text)
-        b.add_argument("--models", type=csv("model names"), default=MODELS,
-                       help=f"comma-separated models (default {','.join(MODELS)})")
+        models = ECOSYSTEM_MODELS if name == "ecosystem" else MODELS
+        b.add_argument("--models", type=csv("model names"), default=models,
+                       help=f"comma-separated models (default {','.join(models)})")
         b.add_argument("--n", dest="super_steps", type=csv("integers", COUNT.argument()), default=None,
                        help="comma-separated super timesteps (default: the paper's Table 2 rows, "
                             "25,50,100 for the pendulums and 50 for the lander and truck)")
@@ -101,6 +105,11 @@ def add_parser(sub):
             b.add_argument("--validation-runs", type=dolphin("validation_runs"), default=60,
                            help="validation runs for rollout training and --select targets|swim (default 60)")
             b.add_argument("--no-video", action="store_true", help="skip the mp4")
+        if name == "ecosystem":
+            b.add_argument("--envs", type=COUNT.argument(), default=1024,
+                           help="environments in the vector environment (default 1024)")
+            b.add_argument("--onnx-inputs", type=Range(2, integer=True).argument(), default=1000,
+                           help="random inputs on which ONNX Runtime is checked against JAX (default 1000)")
         if name in ("fig12", "train"):
             b.add_argument("--no-multistep", action="store_true",
                            help="leave out the multi-step variant of each emulator (its one-step emulator trained on "
@@ -152,6 +161,9 @@ def run(args):
             rollout_share=args.rollout_share, select=None if args.select == "windows" else args.select,
             tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs))
         table = bench.dolphin_summary(result)
+    elif args.benchmark == "ecosystem":
+        result = bench.run_ecosystem(options, num_envs=args.envs, onnx_inputs=args.onnx_inputs)
+        table = bench.ecosystem_summary(result)
     else:
         result = bench.run_train(options)
         table = bench.train_summary(result)
