@@ -10,14 +10,12 @@ import numpy as np
 
 from .._errors import NeuroAnimatorError
 from ..control import Task
-from ..emulator import AbstractEmulator
-from ..physics import AbstractModel
 from ._dynamics import Reward, Terminated
-from ._setup import Setup, configure
+from ._setup import Setup, SetupViews, configure
 from ._source import Checkpoint, Source
 
 
-class EmulatorEnv(gymnasium.Env[np.ndarray, np.ndarray]):
+class EmulatorEnv(SetupViews, gymnasium.Env[np.ndarray, np.ndarray]):
     """A gymnasium environment stepped by a trained emulator: one step is one super timestep
     `DT = n * dt` of the emulator (`frame_skip` of them, the action held).
 
@@ -65,34 +63,9 @@ class EmulatorEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._elapsed = 0
 
     @property
-    def emulator(self) -> AbstractEmulator:
-        """The emulator that steps this environment (with its regularisation steps, if any)."""
-        return self.setup.source.emulator
-
-    @property
-    def model(self) -> AbstractModel:
-        """The physical model the emulator was trained on."""
-        return self.setup.source.model
-
-    @property
-    def task(self) -> Task | None:
-        """The task that gives the reward, the start and the horizon (None: none)."""
-        return self.setup.task
-
-    @property
     def goal(self) -> np.ndarray:
         """The task's goal (empty without a task)."""
         return self.setup.goal.copy()
-
-    @property
-    def dt(self) -> float:
-        """Simulated seconds per step."""
-        return self.setup.dt
-
-    @property
-    def max_steps(self) -> int:
-        """Steps of an episode before it is truncated."""
-        return self.setup.max_steps
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start an episode: from `options["state"]` where given, else from a start drawn

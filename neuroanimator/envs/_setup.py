@@ -11,6 +11,8 @@ from gymnasium import spaces
 
 from .._errors import NeuroAnimatorError
 from ..control import Task, get_task
+from ..emulator import AbstractEmulator
+from ..physics import AbstractModel
 from . import _dynamics
 from ._dynamics import Reward, Terminated, Transition
 from ._source import Checkpoint, Source, load_source
@@ -165,3 +167,34 @@ def configure(checkpoint: Checkpoint | Source, *, reward: Reward | None = None, 
                   transition)
     setup.sample_starts(np.random.default_rng(0), 1)  # an unknown start distribution fails here, not at reset
     return setup
+
+
+class SetupViews:
+    """What the single and the vector environment show of their `Setup`."""
+
+    setup: Setup
+
+    @property
+    def emulator(self) -> AbstractEmulator:
+        """The emulator that steps the environment (with its regularisation steps, if any)."""
+        return self.setup.source.emulator
+
+    @property
+    def model(self) -> AbstractModel:
+        """The physical model the emulator was trained on."""
+        return self.setup.source.model
+
+    @property
+    def task(self) -> Task | None:
+        """The task that gives the reward, the start and the horizon (None: none)."""
+        return self.setup.task
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per step."""
+        return self.setup.dt
+
+    @property
+    def max_steps(self) -> int:
+        """Steps of an episode before it is truncated."""
+        return self.setup.max_steps

@@ -12,10 +12,8 @@ from gymnasium.vector.utils import batch_space
 
 from .._errors import NeuroAnimatorError
 from ..control import Task
-from ..emulator import AbstractEmulator
-from ..physics import AbstractModel
 from ._dynamics import Reward, Terminated
-from ._setup import Setup, configure
+from ._setup import Setup, SetupViews, configure
 from ._source import Checkpoint, Source
 
 
@@ -27,7 +25,7 @@ def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
                                  f"got {mode!r}") from None
 
 
-class EmulatorVectorEnv(VectorEnv):
+class EmulatorVectorEnv(SetupViews, VectorEnv):
     """`num_envs` environments of one emulator, as `EmulatorEnv` (the same options), stepped
     as one batch: observations `(num_envs, S)`, actions `(num_envs, U)`, rewards, terminations
     and truncations `(num_envs,)`.
@@ -69,31 +67,6 @@ class EmulatorVectorEnv(VectorEnv):
         self._states: np.ndarray | None = None
         self._elapsed = np.zeros(self.num_envs, np.int64)
         self._done = np.zeros(self.num_envs, bool)
-
-    @property
-    def emulator(self) -> AbstractEmulator:
-        """The emulator that steps these environments (with its regularisation steps, if any)."""
-        return self.setup.source.emulator
-
-    @property
-    def model(self) -> AbstractModel:
-        """The physical model the emulator was trained on."""
-        return self.setup.source.model
-
-    @property
-    def task(self) -> Task | None:
-        """The task that gives the reward, the start and the horizon (None: none)."""
-        return self.setup.task
-
-    @property
-    def dt(self) -> float:
-        """Simulated seconds per step."""
-        return self.setup.dt
-
-    @property
-    def max_steps(self) -> int:
-        """Steps of an episode before it is truncated."""
-        return self.setup.max_steps
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         """Start every environment's episode (or those of `options["reset_mask"]`)."""
