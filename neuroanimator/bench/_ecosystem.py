@@ -41,7 +41,7 @@ def run_ecosystem(options: BenchOptions, *, num_envs: int = 1024, onnx_inputs: i
         assert options.cache is not None  # BenchOptions sets it
         data, _ = cached_dataset(default_spec(name, n, seed=options.seed, **options.overrides), options.cache,
                                  model, progress=options.progress)
-        path = options.out / "ecosystem" / f"{name}-N{n}.onnx"
+        path = options.cache / f"{name}-N{n}-step.onnx"  # beside the emulator it was exported from
         exported = export_onnx(emulator, meta, path)
         agreement = verify_onnx(emulator, path, n=onnx_inputs, seed=options.seed, states=data.split("test")["states"])
         rows.append({
