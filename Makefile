@@ -8,11 +8,11 @@ STAMP := $(VENV)/.installed
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export,gltf]"
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/neuroanimator demo --out out/demo
+	$(BIN)/neuroanimator demo --out out/demo --overwrite
 
 test: $(STAMP)
 	$(BIN)/ruff check neuroanimator tests benchmarks

@@ -31,3 +31,29 @@ _jax.config.update("jax_cpu_enable_async_dispatch", False)
 from ._errors import NeuroAnimatorError as NeuroAnimatorError
 
 __version__ = "0.1.0"
+
+# The names a notebook reaches for, from the package itself (`neuroanimator.load_model(...)`),
+# imported from their subpackages on first use so that `import neuroanimator` stays light.
+# Training is `neuroanimator.train.train`: the name `train` is its subpackage's.
+API = {
+    "load_model": "physics", "register_model": "physics", "register_mjcf": "physics", "model_names": "physics",
+    "generate": "data", "Dataset": "data",
+    "Emulator": "emulator", "HierarchicalEmulator": "emulator", "load_checkpoint": "emulator",
+    "save_checkpoint": "emulator",
+    "TrainConfig": "train", "RolloutConfig": "train", "train_multistep": "train",
+    "compare": "emulate",
+    "synthesise": "control", "SynthesisSettings": "control", "get_task": "control", "TaskProblem": "control",
+    "solve": "control", "replay": "control",
+}
+
+
+def __getattr__(name: str):
+    if name in API:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{API[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(API))

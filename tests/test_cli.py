@@ -222,9 +222,13 @@ def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
     out = tmp_path / "c"
     cache = tmp_path / "cache"
     r = run_cli("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 8,
-                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache)
+                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache, "--gltf")
     assert r.returncode == 0, r.stderr
     assert any((cache / "xla").iterdir())  # the compiled synthesis is kept for the next run
+    from neuroanimator.gltf import read_glb_metadata
+
+    assert json.loads((out / "summary.json").read_text())["files"]["gltf"] == str(out / "control.glb")
+    assert read_glb_metadata(out / "control.glb")["model"] == "pendulum-active"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goal"] == {"angle1": 0.3, "angle2": 0.0, "angle3": 0.0}
     assert summary["synthesis"]["iterations"] <= 8 and (out / "convergence.png").stat().st_size > 0

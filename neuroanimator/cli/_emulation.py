@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -33,11 +34,14 @@ def read_array(path: str, what: str) -> np.ndarray:
     if not p.is_file():
         raise NeuroAnimatorError(f"{what} file not found: {path}")
     try:
-        if p.suffix == ".npy":
-            return np.load(p, allow_pickle=False)
-        return np.loadtxt(p, delimiter=",", ndmin=2)
+        with warnings.catch_warnings():  # an empty file: refused below, in one line
+            warnings.simplefilter("ignore", UserWarning)
+            array = np.load(p, allow_pickle=False) if p.suffix == ".npy" else np.loadtxt(p, delimiter=",", ndmin=2)
     except (ValueError, OSError) as e:
         raise NeuroAnimatorError(f"cannot read {what} from {path}: {e}") from e
+    if array.size == 0:
+        raise NeuroAnimatorError(f"{what} file {path} holds no numbers")
+    return array
 
 
 def parse_state(text: str, size: int) -> np.ndarray:
@@ -59,13 +63,15 @@ def run_emulation(
     seed: int,
     fps: float,
     video: bool = True,
+    gltf: bool = False,
     initial_state: np.ndarray | None = None,
     controls: np.ndarray | None = None,
     forces: np.ndarray | None = None,
     progress: bool = True,
     extra_summary: dict | None = None,
 ) -> dict:
-    """Emulate `seconds` next to the physical model; write the video, the plot and summary.json."""
+    """Emulate `seconds` next to the physical model; write the video, the plot and summary.json
+    (and with `gltf` the animation as emulation.glb)."""
     super_steps = round(seconds / emulator.dt)
     if super_steps < 1:
         raise NeuroAnimatorError(f"--seconds must cover at least one super timestep ({emulator.dt} s)")
@@ -110,6 +116,11 @@ def run_emulation(
     if video:
         paths["video"] = render_animation(model, physical_frames, emulated_frames, out / "emulation.mp4", fps=fps,
                                           progress=progress, controls=frame_controls)
+    if gltf:
+        from ..gltf import write_glb
+
+        paths["gltf"] = str(write_glb(model, physical_frames, emulated_frames, out / "emulation.glb", fps=fps,
+                                      n=emulator.n, extras={"seed": seed}))
     summary = {
         "model": model.name,
         "n": emulator.n,

@@ -64,6 +64,7 @@ def add_parser(sub):
     p.add_argument("--seed", type=SEED.argument(), default=0, help="seed of the benchmark emulator's data and training (default 0)")
     p.add_argument("--fps", type=FPS.argument(), default=30.0, help="video frame rate (default 30)")
     p.add_argument("--no-video", action="store_true", help="skip rendering the mp4")
+    p.add_argument("--gltf", action="store_true", help="also write the animation as control.glb (the gltf extra)")
     p.add_argument("--no-compilation-cache", action="store_true",
                    help="compile from scratch: by default the compiled synthesis function is kept in --cache/xla "
                         "(JAX's persistent cache), so a later run of the task with the same emulator, any goal, "
@@ -140,6 +141,10 @@ def run(args):
     task = get_task(args.task)
     goal = task.check_goal(task.default_goal if args.goal is None else args.goal)
     out = Path(args.out)
+    if args.gltf:
+        from ..gltf import check_available
+
+        check_available()
     if not args.overwrite:
         refuse_existing(out / "summary.json")
     if args.data and not args.refine:
@@ -156,7 +161,8 @@ def run(args):
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, progress=True)
-    summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, progress=True,
+    summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, gltf=args.gltf,
+                            progress=True,
                             metadata={**source, "model_hash": model.content_hash, "method": method,
                                       "seed": args.seed, **({"refinement": refinement} if refinement else {})})
     s = result.synthesis

@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from .._checks import FPS, SECONDS, Range
-from ._arguments import model_argument, train_arguments, train_config
+from ._arguments import check_output_file, model_argument, refuse_existing, train_arguments, train_config
 
 
 def add_parser(sub):
@@ -23,6 +23,8 @@ def add_parser(sub):
     p.add_argument("--fps", type=FPS.argument(), default=30.0, help="video frame rate (default 30)")
     p.add_argument("--seed", type=R["seed"].argument(), default=0, help="seed for data (the emulation uses seed + 1000)")
     p.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier demo in --out")
+    p.add_argument("--gltf", action="store_true", help="also write the animation as emulation.glb (the gltf extra)")
     # The paper's network shape (one sigmoid hidden layer), wider than its 20 units: on this
     # energetic pendulum 64 units emulate far more faithfully for the same training time
     # (docs/design.md, "Network and data sizes").
@@ -38,6 +40,14 @@ def run(args):
     from ._emulation import print_summary, run_emulation
 
     out = Path(args.out)
+    if args.gltf:
+        from ..gltf import check_available
+
+        check_available()
+    if not args.overwrite:
+        refuse_existing(out / "summary.json")
+    for name in ("dataset.npz", "emulator.npz", "summary.json"):
+        check_output_file(out / name, overwrite=True)
     model = load_model(args.model)
     started = time.perf_counter()
     print(f"[1/3] sampling {args.examples} transitions of {model.name} for N^{args.n}")
@@ -53,7 +63,7 @@ def run(args):
     train_seconds = time.perf_counter() - t
     print(f"[3/3] emulating {args.seconds:g} s next to MuJoCo and rendering")
     summary = run_emulation(
-        model, emulator, out, seconds=args.seconds, seed=args.seed + 1000, fps=args.fps, video=True,
+        model, emulator, out, seconds=args.seconds, seed=args.seed + 1000, fps=args.fps, video=True, gltf=args.gltf,
         extra_summary={
             "train_seconds": train_seconds,
             "validation_loss": meta["validation_loss"],

@@ -23,6 +23,7 @@ def add_parser(sub):
     p.add_argument("--controls", default=None, help=".npy or .csv file, shape (super steps, control size)")
     p.add_argument("--forces", default=None, help=".npy or .csv file, shape (super steps, force size)")
     p.add_argument("--no-video", action="store_true", help="skip rendering the mp4")
+    p.add_argument("--gltf", action="store_true", help="also write the animation as emulation.glb (the gltf extra)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier emulation in --out")
     p.set_defaults(func=run)
@@ -42,6 +43,10 @@ def run(args):
     from ._emulation import parse_state, print_summary, read_array, run_emulation
 
     out = Path(args.out)
+    if args.gltf:
+        from ..gltf import check_available
+
+        check_available()
     if not args.overwrite:
         refuse_existing(out / "summary.json")
     model, emulator, _ = _load_for_emulation(args)
@@ -50,6 +55,6 @@ def run(args):
     f = read_array(args.forces, "forces") if args.forces else None
     summary = run_emulation(
         model, emulator, out, seconds=args.seconds, seed=args.seed, fps=args.fps, video=not args.no_video,
-        initial_state=s0, controls=u, forces=f,
+        gltf=args.gltf, initial_state=s0, controls=u, forces=f,
     )
     print_summary(summary, out)

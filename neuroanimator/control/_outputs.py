@@ -10,17 +10,20 @@ import numpy as np
 
 from .. import _io
 from ..emulate import resample
+from ..gltf import write_glb
 from ..render import plot_convergence, render_animation, unit_quaternions
 from ._replay import save_controller
 from ._solve import TaskResult
 
 
 def replay_summary(replay) -> dict:
+    """A replay on the physical model as summary.json records it (objective, errors, met, cost)."""
     return {"objective": replay.objective, "errors": replay.errors, "met": replay.met, "seconds": replay.seconds,
             "iterations": replay.iterations}
 
 
 def result_summary(result: TaskResult) -> dict:
+    """A task's result as summary.json records it: task, goal, synthesis, and each replay."""
     s = result.synthesis
     return {
         "task": result.task.name, "model": result.task.model, "goal": dict(zip(result.task.goal_names, result.goal.tolist())),
@@ -36,9 +39,9 @@ def result_summary(result: TaskResult) -> dict:
 
 
 def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: bool, progress: bool,
-                  metadata: dict) -> dict:
+                  metadata: dict, gltf: bool = False) -> dict:
     """controller.npz, convergence.png, control.mp4 (physical replay left, emulated plan
-    right) and summary.json under `out`."""
+    right), with `gltf` the same animation as control.glb, and summary.json under `out`."""
     task, model = result.task, problem.model
     final = result.closed_loop or result.open_loop
     out.mkdir(parents=True, exist_ok=True)
@@ -50,14 +53,18 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
     files["convergence"] = str(plot_convergence(
         {result.synthesis.message: result.synthesis.history}, out / "convergence.png",
         title=f"{task.name}: objective on the emulator per iteration"))
-    if video:
+    if video or gltf:
         physical = np.concatenate([result.initial_state[None], final.fine])
         physical_frames = unit_quaternions(model.layout, resample(physical, model.dt, fps))
         emulated_frames = unit_quaternions(model.layout, resample(result.synthesis.states, task.n * model.dt, fps))
         frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / (task.n * model.dt) + 1e-9).astype(int),
                                  task.steps - 1)
+    if video:
         files["video"] = render_animation(model, physical_frames, emulated_frames, out / "control.mp4", fps=fps,
                                           progress=progress, controls=final.controls[frame_steps])
+    if gltf:
+        files["gltf"] = str(write_glb(model, physical_frames, emulated_frames, out / "control.glb", fps=fps, n=task.n,
+                                      extras={"task": task.name, "goal": result.goal.tolist()}))
     summary = {**result_summary(result), **metadata, "files": files}
     _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
     return summary

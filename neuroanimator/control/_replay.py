@@ -23,6 +23,8 @@ def save_controller(path: str | Path, *, controls: np.ndarray, variables: np.nda
 
 
 def load_controller(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """A controller file (`save_controller`): its arrays (`controls`, `variables`,
+    `initial_state`) and metadata, or a one-line error for a file that is not one."""
     arrays, meta = _io.load(path, KIND)
     for key in ("controls", "variables", "initial_state"):
         if key not in arrays:

@@ -29,6 +29,8 @@ EMULATOR_KINDS: dict[str, type[AbstractEmulator]] = {cls.kind: cls for cls in (E
 
 
 def tree_to_arrays(tree, prefix: str) -> dict[str, np.ndarray]:
+    """The array leaves of a pytree (an emulator, an optimiser state) as named arrays,
+    `prefix/0000`, `prefix/0001`, ... in leaf order (`tree_from_arrays` puts them back)."""
     leaves = jax.tree_util.tree_leaves(eqx.filter(tree, eqx.is_array))
     return {f"{prefix}/{i:04d}": np.asarray(leaf) for i, leaf in enumerate(leaves)}
 

@@ -55,6 +55,7 @@ register_model("dolphin", DolphinModel)
 
 
 def model_names() -> list[str]:
+    """The registered model names, sorted (`register_model`, `register_mjcf`)."""
     return sorted(_MODELS)
 
 

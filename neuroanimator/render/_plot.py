@@ -15,6 +15,7 @@ from .._io import atomic_write_bytes
 
 
 def save_figure(figure, path: str | Path) -> Path:
+    """Write a matplotlib figure to `path` as a PNG, atomically, and close it."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=110)
     plt.close(figure)

@@ -3,6 +3,7 @@ emulator on the right with its moving parts tinted blue, rendered from the same 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import time
 import warnings
@@ -102,7 +103,7 @@ def render_side_by_side(
     views = [(mjmodel, physical_qpos)]
     if emulated_qpos is not None:
         views.append((_tinted(mjmodel), emulated_qpos))
-    renderers = [mujoco.Renderer(m, height, width) for m, _ in views]
+    renderers: list[mujoco.Renderer] = []
     datas = [mujoco.MjData(m) for m, _ in views]
 
     def frame(i: int) -> np.ndarray:
@@ -122,9 +123,14 @@ def render_side_by_side(
         return np.concatenate(images, axis=1)
 
     try:
+        for m, _ in views:
+            renderers.append(mujoco.Renderer(m, height, width))
         frames = (frame(i) for i in tqdm(range(len(physical_qpos)), desc="rendering", unit="frame",
                                          disable=not progress))
         return write_mp4(path, frames, fps=fps)
     finally:
+        # Interrupted inside an OpenGL call (Ctrl-C), a context may refuse to close: that must
+        # not replace the interruption, and the context goes with the process anyway.
         for renderer in renderers:
-            renderer.close()
+            with contextlib.suppress(Exception):
+                renderer.close()
