@@ -40,15 +40,15 @@ def digest(arrays: dict[str, np.ndarray]) -> str:
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path, *, suffix: str = "") -> Iterator[Path]:
-    """A temporary file beside `path` (named `<name>.tmp-*<suffix>`) for the block to write;
-    renamed over `path` when the block ends, removed when it raises, so that a reader sees the
-    old file or the new, never half of one."""
+    """A temporary file beside `path` (named `<name>.tmp-<pid>-*<suffix>`, after the process
+    that writes it) for the block to write; renamed over `path` when the block ends, removed
+    when it raises, so that a reader sees the old file or the new, never half of one."""
     path = Path(path)
     tmp = None
     try:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp-", suffix=suffix)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.tmp-{os.getpid()}-", suffix=suffix)
         except (FileExistsError, NotADirectoryError):
             raise NeuroAnimatorError(f"cannot write {path}: a file is in the way of its folder") from None
         except PermissionError:
@@ -73,14 +73,34 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         os.fsync(f.fileno())
 
 
+def _running(pid: int) -> bool:
+    """Whether process `pid` still runs (a zombie, killed and not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
 def remove_stale_temporaries(path: str | Path) -> list[Path]:
     """Remove the temporary files that writes of `path` left when their process was killed
-    between creating them and renaming them into place; returns what was removed. Only the
-    owner of `path` (the one process that writes it) may call this."""
+    between creating them and renaming them into place; returns what was removed. A
+    temporary file of another process that still runs is in flight and is left alone, so
+    that two processes writing one path never delete each other's write."""
     path = Path(path)
-    stale = sorted(path.parent.glob(path.name + ".tmp-*")) if path.parent.is_dir() else []
-    for p in stale:
+    stale = []
+    for p in sorted(path.parent.glob(path.name + ".tmp-*")) if path.parent.is_dir() else []:
+        writer = p.name[len(path.name) + len(".tmp-"):].split("-", 1)[0]
+        if writer.isdigit() and int(writer) != os.getpid() and _running(int(writer)):
+            continue
         p.unlink(missing_ok=True)
+        stale.append(p)
     return stale
 
 

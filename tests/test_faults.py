@@ -5,6 +5,7 @@ refused before any work."""
 
 import errno
 import json
+import os
 import subprocess
 import sys
 
@@ -145,3 +146,26 @@ def test_the_python_api_refuses_what_the_command_line_refuses(small_dataset):
         generate(load_model("pendulum-passive"), 0, 100)
     with pytest.raises(NeuroAnimatorError, match="would need about"):
         train(small_dataset, None, TrainConfig(hidden=2_000_000_000))
+
+
+def test_stale_temporaries_of_dead_writers_go_and_those_in_flight_stay(tmp_path):
+    target = tmp_path / "e.npz"
+    running = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    finished = subprocess.Popen([sys.executable, "-c", "pass"])
+    finished.wait()
+    try:
+        in_flight = tmp_path / f"e.npz.tmp-{running.pid}-abc"
+        dead = tmp_path / f"e.npz.tmp-{finished.pid}-def"
+        unnamed = tmp_path / "e.npz.tmp-ghi"  # a writer that left no process id
+        for p in (in_flight, dead, unnamed):
+            p.write_bytes(b"partial")
+        assert sorted(_io.remove_stale_temporaries(target)) == sorted([dead, unnamed])
+        assert in_flight.exists()
+        with _io.atomic_path(target) as tmp:  # this process's own writes carry its id
+            assert tmp.name.startswith(f"e.npz.tmp-{os.getpid()}-")
+            tmp.write_bytes(b"whole")
+        assert target.read_bytes() == b"whole"
+    finally:
+        running.kill()
+        running.wait()
+    assert _io.remove_stale_temporaries(target) == [in_flight]
