@@ -119,6 +119,13 @@ def field_range(cls: type, name: str) -> Range:
     return {f.name: f for f in dataclasses.fields(cls)}[name].metadata[_KEY]
 
 
+def field_argument(cls: type, name: str, *, optional: bool = False) -> Callable[[str], Any]:
+    """The argparse `type=` of an option for the dataclass field `name` of `cls`: its declared
+    `Range` (with `optional`, an option whose default None leaves the field's own default)."""
+    bounds = field_range(cls, name)
+    return (dataclasses.replace(bounds, optional=True) if optional else bounds).argument()
+
+
 def check_fields(instance: Any) -> None:
     """Check every field of a dataclass instance that declares a `Range`."""
     for f in dataclasses.fields(instance):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .._checks import field_range
+from .._checks import field_argument
 from .._errors import NeuroAnimatorError
 
 
@@ -33,7 +33,7 @@ def train_arguments(p, **defaults):
     d = TrainConfig(**defaults)
 
     def kind(name):  # the option's type: the range that TrainConfig declares for the field
-        return field_range(TrainConfig, name).argument()
+        return field_argument(TrainConfig, name)
 
     g = p.add_argument_group("network and training")
     g.add_argument("--hidden", type=kind("hidden"), default=d.hidden, help=f"hidden units (paper: 20 for the pendulum; default {d.hidden})")
@@ -95,6 +95,14 @@ def check_output_file(path: Path, overwrite: bool = False) -> None:
             break
     if not overwrite:
         refuse_existing(path)
+
+
+def check_gltf(requested: bool) -> None:
+    """Before any work: `--gltf` needs the gltf extra (a one-line error naming it)."""
+    if requested:
+        from ..gltf import check_available
+
+        check_available()
 
 
 def csv(kind, cast=str):

@@ -3,10 +3,9 @@ time, the dolphin and controller synthesis, written to <out>/<benchmark>.json an
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
-from .._checks import COUNT, SECONDS, SEED, Range, field_range
+from .._checks import COUNT, SECONDS, SEED, Range, field_argument
 from ._arguments import csv
 
 
@@ -16,10 +15,10 @@ def add_parser(sub):
     from ..train import TrainConfig
 
     def dolphin(name):  # the range that DolphinSettings declares, as the option's type
-        return field_range(DolphinSettings, name).argument()
+        return field_argument(DolphinSettings, name)
 
-    def training(name):
-        return dataclasses.replace(field_range(TrainConfig, name), optional=True).argument()
+    def training(name):  # None: the benchmark's own setting
+        return field_argument(TrainConfig, name, optional=True)
 
     p = sub.add_parser("bench", help="benchmarks: the paper's Table 2 (speed), Fig. 12 (fidelity), training time",
                        description="Run a benchmark, write <out>/<benchmark>.json and regenerate the report "

@@ -6,19 +6,19 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from .._checks import FPS, SEED, Range, field_range
+from .._checks import FPS, SEED, Range, field_argument
 from .._errors import NeuroAnimatorError
-from ._arguments import csv, refuse_existing
+from ._arguments import check_gltf, csv, refuse_existing
 
 
 def add_parser(sub):
     from ..control import METHODS, SOLVE_RANGES, TASKS, RefineSettings, SynthesisSettings
 
-    def synthesis(name):  # the range that SynthesisSettings declares, as the option's type
-        return dataclasses.replace(field_range(SynthesisSettings, name), optional=True).argument()
+    def synthesis(name):  # the range that SynthesisSettings declares, as the option's type (None: the task's)
+        return field_argument(SynthesisSettings, name, optional=True)
 
     def refinement(name):
-        return field_range(RefineSettings, name).argument()
+        return field_argument(RefineSettings, name)
 
     lines = "; ".join(f"{t.name}: {t.description}, goal {','.join(t.goal_names)} (e.g. "
                       f"{','.join(f'{g:g}' for g in t.default_goal)})" for t in TASKS.values())
@@ -141,10 +141,7 @@ def run(args):
     task = get_task(args.task)
     goal = task.check_goal(task.default_goal if args.goal is None else args.goal)
     out = Path(args.out)
-    if args.gltf:
-        from ..gltf import check_available
-
-        check_available()
+    check_gltf(args.gltf)
     if not args.overwrite:
         refuse_existing(out / "summary.json")
     if args.data and not args.refine:

@@ -7,7 +7,14 @@ import time
 from pathlib import Path
 
 from .._checks import FPS, SECONDS, Range
-from ._arguments import check_output_file, model_argument, refuse_existing, train_arguments, train_config
+from ._arguments import (
+    check_gltf,
+    check_output_file,
+    model_argument,
+    refuse_existing,
+    train_arguments,
+    train_config,
+)
 
 
 def add_parser(sub):
@@ -40,10 +47,7 @@ def run(args):
     from ._emulation import print_summary, run_emulation
 
     out = Path(args.out)
-    if args.gltf:
-        from ..gltf import check_available
-
-        check_available()
+    check_gltf(args.gltf)
     if not args.overwrite:
         refuse_existing(out / "summary.json")
     for name in ("dataset.npz", "emulator.npz", "summary.json"):

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from .._checks import COUNT, FPS, SECONDS, SEED
-from ._arguments import refuse_existing
+from ._arguments import check_gltf, refuse_existing
 
 
 def add_parser(sub):
@@ -43,10 +43,7 @@ def run(args):
     from ._emulation import parse_state, print_summary, read_array, run_emulation
 
     out = Path(args.out)
-    if args.gltf:
-        from ..gltf import check_available
-
-        check_available()
+    check_gltf(args.gltf)
     if not args.overwrite:
         refuse_existing(out / "summary.json")
     model, emulator, _ = _load_for_emulation(args)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .._checks import COUNT, Range, field_range
+from .._checks import COUNT, Range, field_argument
 from .._errors import NeuroAnimatorError
 from ._arguments import check_output_file, train_arguments, train_config
 
@@ -14,7 +14,7 @@ def add_parser(sub):
     from ..train import RolloutConfig
 
     def kind(name):  # the option's type: the range that RolloutConfig declares for the field
-        return field_range(RolloutConfig, name).argument()
+        return field_argument(RolloutConfig, name)
 
     p = sub.add_parser("train", help="train an emulator on a dataset (paper sec. 3.5)",
                        description="Train the network inside the emulator on one-step transitions; checkpoints "

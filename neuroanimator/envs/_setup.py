@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium import spaces
 
+from .._checks import COUNT
 from .._errors import NeuroAnimatorError
 from ..control import Task, get_task
 from ..emulator import AbstractEmulator
@@ -73,34 +74,31 @@ class Setup:
         """Start states given by the user (`reset(options={"state": ...})`), `(S,)` or, for
         `count` environments, `(count, S)` (one `(S,)` state serves all), as float32."""
         size = self.observation_space.shape[0]
-        shape = (size,) if count is None else (count, size)
-        try:
-            s = np.asarray(states, np.float32)
-        except (TypeError, ValueError):
-            raise NeuroAnimatorError(f"a start state must be numbers of shape {shape}") from None
-        if count is not None and s.shape == (size,):
-            s = np.repeat(s[None], count, axis=0)
-        if s.shape != shape:
-            raise NeuroAnimatorError(f"a start state must have shape {shape}, got {s.shape}")
-        if not np.all(np.isfinite(s)):
-            raise NeuroAnimatorError("a start state must be finite")
-        return s
+        return _numbers(states, size, count, "a start state", repeat=True)
 
     def check_actions(self, actions, count: int | None) -> np.ndarray:
         """Actions `(U,)`, or `(count, U)` for `count` environments, as float32, or a
         one-line error on a wrong shape or a NaN."""
-        size = self.action_space.shape[0]
-        shape = (size,) if count is None else (count, size)
-        try:
-            a = np.asarray(actions, np.float32)
-        except (TypeError, ValueError):
-            raise NeuroAnimatorError(f"an action must be numbers of shape {shape}") from None
-        if a.shape != shape:
-            raise NeuroAnimatorError(f"an action must have shape {shape} (one value per actuator: "
-                                     f"{', '.join(self.source.emulator.layout.control.names)}), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise NeuroAnimatorError("an action must be finite, got NaN or infinite values")
-        return a
+        names = ", ".join(self.source.emulator.layout.control.names)
+        return _numbers(actions, self.action_space.shape[0], count, "an action",
+                        detail=f" (one value per actuator: {names})")
+
+
+def _numbers(values, size: int, count: int | None, what: str, *, repeat: bool = False, detail: str = "") -> np.ndarray:
+    """`values` as float32 of shape `(size,)`, or `(count, size)` for `count` environments
+    (with `repeat`, one `(size,)` row serves all), finite; else a one-line error on `what`."""
+    shape = (size,) if count is None else (count, size)
+    try:
+        a = np.asarray(values, np.float32)
+    except (TypeError, ValueError):
+        raise NeuroAnimatorError(f"{what} must be numbers of shape {shape}") from None
+    if repeat and count is not None and a.shape == (size,):
+        a = np.repeat(a[None], count, axis=0)
+    if a.shape != shape:
+        raise NeuroAnimatorError(f"{what} must have shape {shape}{detail}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise NeuroAnimatorError(f"{what} must be finite, got NaN or infinite values")
+    return a
 
 
 def _task(task: str | Task | None, source: Source) -> Task | None:
@@ -113,12 +111,6 @@ def _task(task: str | Task | None, source: Source) -> Task | None:
         raise NeuroAnimatorError(f"task {task.name!r} is for model {task.model!r}; {source.name} emulates "
                                  f"{source.model.name!r}")
     return task
-
-
-def _positive(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise NeuroAnimatorError(f"{name} must be a positive whole number, got {value!r}")
-    return int(value)
 
 
 def configure(checkpoint: Checkpoint | Source, *, reward: Reward | None = None, terminated: Terminated | None = None,
@@ -135,12 +127,12 @@ def configure(checkpoint: Checkpoint | Source, *, reward: Reward | None = None, 
         raise NeuroAnimatorError("a goal needs a task (task=...) to be the goal of")
     goal_array = np.zeros(0, np.float32) if the_task is None else np.asarray(
         the_task.check_goal(the_task.default_goal if goal is None else goal), np.float32)
-    frame_skip = _positive("frame_skip", frame_skip)
+    frame_skip = int(COUNT.check("frame_skip", frame_skip))
     step_seconds = emulator.dt * frame_skip
     if max_steps is None:
         seconds = DEFAULT_SECONDS if the_task is None else the_task.seconds
         max_steps = max(1, round(seconds / step_seconds))
-    max_steps = _positive("max_steps", max_steps)
+    max_steps = int(COUNT.check("max_steps", max_steps))
     starts = starts or ("task" if the_task is not None else "release")
     if not isinstance(starts, str) or (starts == "task" and the_task is None):
         raise NeuroAnimatorError(f"starts must be one of {', '.join(STARTS)} (task: with a task) or a name of the "

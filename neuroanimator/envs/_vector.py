@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .._checks import COUNT
 from .._errors import NeuroAnimatorError
 from ..control import Task
 from ._dynamics import Reward, Terminated
@@ -52,8 +53,7 @@ class EmulatorVectorEnv(SetupViews, VectorEnv):
                  render_mode: str | None = None):
         if render_mode is not None:
             raise NeuroAnimatorError(f"emulator environments do not render (render_mode={render_mode!r})")
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise NeuroAnimatorError(f"num_envs must be a positive whole number, got {num_envs!r}")
+        COUNT.check("num_envs", num_envs)
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.setup: Setup = configure(checkpoint, reward=reward, terminated=terminated, task=task, goal=goal,
                                       frame_skip=frame_skip, max_steps=max_steps, starts=starts, regularise=regularise)

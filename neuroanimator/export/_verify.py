@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 import equinox as eqx
@@ -28,6 +27,7 @@ import numpy as np
 import onnxruntime
 
 from .._errors import NeuroAnimatorError
+from ..emulate import median_seconds
 from ..emulator import AbstractEmulator, Emulator, emulator_metadata
 from ..physics import Group, normalise_quaternions
 from ._metadata import read_onnx_metadata
@@ -157,15 +157,11 @@ def _float64_steps(emulator: AbstractEmulator, inputs: list[np.ndarray]) -> np.n
 
 
 def _median_seconds(call, calls: int) -> float:
+    """Median seconds of `calls` calls after one warm-up call (NaN for no calls: untimed)."""
     if calls <= 0:
         return float("nan")
     call()
-    times = []
-    for _ in range(calls):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+    return median_seconds(call, calls)
 
 
 def verify_onnx(emulator: AbstractEmulator, path: str | Path, n: int = 1000, seed: int = 0, *,
