@@ -3,18 +3,32 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The browser viewer's script: three.js from the npm registry, bundled by esbuild.
+VIEWER := neuroanimator/view/static/viewer.js
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: demo test fuzz bench clean
+.PHONY: demo test fuzz bench clean viewer browser
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export,gltf]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export,gltf,viewer]"
 	@touch $(STAMP)
 
-demo: $(STAMP)
-	$(BIN)/neuroanimator demo --out out/demo --overwrite
+viewer: $(VIEWER)
 
-test: $(STAMP)
+$(VIEWER): viewer/package.json viewer/package-lock.json viewer/src/viewer.js
+	cd viewer && npm ci --no-audit --no-fund --loglevel=error && npm run --silent build
+
+# The viewer's browser test drives Debian's Chromium, installed here where it is missing.
+browser:
+	@command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
+	  $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null || \
+	  { $(SUDO) apt-get update -qq && $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
+
+demo: $(STAMP)
+	$(BIN)/neuroanimator demo --out out/demo --overwrite --gltf
+
+test: $(STAMP) $(VIEWER) browser
 	$(BIN)/ruff check neuroanimator tests benchmarks
 	$(BIN)/mypy
 	$(BIN)/lint-imports
@@ -29,4 +43,4 @@ bench: $(STAMP)
 	$(BIN)/neuroanimator bench fig12
 
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache viewer/node_modules $(VIEWER)

@@ -112,3 +112,30 @@ def test_missing_extra_is_named(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygltflib", None)
     with pytest.raises(NeuroAnimatorError, match="gltf extra"):
         check_available()
+
+
+def test_goal_markers_in_every_view(tmp_path):
+    """A ghost pose stands at the goal's body positions in each view; spots and arrows are
+    static meshes there too, and the bounds a viewer frames hold them."""
+    from neuroanimator.control import get_task
+
+    model = load_model("pendulum-active")
+    frames = np.zeros((3, model.layout.state.size))
+    goal = np.array([0.4, -0.2, 0.1])
+    pose = get_task("pendulum-reach").markers(model, goal)
+    far = get_task("truck-park").markers(load_model("truck"), np.array([9.0, -4.0, 1.0]))
+    path = write_glb(model, frames, frames, tmp_path / "a.glb", fps=10, markers=(*pose, *far))
+    gltf = pygltflib.GLTF2.load(str(path))
+    meta = read_glb_metadata(path)
+    expected = mujoco_positions(model, np.concatenate([goal, np.zeros(3)])[None])[0]
+    for view in ("physical", "emulated"):
+        for b, body in enumerate(meta["bodies"], start=1):
+            ghost = [n for n in gltf.nodes if n.name == f"{view}/goal0/{body}"]
+            assert len(ghost) == 1
+            assert np.abs(np.array(ghost[0].translation) - expected[b]).max() <= TOLERANCE
+        groups = [n for n in gltf.nodes if n.name == view]
+        assert len([c for c in groups[0].children if gltf.nodes[c].name.startswith("goal/")]) == 2
+    assert [m["kind"] for m in meta["markers"]] == ["pose", "spot", "arrow"]
+    assert meta["bounds"]["max"][0] >= 9.0 + 2.4 * np.cos(1.0) - 1e-6 and meta["bounds"]["min"][1] <= -4.0
+    static = {c.target.node for a in gltf.animations for c in a.channels}
+    assert not static & {i for i, n in enumerate(gltf.nodes) if "goal" in (n.name or "")}  # markers never move

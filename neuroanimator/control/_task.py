@@ -17,6 +17,7 @@ import numpy as np
 
 from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, Group
+from ..render import Marker
 from ._objective import Objective
 from ._refine_settings import RefineSettings
 from ._synthesis import SynthesisSettings
@@ -74,6 +75,12 @@ class Task:
     # A goal of the hard kind (the truck parking behind its start), solved by `bench control`
     # beside the example goal; None: none.
     hard_goal: tuple[float, ...] | None = None
+    # (model, goal) -> the markers that show the goal in videos, glTF files and the viewer
+    # (`render.Marker`: a spot on the ground, a heading arrow, a ghost pose); None: none.
+    goal_markers: Callable[[AbstractModel, np.ndarray], tuple[Marker, ...]] | None = None
+    # Whether videos add a top-down view (physical and emulated together, with the goal)
+    # beside the follow camera: for tasks whose goal is a place on the ground.
+    top_down: bool = False
     synthesis: SynthesisSettings = dataclasses.field(default_factory=SynthesisSettings)
     emulator: EmulatorSettings = dataclasses.field(default_factory=EmulatorSettings)
 
@@ -86,6 +93,12 @@ class Task:
                                      "one value per goal")
         if self.hard_goal is not None:
             self.check_goal(self.hard_goal)
+
+    def markers(self, model: AbstractModel, goal) -> tuple[Marker, ...]:
+        """The markers that show `goal` (none where the task draws none)."""
+        if self.goal_markers is None:
+            return ()
+        return tuple(self.goal_markers(model, np.asarray(goal, np.float64)))
 
     def emulated_check(self, model, emulator) -> Callable[[np.ndarray, np.ndarray], dict[str, float]]:
         """`(goal, states) -> errors` for animations on `emulator`."""

@@ -41,17 +41,21 @@ def add_dolphin(document: Document, model: DolphinModel, views: list[tuple[str, 
     indices = document.accessor(surface(model).reshape(-1), target=g.ELEMENT_ARRAY_BUFFER)
     inverse_bind = np.repeat(np.eye(4)[None], NODES, axis=0)
     inverse_bind[:, :3, 3] = -rest
-    offsets = []
+    offsets, groups, follow = [], [], None
     for k, ((view, _), x) in enumerate(zip(views, nodes)):
         offset = [k * distance, 0.0, 0.0]
         offsets.append(offset)
         group = document.node(view, parent=0, translation=offset)
+        groups.append(group)
         joints = []
         for i in range(NODES):
             joints.append(document.node(f"{view}/node{i}", parent=group))
             document.animate(joints[-1], "translation", x[:, i])
-        # No normals: the surface deforms, and viewers then compute flat normals per frame.
+        follow = joints[0] if follow is None else follow        # No normals: the surface deforms, and viewers then compute flat normals per frame.
         mesh = document.mesh(f"{view}/dolphin", attributes, indices,
                              document.material(COLOURS.get(view, COLOURS["emulated"]), double_sided=True))
         document.node(f"{view}/dolphin", parent=group, mesh=mesh, skin=document.skin(joints, inverse_bind))
-    return {"offsets": offsets, "bodies": [f"node{i}" for i in range(NODES)], "skipped_geoms": []}
+    moving = np.concatenate([x.reshape(-1, 3) + np.asarray(offset) for x, offset in zip(nodes, offsets)])
+    return {"offsets": offsets, "bodies": [f"node{i}" for i in range(NODES)], "skipped_geoms": [],
+            "view_nodes": groups, "follow_node": follow,
+            "bounds": {"min": moving.min(0).tolist(), "max": moving.max(0).tolist()}}

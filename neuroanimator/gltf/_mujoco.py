@@ -3,6 +3,9 @@ forward kinematics at every frame, and one child node per visible geom with its 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import mujoco
 import numpy as np
 import pygltflib as g
@@ -108,9 +111,14 @@ def _sideways(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
     return np.array([1.0, 0.0, 0.0])
 
 
-def add_mujoco(document: Document, model: MujocoModel, views: list[tuple[str, np.ndarray]]) -> dict:
+def add_mujoco(document: Document, model: MujocoModel, views: list[tuple[str, np.ndarray]],
+               ghosts: Sequence[tuple[Any, tuple[float, ...]]] = (), goal_reach: float = 0.0) -> dict:
     """Add every view `(name, state frames)` to `document`, each one group node of body nodes;
-    the second view stands beside the first (its moving parts tinted). Returns extras."""
+    the second view stands beside the first (its moving parts tinted). `ghosts` `(state,
+    rgba)`: static copies of the model's moving parts at those states, in that colour, in
+    every view (goal poses). The ground reaches every body's path and `goal_reach` m (goal
+    markers) from the origin. Returns extras, with each view's group node, the physical root
+    body's node (what a viewer follows) and the bounds of the bodies' motion."""
     m = model.mjmodel
     poses = [body_poses(m, model.qpos(frames)) for _, frames in views]
     direction = _sideways(m, model.qpos(views[0][1][0]))
@@ -120,10 +128,12 @@ def add_mujoco(document: Document, model: MujocoModel, views: list[tuple[str, np
     radius = m.geom_rbound[solid] if solid else np.zeros(0)
     span = float(np.max(reach + radius) - np.min(reach - radius)) if solid else 1.0
     distance = 1.25 * span + 0.25
+    paths = max((float(np.abs(positions[:, 1:, :2]).max()) for positions, _, _ in poses if m.nbody > 1), default=0.0)
+    ground = max(0.5 * distance, paths + 1.5, goal_reach + 1.5)
     meshes: dict[int, dict[str, int]] = {}
     skipped = []
     for geom in drawn:
-        surface = _geom_mesh(m, geom, 0.5 * distance)
+        surface = _geom_mesh(m, geom, ground)
         if surface is None:
             skipped.append(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"geom{geom}")
             continue
@@ -135,24 +145,46 @@ def add_mujoco(document: Document, model: MujocoModel, views: list[tuple[str, np
                                          target=g.ELEMENT_ARRAY_BUFFER),
         }
     body_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}" for b in range(m.nbody)]
-    offsets = []
+    offsets, groups, follow = [], [], None
+    ghost_poses = [(body_poses(m, model.qpos(np.asarray(state)[None])), rgba) for state, rgba in ghosts]
     for k, ((view, _), (positions, quaternions, _)) in enumerate(zip(views, poses)):
         offset = k * distance * direction
         offsets.append(offset.tolist())
         group = document.node(view, parent=0, translation=offset.tolist())
+        groups.append(group)
         bodies = {0: group}
         for b in range(1, m.nbody):
             bodies[b] = document.node(f"{view}/{body_names[b]}", parent=group)
             document.animate(bodies[b], "translation", positions[:, b])
             document.animate(bodies[b], "rotation", _continuous(_wxyz_to_xyzw(quaternions[:, b])))
-        for geom, stored in meshes.items():
-            body = int(m.geom_bodyid[geom])
-            rgba = EMULATOR_RGBA if k > 0 and body > 0 else _colour(m, geom)
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"geom{geom}"
-            material = document.material(rgba, double_sided=int(m.geom_type[geom]) == _PLANE)
-            mesh = document.mesh(f"{view}/{name}", {"POSITION": stored["POSITION"], "NORMAL": stored["NORMAL"]},
-                                 stored["indices"], material)
-            document.node(f"{view}/{name}", parent=bodies[body], mesh=mesh,
-                          translation=[float(v) for v in m.geom_pos[geom]],
-                          rotation=_wxyz_to_xyzw(np.asarray(m.geom_quat[geom], np.float64)).tolist())
-    return {"offsets": offsets, "bodies": body_names[1:], "skipped_geoms": skipped}
+        if k == 0 and m.nbody > 1:
+            follow = bodies[1]
+        _add_geoms(document, m, meshes, bodies, view, lambda geom, body, k=k: (
+            EMULATOR_RGBA if k > 0 and body > 0 else _colour(m, geom)))
+        for j, ((ghost_positions, ghost_quaternions, _), rgba) in enumerate(ghost_poses):
+            ghost = {b: document.node(f"{view}/goal{j}/{body_names[b]}", parent=group,
+                                      translation=ghost_positions[0, b].tolist(),
+                                      rotation=_wxyz_to_xyzw(ghost_quaternions[0, b]).tolist())
+                     for b in range(1, m.nbody)}
+            _add_geoms(document, m, {geom: v for geom, v in meshes.items() if m.geom_bodyid[geom] > 0}, ghost,
+                       f"{view}/goal{j}", lambda geom, body, rgba=rgba: rgba)
+    moving = np.concatenate([positions[:, 1:].reshape(-1, 3) + np.asarray(offset)
+                             for (positions, _, _), offset in zip(poses, offsets)]) if m.nbody > 1 else np.zeros((1, 3))
+    size = float(np.max(m.geom_rbound[solid])) if solid else 0.0
+    return {"offsets": offsets, "bodies": body_names[1:], "skipped_geoms": skipped, "view_nodes": groups,
+            "follow_node": follow, "bounds": {"min": (moving.min(0) - size).tolist(),
+                                               "max": (moving.max(0) + size).tolist()}}
+
+
+def _add_geoms(document: Document, m: mujoco.MjModel, meshes: dict[int, dict[str, int]], bodies: dict[int, int],
+               prefix: str, colour) -> None:
+    """A mesh node per stored geom under its body's node, coloured `colour(geom, body)`."""
+    for geom, stored in meshes.items():
+        body = int(m.geom_bodyid[geom])
+        name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"geom{geom}"
+        material = document.material(colour(geom, body), double_sided=int(m.geom_type[geom]) == _PLANE)
+        mesh = document.mesh(f"{prefix}/{name}", {"POSITION": stored["POSITION"], "NORMAL": stored["NORMAL"]},
+                             stored["indices"], material)
+        document.node(f"{prefix}/{name}", parent=bodies[body], mesh=mesh,
+                      translation=[float(v) for v in m.geom_pos[geom]],
+                      rotation=_wxyz_to_xyzw(np.asarray(m.geom_quat[geom], np.float64)).tolist())

@@ -33,10 +33,11 @@ def _require():
 
 
 def glb_bytes(model: AbstractModel, physical_frames, emulated_frames, *, fps: float, n: int | None = None,
-              extras: dict | None = None) -> bytes:
+              extras: dict | None = None, markers=()) -> bytes:
     """The `.glb` of `write_glb`, as bytes."""
     _require()
     from ._document import Z_UP_TO_Y_UP, Document
+    from ._markers import add_markers
 
     if not fps > 0:
         raise NeuroAnimatorError(f"fps must be positive, got {fps}")
@@ -59,7 +60,10 @@ def glb_bytes(model: AbstractModel, physical_frames, emulated_frames, *, fps: fl
     if isinstance(model, MujocoModel):
         from ._mujoco import add_mujoco
 
-        scene = add_mujoco(document, model, views)
+        reach = max((float(np.abs(m.position[:2]).max()) + (m.size if m.kind == "arrow" else 0.0)
+                     for m in markers if m.kind != "pose"), default=0.0)
+        scene = add_mujoco(document, model, views, [(m.state, m.rgba) for m in markers if m.kind == "pose"],
+                           goal_reach=reach)
     elif isinstance(model, DolphinModel):
         from ._dolphin import add_dolphin
 
@@ -67,23 +71,29 @@ def glb_bytes(model: AbstractModel, physical_frames, emulated_frames, *, fps: fl
     else:
         raise NeuroAnimatorError(f"glTF export knows MuJoCo models and the dolphin, not {model.name} "
                                  f"({type(model).__name__})")
+    add_markers(document, markers, scene["view_nodes"])
+    _bound_markers(scene, markers)
     document.gltf.asset.extras = {"neuroanimator": {
         "format_version": FORMAT_VERSION, "model": model.name, "model_hash": model.content_hash, "fps": float(fps),
-        "n": n, "frames": count, "views": [view for view, _ in views], "up": "z", **scene, **(extras or {}),
+        "n": n, "frames": count, "views": [view for view, _ in views], "up": "z", **scene,
+        "markers": [m.to_json() for m in markers], **(extras or {}),
     }}
     return document.glb(f"{model.name}: {' beside '.join(view for view, _ in views)}")
 
 
 def write_glb(model: AbstractModel, physical_frames, emulated_frames, path: str | Path, *, fps: float,
-              n: int | None = None, extras: dict | None = None) -> Path:
+              n: int | None = None, extras: dict | None = None, markers=()) -> Path:
     """Write a binary glTF 2.0 animation of state frames `(frames, state_size)` at `fps`:
     the physical model, and (unless `emulated_frames` is None) the emulation beside it,
     tinted. A MuJoCo model is one node per body keyed with its world pose, its geoms as
     meshes; the dolphin is a skinned surface whose joints are its mass points. Model name,
-    hash, `fps`, `n` and `extras` go in `asset.extras["neuroanimator"]`. Written atomically;
-    needs the `gltf` extra (pygltflib, trimesh)."""
+    hash, `fps`, `n` and `extras` go in `asset.extras["neuroanimator"]`. `markers`
+    (`render.Marker`) show a goal in every view: spots and arrows as static meshes, poses as
+    translucent copies of a MuJoCo model (a dolphin draws none). Written atomically; needs
+    the `gltf` extra (pygltflib, trimesh)."""
     path = Path(path)
-    _io.atomic_write_bytes(path, glb_bytes(model, physical_frames, emulated_frames, fps=fps, n=n, extras=extras))
+    _io.atomic_write_bytes(path, glb_bytes(model, physical_frames, emulated_frames, fps=fps, n=n, extras=extras,
+                                           markers=markers))
     return path
 
 
@@ -96,6 +106,17 @@ def _load(path: str | Path):
         return pygltflib.GLTF2.load_from_bytes(p.read_bytes())
     except Exception as e:  # pygltflib raises whatever its parser meets
         raise NeuroAnimatorError(f"cannot read glTF from {path}: {e}") from e
+
+
+def _bound_markers(scene: dict, markers) -> None:
+    """Widen `scene["bounds"]` to hold the spots and arrows in every view (viewers frame it)."""
+    points = [np.asarray(m.position) + (m.size * m.direction if m.kind == "arrow" else 0.0)
+              for m in markers if m.kind != "pose"]
+    points += [np.asarray(m.position) for m in markers if m.kind != "pose"]
+    if points:
+        placed = np.array([p + np.asarray(o) for p in points for o in scene["offsets"]])
+        scene["bounds"] = {"min": np.minimum(scene["bounds"]["min"], placed.min(0)).tolist(),
+                           "max": np.maximum(scene["bounds"]["max"], placed.max(0)).tolist()}
 
 
 def read_glb_metadata(path: str | Path) -> dict[str, Any]:

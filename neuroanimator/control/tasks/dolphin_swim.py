@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ...render import Marker
 from .._objective import Objective, _active
 from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
@@ -24,6 +25,12 @@ def _goal(rng):
 
 def _direction(heading, xp=np):
     return xp.stack([xp.cos(heading), xp.sin(heading), xp.zeros_like(heading)])
+
+
+def _markers(model, goal):
+    """The goal heading, an arrow from the resting dolphin's centre."""
+    centre = np.asarray(model.centre_of_mass(_start(model)), np.float64)
+    return (Marker("arrow", tuple(centre.tolist()), yaw=float(goal[0]), size=2.0),)
 
 
 def _forward_term(model, heading):
@@ -73,6 +80,7 @@ DOLPHIN_SWIM = Task(
     description="swim the dolphin as far as it can in 10 s along a goal heading, paying for actuator work",
     goal_names=("heading",), default_goal=(0.0,), goal_low=(-0.5 * np.pi,), goal_high=(0.5 * np.pi,),
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors, tolerances={"shortfall": 0.1},
+    goal_markers=_markers,
     # 60 variables: one per 2 emulator steps (1 s) for each of the 6 muscles (paper sec. 6)
     knots=10, seconds=10.0, paper_iterations=20,
     # Momentum's eta and alpha: the best 20-iteration swim over eta 1.5-40, alpha 0-0.9 on the

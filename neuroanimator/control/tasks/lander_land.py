@@ -8,6 +8,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ...render import Marker
 from ...rotations import yaw_numpy
 from .._objective import Objective, Squares, _active, effort
 from .._synthesis import SynthesisSettings
@@ -36,6 +37,12 @@ def _start(model):
     s = np.zeros(model.layout.state.size)
     s[2], s[3] = _START_HEIGHT, 1.0
     return s
+
+
+def _markers(model, goal):
+    """The landing spot (its radius the position tolerance) and the goal heading."""
+    spot = (float(goal[0]), float(goal[1]), 0.0)
+    return (Marker("spot", spot, size=0.5), Marker("arrow", spot, yaw=float(goal[2]), size=1.5))
 
 
 def _goal(rng):
@@ -148,6 +155,7 @@ LANDER_LAND = Task(
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
     tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
     emulated_errors=_emulated_errors,
+    goal_markers=_markers, top_down=True,
     # Half the runs start low (`landing` starts: gentle touchdowns, standing under thrust);
     # robust normalisation and the Huber loss keep the rare hard impacts from drowning the
     # flight's small attitude changes.

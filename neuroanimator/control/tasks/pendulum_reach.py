@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ...render import Marker
 from .._objective import Objective, effort, final_state
 from .._refine_settings import RefineSettings
 from .._task import EmulatorSettings, Task
@@ -37,12 +38,17 @@ def _errors(model, goal, states, fine, planned=None):
             "speed": float(np.max(np.abs(states[-1, 3:6])))}
 
 
+def _markers(model, goal):
+    """The goal pose, at rest, as a ghost."""
+    return (Marker("pose", state=np.concatenate([goal, np.zeros(3)])),)
+
+
 PENDULUM_REACH = Task(
     name="pendulum-reach", model="pendulum-active",
     description="swing the active pendulum from hanging to goal joint angles, ending at rest",
     goal_names=("angle1", "angle2", "angle3"), default_goal=(0.5, -0.15, 0.15),
     goal_low=(-0.5 * np.pi,) * 3, goal_high=(0.5 * np.pi,) * 3,
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
-    tolerances={"angle": 0.1, "speed": 0.2}, paper_iterations=20,
+    tolerances={"angle": 0.1, "speed": 0.2}, paper_iterations=20, goal_markers=_markers,
     emulator=EmulatorSettings(refine=RefineSettings()),
 )

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...physics import TRUCK_REST_HEIGHT
+from ...render import Marker
 from ...rotations import yaw_numpy
 from .._objective import Objective, effort, goal_distance
 from .._refine_settings import RefineSettings
@@ -44,6 +45,12 @@ def _errors(model, goal, states, fine, planned=None):
             "speed": float(np.linalg.norm(end[v:v + 3]))}
 
 
+def _markers(model, goal):
+    """The parking spot (its radius the position tolerance) and the goal heading."""
+    spot = (float(goal[0]), float(goal[1]), 0.0)
+    return (Marker("spot", spot, size=0.25), Marker("arrow", spot, yaw=float(goal[2]), size=2.4))
+
+
 TRUCK_PARK = Task(
     name="truck-park", model="truck",
     description="drive the truck from rest at the origin to a goal position and heading, ending at rest",
@@ -53,6 +60,7 @@ TRUCK_PARK = Task(
     tolerances={"position": 0.25, "heading": 0.1, "speed": 0.1}, paper_iterations=15,
     # Behind the start and turned round: the truck must reverse and turn.
     hard_goal=(-6.0, 3.0, 3.1),
+    goal_markers=_markers, top_down=True,
     # A descent from the zero controller cannot find the manoeuvres that goals beside and
     # behind the start need; fixed random starts do (docs/design.md, Controller synthesis).
     synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
