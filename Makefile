@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export,gltf,viewer]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev,gym,export,gltf,viewer,distributed]"
 	@touch $(STAMP)
 
 viewer: $(VIEWER)

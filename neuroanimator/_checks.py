@@ -119,6 +119,11 @@ def field_range(cls: type, name: str) -> Range:
     return {f.name: f for f in dataclasses.fields(cls)}[name].metadata[_KEY]
 
 
+def declared_range(cls: type, name: str) -> Range | None:
+    """The `Range` declared for the dataclass field `name` of `cls`, or None where it has none."""
+    return {f.name: f for f in dataclasses.fields(cls)}[name].metadata.get(_KEY)
+
+
 def field_argument(cls: type, name: str, *, optional: bool = False) -> Callable[[str], Any]:
     """The argparse `type=` of an option for the dataclass field `name` of `cls`: its declared
     `Range` (with `optional`, an option whose default None leaves the field's own default)."""

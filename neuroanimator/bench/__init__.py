@@ -2,6 +2,9 @@
 
 from ._control import control_summary as control_summary
 from ._control import run_control as run_control
+from ._distributed import DISTRIBUTED_MODELS as DISTRIBUTED_MODELS
+from ._distributed import distributed_summary as distributed_summary
+from ._distributed import run_distributed as run_distributed
 from ._dolphin import DolphinSettings as DolphinSettings
 from ._dolphin import dolphin_summary as dolphin_summary
 from ._dolphin import run_dolphin as run_dolphin
@@ -20,4 +23,7 @@ from ._suite import cached_dataset as cached_dataset
 from ._suite import default_spec as default_spec
 from ._suite import task_emulator as task_emulator
 from ._suite import trained_emulator as trained_emulator
+from ._sweep import parse_grid as parse_grid
+from ._sweep import run_sweep as run_sweep
+from ._sweep import sweep_table as sweep_table
 from ._table2 import table2_summary as table2_summary

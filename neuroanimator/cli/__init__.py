@@ -1,4 +1,4 @@
-"""The `neuroanimator` command line: models | generate | train | emulate | demo | control | bench | export | view.
+"""The `neuroanimator` command line: models | generate | train | emulate | demo | control | bench | export | view | sweep.
 
 Each command is a module here with `add_parser(sub)`, which adds its subparser and sets its
 `run(args)` as the parsed arguments' `func`. The user's plugins (`_plugins`) are imported
@@ -10,11 +10,11 @@ import os
 import sys
 
 from .._errors import NeuroAnimatorError
-from . import bench, control, demo, emulate, export, generate, models, train, view
+from .._plugins import load_plugins
+from . import bench, control, demo, emulate, export, generate, models, sweep, train, view
 from ._arguments import Parser
-from ._plugins import load_plugins
 
-COMMANDS = (models, generate, train, emulate, demo, control, bench, export, view)
+COMMANDS = (models, generate, train, emulate, demo, control, bench, export, view, sweep)
 
 
 def build_parser() -> Parser:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 
 from .._checks import field_argument
@@ -120,3 +121,28 @@ def csv(kind, cast=str):
         return items
 
     return parse
+
+
+def ray_arguments(p, what: str, address_note: str = "") -> None:
+    """`--workers` and `--address`: `what` runs as Ray tasks (the distributed extra)."""
+    from .._checks import COUNT
+
+    d = p.add_argument_group("parallel work on Ray (the distributed extra)")
+    d.add_argument("--workers", type=COUNT.argument(), default=None,
+                   help=f"run {what} as Ray tasks, this many at a time, on a local Ray cluster started for the run "
+                        "and stopped after it (or, with --address, on that cluster)")
+    d.add_argument("--address", default=None,
+                   help="join a running Ray cluster instead: 'auto' (the one on this machine), HOST:PORT or "
+                        f"ray://HOST:PORT{address_note}")
+
+
+def ray_map(args, stack: contextlib.ExitStack):
+    """`(map, workers)` for `ray_arguments`' options: a `RayRunner`'s ordered map (closed with
+    `stack`) and its worker count, or `(None, None)` where neither option is given."""
+    if args.workers is None and args.address is None:
+        return None, None
+    from ..distributed import RayRunner, check_available
+
+    check_available()
+    runner = stack.enter_context(RayRunner(args.workers, args.address))
+    return runner.map, runner.workers

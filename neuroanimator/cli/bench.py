@@ -10,7 +10,7 @@ from ._arguments import csv
 
 
 def add_parser(sub):
-    from ..bench import ECOSYSTEM_MODELS, MODELS, DolphinSettings
+    from ..bench import DISTRIBUTED_MODELS, ECOSYSTEM_MODELS, MODELS, DolphinSettings
     from ..control import SOLVE_RANGES
     from ..train import TrainConfig
 
@@ -38,10 +38,12 @@ def add_parser(sub):
         "ecosystem": "the benchmark emulators as gymnasium environments (steps per second, one and a vector, "
                      "against mujoco.rollout) and as ONNX steps (agreement with JAX, latency); needs the gym and "
                      "export extras",
+        "distributed": "sampling each model's benchmark data in one process and on a local Ray cluster of 1 and "
+                       "more workers (seconds, speed-up, the same arrays); needs the distributed extra",
     }
     for name, text in helps.items():
         b = benches.add_parser(name, help=text, description=text)
-        models = ECOSYSTEM_MODELS if name == "ecosystem" else MODELS
+        models = {"ecosystem": ECOSYSTEM_MODELS, "distributed": DISTRIBUTED_MODELS}.get(name, MODELS)
         b.add_argument("--models", type=csv("model names"), default=models,
                        help=f"comma-separated models (default {','.join(models)})")
         b.add_argument("--n", dest="super_steps", type=csv("integers", COUNT.argument()), default=None,
@@ -109,6 +111,11 @@ def add_parser(sub):
                            help="environments in the vector environment (default 1024)")
             b.add_argument("--onnx-inputs", type=Range(2, integer=True).argument(), default=1000,
                            help="random inputs on which ONNX Runtime is checked against JAX (default 1000)")
+        if name == "distributed":
+            b.add_argument("--workers", type=csv("integers", COUNT.argument()), default=(1, 2),
+                           help="comma-separated numbers of Ray workers to time (default 1,2); --examples sets "
+                                "every model's examples (default: 300000 for the active pendulum, 40000 for the "
+                                "dolphin, the benchmark's for others)")
         if name in ("fig12", "train"):
             b.add_argument("--no-multistep", action="store_true",
                            help="leave out the multi-step variant of each emulator (its one-step emulator trained on "
@@ -160,6 +167,12 @@ def run(args):
             rollout_share=args.rollout_share, select=None if args.select == "windows" else args.select,
             tuned_seeds=args.tuned_seeds, validation_runs=args.validation_runs))
         table = bench.dolphin_summary(result)
+    elif args.benchmark == "distributed":
+        from ..distributed import check_available
+
+        check_available()
+        result = bench.run_distributed(options, workers=args.workers)
+        table = bench.distributed_summary(result)
     elif args.benchmark == "ecosystem":
         result = bench.run_ecosystem(options, num_envs=args.envs, onnx_inputs=args.onnx_inputs)
         table = bench.ecosystem_summary(result)

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 
-from ._arguments import check_output_file, model_argument
+from ._arguments import check_output_file, model_argument, ray_arguments, ray_map
 
 
 def add_parser(sub):
     from ..data import GENERATE_RANGES as R
+    from ..data import SHARD_RUNS
 
     p = sub.add_parser("generate", help="sample training transitions from a physical model (paper sec. 3.4)",
                        description="Simulate long runs under smooth random controls and record examples "
@@ -28,6 +30,11 @@ def add_parser(sub):
                    help="physical runs cut into windows, a tenth of them for validation (default 500)")
     g.add_argument("--window-seconds", type=R["window_seconds"].argument(), default=10.0,
                    help="length of each window run in seconds (default 10)")
+    ray_arguments(p, "the physical runs' shards (the dataset's arrays are the same as without --workers, "
+                     "whatever the number)")
+    p.add_argument("--shard-runs", type=R["shard_runs"].argument(), default=SHARD_RUNS,
+                   help=f"physical runs per shard, each shard from its own child seed (default {SHARD_RUNS}); "
+                        "changing it changes the dataset, the number of workers does not")
     p.add_argument("--out", required=True, help="dataset file to write (.npz)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
     p.set_defaults(func=run)
@@ -41,8 +48,14 @@ def run(args):
     check_output_file(out, args.overwrite)
     model = load_model(args.model)
     t = time.perf_counter()
-    ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds, windows=args.windows,
-                  window_runs=args.window_runs, window_seconds=args.window_seconds)
+    with contextlib.ExitStack() as stack:
+        shards_map, workers = ray_map(args, stack)
+        ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds,
+                      windows=args.windows, window_runs=args.window_runs, window_seconds=args.window_seconds,
+                      shard_runs=args.shard_runs, map=shards_map)
+    seconds = time.perf_counter() - t
+    ds.metadata["generation"] = {"workers": workers or 1, "address": args.address, "ray": workers is not None,
+                                 "seconds": seconds}
     ds.save(out)
     s = ds.metadata["splits"]
     windows = ds.metadata.get("windows")
@@ -50,4 +63,4 @@ def run(args):
              f"validation {windows['splits']['validation']})") if windows else ""
     print(f"wrote {out}: {ds.metadata['examples']} examples of {model.name} N^{args.n} "
           f"(train {s['train']}, validation {s['validation']}, test {s['test']}){extra} "
-          f"in {time.perf_counter() - t:.1f} s")
+          f"in {seconds:.1f} s" + (f" on {workers} Ray worker(s)" if workers else ""))

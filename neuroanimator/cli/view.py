@@ -38,8 +38,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from ..view import find_animation, screenshot, serve, write_page
-    from ..view._page import PAGE
+    from ..view import PAGE, find_animation, screenshot, serve, write_page
 
     if args.at is not None and args.screenshot is None:
         raise NeuroAnimatorError("--at sets the time a screenshot shows; pass --screenshot too")

@@ -41,7 +41,8 @@ def result_summary(result: TaskResult) -> dict:
 def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: bool, progress: bool,
                   metadata: dict, gltf: bool = False) -> dict:
     """controller.npz, convergence.png, control.mp4 (physical replay left, emulated plan
-    right), with `gltf` the same animation as control.glb, and summary.json under `out`."""
+    right, with the goal's markers and the task's top-down view), with `gltf` the same
+    animation as control.glb, and summary.json under `out`."""
     task, model = result.task, problem.model
     final = result.closed_loop or result.open_loop
     out.mkdir(parents=True, exist_ok=True)
@@ -50,6 +51,7 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
                     metadata={**metadata, "task": task.name, "goal": result.goal.tolist(), "n": task.n,
                               "closed_loop": result.closed_loop is not None})
     files = {"controller": str(out / "controller.npz")}
+    markers = task.markers(model, result.goal)
     files["convergence"] = str(plot_convergence(
         {result.synthesis.message: result.synthesis.history}, out / "convergence.png",
         title=f"{task.name}: objective on the emulator per iteration"))
@@ -61,10 +63,11 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
                                  task.steps - 1)
     if video:
         files["video"] = render_animation(model, physical_frames, emulated_frames, out / "control.mp4", fps=fps,
-                                          progress=progress, controls=final.controls[frame_steps])
+                                          progress=progress, controls=final.controls[frame_steps], markers=markers,
+                                          top_down=task.top_down)
     if gltf:
         files["gltf"] = str(write_glb(model, physical_frames, emulated_frames, out / "control.glb", fps=fps, n=task.n,
-                                      extras={"task": task.name, "goal": result.goal.tolist()}))
-    summary = {**result_summary(result), **metadata, "files": files}
+                                      extras={"task": task.name, "goal": result.goal.tolist()}, markers=markers))
+    summary = {**result_summary(result), "markers": [m.to_json() for m in markers], **metadata, "files": files}
     _io.atomic_write_bytes(out / "summary.json", json.dumps(summary, indent=2).encode())
     return summary

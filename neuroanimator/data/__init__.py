@@ -3,6 +3,11 @@
 from ..physics import smooth_random_inputs as smooth_random_inputs
 from ._dataset import Dataset as Dataset
 from ._sampling import GENERATE_RANGES as GENERATE_RANGES
+from ._sampling import SHARD_RUNS as SHARD_RUNS
+from ._sampling import Shard as Shard
+from ._sampling import ShardGroup as ShardGroup
+from ._sampling import ShardTask as ShardTask
 from ._sampling import generate as generate
+from ._sampling import sample_shard as sample_shard
 from ._sampling import sample_windows as sample_windows
 from ._sampling import typical_controls as typical_controls

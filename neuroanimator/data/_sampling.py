@@ -10,6 +10,10 @@ damping brings every run to.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from collections.abc import Callable, Iterable, Sequence
+
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -20,9 +24,13 @@ from ._dataset import Dataset
 
 # Lags between examples of one run, in super timesteps (paper: uniform in [DT, 5 DT]).
 LAG_RANGE = (1, 5)
-# The windows' generator is `default_rng([seed, _WINDOW_STREAM])`; the one-step examples'
-# is `default_rng(seed)`.
+# The windows' generator is `default_rng([seed, _WINDOW_STREAM])`; the one-step examples
+# come from shards of runs, shard i drawing from child i of the seed tree of `seed`
+# (`SeedSequence(seed).spawn`), and are shuffled by `default_rng(seed)`.
 _WINDOW_STREAM = 78
+# Runs per shard: fixed, so the data are the same however many workers simulate the shards.
+# 64 dolphin runs simulate faster per run than 256 (measured: 38 against 55-68 ms a run).
+SHARD_RUNS = 64
 
 # `generate`'s numeric arguments, checked by it and used by `neuroanimator generate`'s options.
 GENERATE_RANGES = {
@@ -33,7 +41,101 @@ GENERATE_RANGES = {
     "windows": Range(0, integer=True),
     "window_runs": Range(2, integer=True),
     "window_seconds": SECONDS,
+    "shard_runs": COUNT,
 }
+
+
+@dataclasses.dataclass(frozen=True)
+class Shard:
+    """One shard of `generate`'s one-step examples: `runs` physical runs of `run_steps`
+    simulator steps, drawn from child `index` of the seed tree of `seed`, examples recorded
+    over super timesteps of `n` steps. `sampling` holds `generate`'s start and control
+    settings. A shard's examples depend on these fields alone, wherever it is simulated."""
+
+    index: int
+    seed: int
+    runs: int
+    run_steps: int
+    n: int
+    sampling: dict
+
+    def rng(self) -> np.random.Generator:
+        """The shard's generator: child `index` of `SeedSequence(seed)`."""
+        return np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(self.index,)))
+
+    def __str__(self) -> str:
+        return f"shard {self.index} (seed {self.seed}, child {self.index})"
+
+
+# An ordered map: `(fn, items) -> fn(item) for each item, in order`, wherever fn runs
+# (Python's `map` here; `distributed.RayRunner.map` on Ray).
+Map = Callable[[Callable, Iterable], Iterable]
+
+_MODELS: dict[tuple[str, str], AbstractModel] = {}
+
+
+@dataclasses.dataclass(frozen=True)
+class ShardGroup:
+    """Consecutive shards simulated by one task (fewer, longer tasks: a task's own cost is
+    paid once per group). How shards are grouped never changes the examples."""
+
+    shards: tuple[Shard, ...]
+
+    def __str__(self) -> str:
+        first, last = self.shards[0], self.shards[-1]
+        return (str(first) if first is last else
+                f"shards {first.index}-{last.index} (seed {first.seed}, children {first.index}-{last.index})")
+
+
+@dataclasses.dataclass(frozen=True)
+class ShardTask:
+    """`sample_shard` for a model known by name, over a `ShardGroup`, picklable: a worker
+    process rebuilds the model (after the user's plugins, as the command line does) once,
+    checks its hash, and keeps it for the next group."""
+
+    model: str
+    model_hash: str
+
+    def __call__(self, group: ShardGroup) -> list[dict[str, np.ndarray]]:
+        key = (self.model, self.model_hash)
+        if key not in _MODELS:
+            from .._plugins import load_plugins
+            from ..physics import load_model
+
+            load_plugins()
+            model = load_model(self.model)
+            if model.content_hash != self.model_hash:
+                raise NeuroAnimatorError(f"model {self.model!r} rebuilt in a worker differs from the one asked for "
+                                         f"(hash {model.content_hash[:12]}, not {self.model_hash[:12]})")
+            _MODELS[key] = model
+        return [sample_shard(_MODELS[key], shard) for shard in group.shards]
+
+
+def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
+    """The one-step examples of one shard (float32 `states`, `controls`, `forces`,
+    `next_states`), or a one-line error naming the shard and its seed if the model's motion
+    leaves the finite numbers."""
+    rng, layout, n, sampling = shard.rng(), model.layout, shard.n, shard.sampling
+    s0 = model.sample_initial_states(rng, shard.runs, angle_range=tuple(sampling["angle_range"]),
+                                     velocity_range=tuple(sampling["velocity_range"]), starts=sampling["starts"])
+    if sampling["rest_fraction"]:
+        s0[rng.uniform(size=shard.runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
+    times = _sample_times(rng, shard.runs, shard.run_steps, n)
+    u = _hold_windows(typical_controls(model, rng, shard.runs, shard.run_steps, model.dt,
+                                       amplitude_range=tuple(sampling["control_amplitude"])), times, n)
+    f = _hold_windows(smooth_random_inputs(rng, layout.force, shard.runs, shard.run_steps, model.dt), times, n)
+    states = model.simulate(s0, u, f)
+    if not np.isfinite(states).all():
+        run = int(np.nonzero(~np.isfinite(states).all(axis=(1, 2)))[0][0])
+        raise NeuroAnimatorError(f"shard {shard.index} (seed {shard.seed}, child {shard.index}): run {run} of "
+                                 f"{model.name} left the finite numbers; the model or its ranges need a look")
+    trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
+    r, k = np.nonzero(times >= 0)
+    t = times[r, k]
+    return {"states": trajectory[r, t].astype(np.float32), "controls": u[r, t].astype(np.float32),
+            "forces": f[r, t].astype(np.float32), "next_states": trajectory[r, t + n].astype(np.float32)}
+
+
 
 
 def typical_controls(model: AbstractModel, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
@@ -89,7 +191,7 @@ def generate(
     seed: int = 0,
     run_seconds: float = 5.0,
     fractions: tuple[float, float, float] = (0.8, 0.1, 0.1),
-    chunk_runs: int = 256,
+    shard_runs: int = SHARD_RUNS,
     angle_range: tuple[float, float] | None = None,
     velocity_range: tuple[float, float] | None = None,
     rest_fraction: float = 0.0,
@@ -99,6 +201,7 @@ def generate(
     window_runs: int = 500,
     window_seconds: float = 10.0,
     progress: bool = True,
+    map: Map | None = None,
 ) -> Dataset:
     """Sample `examples` transitions over a super timestep of `n` simulator steps.
 
@@ -115,15 +218,21 @@ def generate(
     super steps (`window_*` arrays, `Dataset.windows`). They come from a seed stream of
     their own, so the one-step examples are the same with or without them. With
     `examples` 0, the one-step examples are the windows' first steps.
+
+    The one-step runs are simulated in shards of `shard_runs` runs, each from a child seed
+    of `seed`, here one after another, or by `map` (an ordered map such as
+    `distributed.RayRunner.map`, given a picklable `ShardTask`). The examples are those of
+    the fewest shards, in order, that hold `examples`: the same arrays wherever the shards
+    run and however many at once.
     """
     check(GENERATE_RANGES, n=n, examples=examples, seed=seed, run_seconds=run_seconds, windows=windows,
-          window_runs=window_runs, window_seconds=window_seconds)
+          window_runs=window_runs, window_seconds=window_seconds, shard_runs=shard_runs)
     a_low, a_high = angle_range or model.initial_angle_range
     v_low, v_high = velocity_range or model.initial_velocity_range
     angle_range, velocity_range = (a_low, a_high), (v_low, v_high)
     if examples < 10 and not (examples == 0 and windows):
         raise NeuroAnimatorError(f"need at least 10 examples (or 0 with windows), got {examples}")
-    _check_generate_memory(model, n, examples, run_seconds, chunk_runs, windows, window_runs, window_seconds)
+    _check_generate_memory(model, n, examples, run_seconds, shard_runs, windows, window_runs, window_seconds)
     rng = np.random.default_rng(seed)
     layout = model.layout
     run_steps = round(run_seconds / model.dt)
@@ -136,34 +245,14 @@ def generate(
     if windows:
         window_arrays, window_meta = _sample_run_windows(model, n, windows, window_runs, window_seconds, seed,
                                                          fractions, sampling, progress)
-    per_run = max(1.0, run_steps / (float(np.mean(LAG_RANGE)) * n))
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("states", "controls", "forces", "next_states")}
-    collected = 0
-    with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex",
-              disable=not progress or not examples) as bar:
-        while collected < examples:
-            runs = int(min(chunk_runs, np.ceil((examples - collected) / per_run * 1.2) + 1))
-            s0 = model.sample_initial_states(rng, runs, angle_range=angle_range, velocity_range=velocity_range,
-                                             starts=starts)
-            if rest_fraction:
-                s0[rng.uniform(size=runs) < rest_fraction, layout.position_size:] = 0.0
-            times = _sample_times(rng, runs, run_steps, n)
-            u = _hold_windows(typical_controls(model, rng, runs, run_steps, model.dt,
-                                               amplitude_range=control_amplitude), times, n)
-            f = _hold_windows(smooth_random_inputs(rng, layout.force, runs, run_steps, model.dt), times, n)
-            states = model.simulate(s0, u, f)
-            trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
-            r, k = np.nonzero(times >= 0)
-            t = times[r, k]
-            parts["states"].append(trajectory[r, t])
-            parts["controls"].append(u[r, t])
-            parts["forces"].append(f[r, t])
-            parts["next_states"].append(trajectory[r, t + n])
-            collected += len(t)
-            bar.update(min(len(t), examples - bar.n))
+    collected, shards = 0, 0
+    if examples:
+        collected, shards = _sample_shards(model, n, examples, seed, run_steps, shard_runs, sampling,
+                                           _shard_map(model, map), parts, progress)
     if examples:
         order = rng.permutation(collected)[:examples]  # shuffle before training
-        arrays = {k: np.concatenate(v)[order].astype(np.float32) for k, v in parts.items()}
+        arrays = {k: np.concatenate(v)[order] for k, v in parts.items()}
         n_train = round(fractions[0] * examples)
         n_val = round(fractions[1] * examples)
     else:  # the windows' first steps, in the windows' splits (no test split)
@@ -192,10 +281,57 @@ def generate(
                 "rest_fraction": rest_fraction,
                 "control_amplitude": list(control_amplitude),
                 "starts": starts,
+                "shard_runs": shard_runs,
+                "shards": shards,
+                "seed_tree": "shard i draws from numpy SeedSequence(seed).spawn child i",
             },
             **({"windows": window_meta} if window_meta else {}),
         },
     )
+
+
+def _shard_map(model: AbstractModel, map: Map | None) -> Callable[[Sequence[Shard]], Iterable]:
+    """`shards -> their examples, in order`: here, or through `map` with a `ShardTask` per
+    group of consecutive shards (about 32 groups a batch, up to 16 shards each)."""
+    if map is None:
+        return lambda shards: (sample_shard(model, shard) for shard in shards)
+    task = ShardTask(model.name, model.content_hash)
+
+    def run(shards: Sequence[Shard]) -> Iterable:
+        size = min(16, max(1, len(shards) // 32))
+        groups = [ShardGroup(tuple(shards[i:i + size])) for i in range(0, len(shards), size)]
+        return (part for parts in map(task, groups) for part in parts)
+
+    return run
+
+
+def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_steps: int, shard_runs: int,
+                   sampling: dict, runner: Callable[[Sequence[Shard]], Iterable], parts: dict[str, list[np.ndarray]],
+                   progress: bool) -> tuple[int, int]:
+    """Simulate shards in order, a batch at a time (about as many as the examples still
+    missing need), until they hold `examples`; their arrays go to `parts`. Returns the
+    examples collected and the shards used."""
+    per_shard = shard_runs * max(1.0, run_steps / (float(np.mean(LAG_RANGE)) * n))
+    collected = used = 0
+    with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
+        while collected < examples:
+            count = math.ceil((examples - collected) / per_shard * 1.1)
+            batch = [Shard(used + i, seed, shard_runs, run_steps, n, sampling) for i in range(count)]
+            results = iter(runner(batch))
+            try:
+                for part in results:
+                    for key, values in parts.items():
+                        values.append(part[key])
+                    used += 1
+                    collected += len(part["states"])
+                    bar.update(min(len(part["states"]), examples - bar.n))
+                    if collected >= examples:
+                        break
+            finally:
+                close = getattr(results, "close", None)
+                if close is not None:  # a runner's shards still under way are not needed
+                    close()
+    return collected, used
 
 
 def _super_step_runs(model: AbstractModel, s0: np.ndarray, u: np.ndarray, f: np.ndarray | None, n: int,

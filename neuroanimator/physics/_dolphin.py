@@ -398,10 +398,11 @@ class DolphinModel(AbstractModel):
         return {"shape_error": float(deviation[:, 1:].mean())}
 
     def render_animation(self, physical_frames, emulated_frames, path, *, fps: float, progress: bool = True,
-                         controls=None) -> str:
-        """A shaded surface of the body, the physical model left and the emulator right."""
+                         controls=None, markers=(), top_down: bool = False) -> str:
+        """A shaded surface of the body, the physical model left and the emulator right, with
+        the heading of the goal's arrow markers (other markers and `top_down` not drawn)."""
         from ..render import render_dolphin  # matplotlib and imageio load only for a video
 
         nodes = lambda frames: np.asarray(frames)[:, : 3 * NODES].reshape(len(frames), NODES, 3)
         return str(render_dolphin(self.structure, nodes(physical_frames), nodes(emulated_frames), path, fps=fps,
-                                  progress=progress))
+                                  progress=progress, markers=[m for m in markers if m.kind == "arrow"]))

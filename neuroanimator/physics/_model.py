@@ -87,9 +87,12 @@ class AbstractModel(abc.ABC):
 
     @abc.abstractmethod
     def render_animation(self, physical_frames: np.ndarray, emulated_frames: np.ndarray, path, *, fps: float,
-                         progress: bool = True, controls: np.ndarray | None = None) -> str:
+                         progress: bool = True, controls: np.ndarray | None = None, markers=(),
+                         top_down: bool = False) -> str:
         """Write the side-by-side mp4 of two animations, frames of states `(frames, S)`
-        (`controls` per frame, where the renderer shows them); returns its path."""
+        (`controls` per frame, where the renderer shows them; the goal `markers`,
+        `render.Marker`s with pose states of this model, and with `top_down` a view from
+        above, where the renderer draws them); returns its path."""
 
     def close(self) -> None:
         """Release what the model holds (thread pools); it stays usable."""

@@ -357,10 +357,20 @@ class MujocoModel(AbstractModel):
         return full
 
     def render_animation(self, physical_frames, emulated_frames, path, *, fps: float, progress: bool = True,
-                         controls=None) -> str:
+                         controls=None, markers=(), top_down: bool = False) -> str:
         """MuJoCo's renderer, the physical model left and the emulator right (`controls`,
-        per frame, light the lander's flames)."""
+        per frame, light the lander's flames), the goal `markers` in both, and with
+        `top_down` a third view from above."""
         from ..render import render_side_by_side  # matplotlib and imageio load only for a video
 
+        size = self.layout.state.size
+        for m in markers:
+            if m.kind == "pose" and len(m.state) != size:
+                raise NeuroAnimatorError(f"a pose marker for {self.name} needs one of its states ({size} values), "
+                                         f"got {len(m.state)} values")
+        # the video draws a pose from its MuJoCo qpos
+        markers = [dataclasses.replace(m, state=tuple(self.qpos(np.asarray(m.state)).tolist()))
+                   if m.kind == "pose" else m for m in markers]
         return str(render_side_by_side(self.mjmodel, self.qpos(physical_frames), self.qpos(emulated_frames), path,
-                                       fps=fps, progress=progress, controls=controls))
+                                       fps=fps, progress=progress, controls=controls, markers=markers,
+                                       top_down=top_down))

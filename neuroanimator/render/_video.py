@@ -1,5 +1,6 @@
 """Videos with `mujoco.Renderer` and imageio-ffmpeg: the physical model on the left, the
-emulator on the right with its moving parts tinted blue, rendered from the same camera."""
+emulator on the right with its moving parts tinted blue, rendered from the same camera; the
+goal's markers drawn in both, and where asked a third view from straight above."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import contextlib
 import copy
 import time
 import warnings
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import imageio.v2 as imageio
@@ -14,9 +16,12 @@ import mujoco
 import numpy as np
 from tqdm.auto import tqdm
 
+from .._errors import NeuroAnimatorError
 from .._io import atomic_path
+from ._markers import Marker
 
 EMULATOR_RGBA = (0.25, 0.55, 1.0, 1.0)
+TOP_DOWN_EMULATOR_ALPHA = 0.6  # the emulated body over the physical one, both seen
 # A geom named `flame:ACTUATOR` is a firing indicator: drawn with the strength of that
 # actuator's control (0 invisible, the control limit fully), e.g. the lander's thrusters.
 INDICATOR_PREFIX = "flame:"
@@ -69,6 +74,195 @@ def write_mp4(path: str | Path, frames, *, fps: float) -> Path:
     return path
 
 
+def _add_geom(scene: mujoco.MjvScene, kind: int, size, pos, mat, rgba) -> None:
+    """Append one decoration geom to `scene` (nothing where the scene is full)."""
+    if scene.ngeom >= scene.maxgeom:
+        return
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], int(kind), np.asarray(size, np.float64),
+                        np.asarray(pos, np.float64), np.asarray(mat, np.float64).reshape(9),
+                        np.asarray(rgba, np.float32))
+    scene.geoms[scene.ngeom].category = int(mujoco.mjtCatBit.mjCAT_DECOR)
+    scene.geoms[scene.ngeom].specular = 0.0  # a highlight would wash the marker's colour out
+    scene.ngeom += 1
+
+
+def _add_copy(mjmodel: mujoco.MjModel, data: mujoco.MjData, scene: mujoco.MjvScene, rgba, hidden) -> None:
+    """Add the moving geoms of `data` to `scene` again, all drawn in `rgba`; geoms in
+    `hidden` (firing indicators) left invisible."""
+    first = scene.ngeom
+    mujoco.mjv_addGeoms(mjmodel, data, mujoco.MjvOption(), mujoco.MjvPerturb(), int(mujoco.mjtCatBit.mjCAT_DYNAMIC),
+                        scene)
+    for k in range(first, scene.ngeom):
+        geom = scene.geoms[k]
+        geom.matid = -1
+        geom.rgba[:] = rgba
+        if geom.objtype == mujoco.mjtObj.mjOBJ_GEOM and geom.objid in hidden:
+            geom.rgba[3] = 0.0
+
+
+def _flat_frame(direction) -> np.ndarray:
+    """Orientation of a flat geom along horizontal `direction`: local x along it, local z up."""
+    x = np.asarray(direction, np.float64)
+    z = np.array([0.0, 0.0, 1.0])
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _add_markers(scene: mujoco.MjvScene, markers, ghosts, mjmodel: mujoco.MjModel, hidden) -> None:
+    """Draw the goal markers into `scene`; `ghosts` holds each pose marker's posed data."""
+    for marker in markers:
+        p = np.asarray(marker.position)
+        if marker.kind == "spot":
+            # a disc lifted a few mm so the ground plane does not hide it (the size as in MJCF:
+            # radius, half-height)
+            _add_geom(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, (marker.size, 0.005, 0.0), p + [0, 0, 0.01],
+                      np.eye(3), marker.rgba)
+        elif marker.kind == "arrow":
+            # flat strips like a road marking, above the spot: a shaft and two barbs at the tip
+            # (MuJoCo's own arrow geom draws at half the length it is given)
+            half_width, lift = 0.025 * marker.size, p + [0, 0, 0.03]
+            tip = lift + marker.size * marker.direction
+            _add_geom(scene, mujoco.mjtGeom.mjGEOM_BOX, (0.5 * marker.size, half_width, 0.005),
+                      lift + 0.5 * marker.size * marker.direction, _flat_frame(marker.direction), marker.rgba)
+            for side in (-1.0, 1.0):
+                angle = marker.yaw + np.pi + side * np.radians(35.0)
+                back = np.array([np.cos(angle), np.sin(angle), 0.0])
+                _add_geom(scene, mujoco.mjtGeom.mjGEOM_BOX, (0.15 * marker.size, half_width, 0.005),
+                          tip + 0.15 * marker.size * back, _flat_frame(back), marker.rgba)
+        else:
+            _add_copy(mjmodel, ghosts[id(marker)], scene, marker.rgba, hidden)
+
+
+def _body_box(mjmodel: mujoco.MjModel, qpos_sets) -> tuple[np.ndarray, np.ndarray]:
+    """The box (low, high corners) holding every moving geom in every frame of `qpos_sets`."""
+    data = mujoco.MjData(mjmodel)
+    moving = np.flatnonzero(mjmodel.geom_bodyid > 0)
+    radius = mjmodel.geom_rbound[moving][:, None]
+    low, high = np.full(3, np.inf), np.full(3, -np.inf)
+    for qpos in qpos_sets:
+        for q in qpos:
+            data.qpos[:] = q
+            mujoco.mj_kinematics(mjmodel, data)
+            points = data.geom_xpos[moving]
+            low, high = np.minimum(low, (points - radius).min(0)), np.maximum(high, (points + radius).max(0))
+    return low, high
+
+
+def _top_down_camera(mjmodel: mujoco.MjModel, qpos_sets, markers, aspect: float) -> mujoco.MjvCamera:
+    """A free camera looking straight down (+x right, +y up the image), fixed on the box
+    spanning both animations and the markers, with a margin."""
+    low, high = _body_box(mjmodel, qpos_sets)
+    for marker in markers:
+        p = np.asarray(marker.position)
+        if marker.kind == "spot":
+            points = [p - [marker.size, marker.size, 0.0], p + [marker.size, marker.size, 0.0]]
+        elif marker.kind == "arrow":
+            points = [p, p + marker.size * marker.direction]
+        else:
+            continue
+        low, high = np.minimum(low, np.min(points, 0)), np.maximum(high, np.max(points, 0))
+    half = max(0.5 * (high[0] - low[0]) / aspect, 0.5 * (high[1] - low[1])) * 1.15 + 0.5
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.lookat[:] = (0.5 * (low[0] + high[0]), 0.5 * (low[1] + high[1]), 0.0)
+    camera.azimuth, camera.elevation = 90.0, -90.0
+    # what stands `h` above the ground needs `h` more distance to fit the same span
+    camera.distance = half / np.tan(np.radians(mjmodel.vis.global_.fovy) / 2) + max(0.0, float(high[2]))
+    return camera
+
+
+@contextlib.contextmanager
+def side_by_side_frames(
+    mjmodel: mujoco.MjModel,
+    physical_qpos: np.ndarray,
+    emulated_qpos: np.ndarray | None,
+    *,
+    width: int = 400,
+    height: int = 304,
+    camera: str | int | None = None,
+    controls: np.ndarray | None = None,
+    markers: Sequence[Marker] = (),
+    top_down: bool = False,
+) -> Iterator[Callable[[int], np.ndarray]]:
+    """Yield `frame(i)`, the image `(height, panels * width, 3)` of frame `i` of the
+    side-by-side video (`render_side_by_side`); the renderers close on leaving."""
+    if camera is None:
+        camera = -1
+        for name in ("follow", "front"):
+            if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
+                camera = name
+                break
+    markers = tuple(markers)
+    ghosts = {}  # each pose marker's id: the model posed there
+    for marker in markers:
+        if marker.kind == "pose":
+            qpos = np.asarray(marker.state, np.float64)
+            if qpos.shape != (mjmodel.nq,):
+                raise NeuroAnimatorError(f"a pose marker in a MuJoCo video gives the model's qpos ({mjmodel.nq} "
+                                         f"values), got {qpos.size} values")
+            ghosts[id(marker)] = mujoco.MjData(mjmodel)
+            ghosts[id(marker)].qpos[:] = qpos
+            mujoco.mj_kinematics(mjmodel, ghosts[id(marker)])
+    if controls is None:  # nothing to drive firing indicators with: draw none
+        indicators, controls = [], np.zeros((len(physical_qpos), 0))
+    else:
+        indicators = _indicators(mjmodel)
+    hidden = {g for g, _, _ in _indicators(mjmodel)}
+    base_alpha = {g: float(mjmodel.geom_rgba[g, 3]) for g, _, _ in indicators}
+    views = [(mjmodel, physical_qpos)]
+    if emulated_qpos is not None:
+        views.append((_tinted(mjmodel), emulated_qpos))
+    datas = [mujoco.MjData(m) for m, _ in views]
+    above = _top_down_camera(mjmodel, [qpos for _, qpos in views], markers, width / height) if top_down else None
+    renderers: list[mujoco.Renderer] = []
+
+    def draw(renderer: mujoco.Renderer, data: mujoco.MjData, view_camera) -> None:
+        renderer.update_scene(data, camera=view_camera)
+        # Shadows and reflections multiply the frame time in software OpenGL (docs/design.md).
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+
+    def frame(i: int) -> np.ndarray:
+        images = []
+        for (m, qpos), data, renderer in zip(views, datas, renderers):
+            for g, a, full in indicators:
+                m.geom_rgba[g, 3] = base_alpha[g] * min(1.0, abs(float(controls[i, a])) / full)
+            data.qpos[:] = qpos[i]
+            mujoco.mj_kinematics(m, data)
+            mujoco.mj_comPos(m, data)  # centres of mass, which tracking cameras follow
+            mujoco.mj_camlight(m, data)  # cameras and lights follow the bodies
+            draw(renderer, data, camera)
+            _add_markers(renderer.scene, markers, ghosts, mjmodel, hidden)
+            images.append(renderer.render())
+        if above is not None:
+            renderer = renderers[-1]
+            draw(renderer, datas[0], above)
+            for k in range(renderer.scene.nlight):
+                # a headlight straight down on the ground bleaches every colour: dim it
+                if renderer.scene.lights[k].headlight:
+                    renderer.scene.lights[k].diffuse[:] = 0.15
+                    renderer.scene.lights[k].specular[:] = 0.0
+            if len(datas) > 1:
+                _add_copy(mjmodel, datas[1], renderer.scene, EMULATOR_RGBA[:3] + (TOP_DOWN_EMULATOR_ALPHA,), hidden)
+            _add_markers(renderer.scene, markers, ghosts, mjmodel, hidden)
+            images.append(renderer.render())
+        return np.concatenate(images, axis=1)
+
+    try:
+        for m, _ in views:
+            renderers.append(mujoco.Renderer(m, height, width))
+        if above is not None:
+            renderers.append(mujoco.Renderer(mjmodel, height, width))
+        yield frame
+    finally:
+        for g, alpha in base_alpha.items():  # the caller's model as it came
+            mjmodel.geom_rgba[g, 3] = alpha
+        # Interrupted inside an OpenGL call (Ctrl-C), a context may refuse to close: that must
+        # not replace the interruption, and the context goes with the process anyway.
+        for renderer in renderers:
+            with contextlib.suppress(Exception):
+                renderer.close()
+
+
 def render_side_by_side(
     mjmodel: mujoco.MjModel,
     physical_qpos: np.ndarray,
@@ -81,56 +275,21 @@ def render_side_by_side(
     camera: str | int | None = None,
     progress: bool = True,
     controls: np.ndarray | None = None,
+    markers: Sequence[Marker] = (),
+    top_down: bool = False,
 ) -> Path:
     """Write an mp4: `physical_qpos` frames left, `emulated_qpos` frames right (`(frames, nq)`).
 
     The camera is the model's `follow` camera (one that tracks a moving body), else its
     `front` camera, else MuJoCo's free camera. `controls` `(frames, nu)`, the controls in
-    force at each frame, drive the firing indicators (`flame:ACTUATOR` geoms).
-    Written to a temporary file and renamed, so a killed run leaves no half video.
+    force at each frame, drive the firing indicators (`flame:ACTUATOR` geoms). `markers`
+    (`Marker`s; a pose marker's `state` is the model's `qpos`) are drawn into every panel;
+    `top_down` adds a third panel looking straight down on both animations and the markers,
+    the emulated one tinted. Written to a temporary file and renamed, so a killed run leaves
+    no half video.
     """
-    if camera is None:
-        camera = -1
-        for name in ("follow", "front"):
-            if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
-                camera = name
-                break
-    if controls is None:  # nothing to drive firing indicators with: draw none
-        indicators, controls = [], np.zeros((len(physical_qpos), 0))
-    else:
-        indicators = _indicators(mjmodel)
-    base_alpha = {g: float(mjmodel.geom_rgba[g, 3]) for g, _, _ in indicators}
-    views = [(mjmodel, physical_qpos)]
-    if emulated_qpos is not None:
-        views.append((_tinted(mjmodel), emulated_qpos))
-    renderers: list[mujoco.Renderer] = []
-    datas = [mujoco.MjData(m) for m, _ in views]
-
-    def frame(i: int) -> np.ndarray:
-        images = []
-        for (m, qpos), data, renderer in zip(views, datas, renderers):
-            for g, a, full in indicators:
-                m.geom_rgba[g, 3] = base_alpha[g] * min(1.0, abs(float(controls[i, a])) / full)
-            data.qpos[:] = qpos[i]
-            mujoco.mj_kinematics(m, data)
-            mujoco.mj_comPos(m, data)  # centres of mass, which tracking cameras follow
-            mujoco.mj_camlight(m, data)  # cameras and lights follow the bodies
-            renderer.update_scene(data, camera=camera)
-            # Shadows and reflections multiply the frame time in software OpenGL (docs/design.md).
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-            images.append(renderer.render())
-        return np.concatenate(images, axis=1)
-
-    try:
-        for m, _ in views:
-            renderers.append(mujoco.Renderer(m, height, width))
+    with side_by_side_frames(mjmodel, physical_qpos, emulated_qpos, width=width, height=height, camera=camera,
+                             controls=controls, markers=markers, top_down=top_down) as frame:
         frames = (frame(i) for i in tqdm(range(len(physical_qpos)), desc="rendering", unit="frame",
                                          disable=not progress))
         return write_mp4(path, frames, fps=fps)
-    finally:
-        # Interrupted inside an OpenGL call (Ctrl-C), a context may refuse to close: that must
-        # not replace the interruption, and the context goes with the process anyway.
-        for renderer in renderers:
-            with contextlib.suppress(Exception):
-                renderer.close()

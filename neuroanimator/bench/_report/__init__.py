@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ..._io import atomic_write_bytes
 from ._control import _control_section
+from ._distributed import _distributed_section
 from ._dolphin import _dolphin_section
 from ._ecosystem import _ecosystem_section
 from ._fidelity import _fig12_section
@@ -23,7 +24,7 @@ from ._format import _prose
 from ._kill import _kill_training_section
 from ._speed import _table2_section, _train_section
 
-RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "ecosystem", "kill_training")
+RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "ecosystem", "distributed", "kill_training")
 
 # Where the reasoning behind the benchmarks lives, linked from the report.
 DESIGN_DOC = Path(__file__).resolve().parents[3] / "docs" / "design.md"
@@ -31,6 +32,7 @@ DESIGN_DOC = Path(__file__).resolve().parents[3] / "docs" / "design.md"
 
 _SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section,
              "control": _control_section, "dolphin": _dolphin_section, "ecosystem": _ecosystem_section,
+             "distributed": _distributed_section,
              "kill_training": _kill_training_section}
 
 

@@ -16,7 +16,7 @@ import importlib
 import os
 from importlib.metadata import entry_points
 
-from .._errors import NeuroAnimatorError
+from ._errors import NeuroAnimatorError
 
 ENVIRONMENT = "NEUROANIMATOR_PLUGINS"
 GROUP = "neuroanimator.plugins"
