@@ -12,8 +12,8 @@ import time
 import numpy as np
 from tqdm.auto import tqdm
 
-from .._errors import NeuroAnimatorError
 from ..data import generate
+from ..distributed import RayRunner
 from ..physics import load_model
 from ._machine import machine_info
 from ._options import BenchOptions, write_result
@@ -37,10 +37,6 @@ def _sample(model, spec, examples: int, map=None) -> tuple[dict[str, np.ndarray]
 
 def run_distributed(options: BenchOptions, *, workers: tuple[int, ...] = (1, 2)) -> dict:
     """Per model: one process, then Ray with each number of `workers` (see the module)."""
-    try:
-        from ..distributed import RayRunner
-    except ImportError as e:  # pragma: no cover - the package is always there; Ray may not be
-        raise NeuroAnimatorError(str(e)) from e
     rows = []
     cores = os.cpu_count() or 1
     configs = [(name, w) for name in options.models for w in (None, *workers)]

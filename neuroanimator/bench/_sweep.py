@@ -43,11 +43,11 @@ def parse_grid(items: Iterable[str]) -> dict[str, list]:
             raise NeuroAnimatorError(f"--grid {name}: not a training setting (one of {known})")
         if name in grid:
             raise NeuroAnimatorError(f"--grid {name} is given twice")
-        grid[name] = [_value(name, text.strip(), fields) for text in values.split(",") if text.strip()]
+        grid[name] = [_value(name, text.strip()) for text in values.split(",") if text.strip()]
     return grid
 
 
-def _value(name: str, text: str, fields) -> Any:
+def _value(name: str, text: str) -> Any:
     if name == "examples":
         if not text.isdigit() or int(text) < 10:
             raise NeuroAnimatorError(f"--grid examples: each value must be an integer >= 10, got {text!r}")

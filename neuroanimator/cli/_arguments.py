@@ -141,8 +141,7 @@ def ray_map(args, stack: contextlib.ExitStack):
     `stack`) and its worker count, or `(None, None)` where neither option is given."""
     if args.workers is None and args.address is None:
         return None, None
-    from ..distributed import RayRunner, check_available
+    from ..distributed import RayRunner  # without Ray, a one-line error saying how to install it
 
-    check_available()
     runner = stack.enter_context(RayRunner(args.workers, args.address))
     return runner.map, runner.workers

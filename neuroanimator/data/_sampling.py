@@ -10,9 +10,10 @@ damping brings every run to.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Generator, Iterable, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -127,15 +128,13 @@ def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
     states = model.simulate(s0, u, f)
     if not np.isfinite(states).all():
         run = int(np.nonzero(~np.isfinite(states).all(axis=(1, 2)))[0][0])
-        raise NeuroAnimatorError(f"shard {shard.index} (seed {shard.seed}, child {shard.index}): run {run} of "
-                                 f"{model.name} left the finite numbers; the model or its ranges need a look")
+        raise NeuroAnimatorError(f"{shard}: run {run} of {model.name} left the finite numbers; the model or its "
+                                 "ranges need a look")
     trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
     r, k = np.nonzero(times >= 0)
     t = times[r, k]
     return {"states": trajectory[r, t].astype(np.float32), "controls": u[r, t].astype(np.float32),
             "forces": f[r, t].astype(np.float32), "next_states": trajectory[r, t + n].astype(np.float32)}
-
-
 
 
 def typical_controls(model: AbstractModel, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
@@ -245,12 +244,11 @@ def generate(
     if windows:
         window_arrays, window_meta = _sample_run_windows(model, n, windows, window_runs, window_seconds, seed,
                                                          fractions, sampling, progress)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("states", "controls", "forces", "next_states")}
-    collected, shards = 0, 0
+    shards = 0
     if examples:
+        parts: dict[str, list[np.ndarray]] = {k: [] for k in ("states", "controls", "forces", "next_states")}
         collected, shards = _sample_shards(model, n, examples, seed, run_steps, shard_runs, sampling,
                                            _shard_map(model, map), parts, progress)
-    if examples:
         order = rng.permutation(collected)[:examples]  # shuffle before training
         arrays = {k: np.concatenate(v)[order] for k, v in parts.items()}
         n_train = round(fractions[0] * examples)
@@ -290,14 +288,14 @@ def generate(
     )
 
 
-def _shard_map(model: AbstractModel, map: Map | None) -> Callable[[Sequence[Shard]], Iterable]:
+def _shard_map(model: AbstractModel, map: Map | None) -> Callable[[Sequence[Shard]], Generator]:
     """`shards -> their examples, in order`: here, or through `map` with a `ShardTask` per
     group of consecutive shards (about 32 groups a batch, up to 16 shards each)."""
     if map is None:
         return lambda shards: (sample_shard(model, shard) for shard in shards)
     task = ShardTask(model.name, model.content_hash)
 
-    def run(shards: Sequence[Shard]) -> Iterable:
+    def run(shards: Sequence[Shard]) -> Generator:
         size = min(16, max(1, len(shards) // 32))
         groups = [ShardGroup(tuple(shards[i:i + size])) for i in range(0, len(shards), size)]
         return (part for parts in map(task, groups) for part in parts)
@@ -306,7 +304,7 @@ def _shard_map(model: AbstractModel, map: Map | None) -> Callable[[Sequence[Shar
 
 
 def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_steps: int, shard_runs: int,
-                   sampling: dict, runner: Callable[[Sequence[Shard]], Iterable], parts: dict[str, list[np.ndarray]],
+                   sampling: dict, runner: Callable[[Sequence[Shard]], Generator], parts: dict[str, list[np.ndarray]],
                    progress: bool) -> tuple[int, int]:
     """Simulate shards in order, a batch at a time (about as many as the examples still
     missing need), until they hold `examples`; their arrays go to `parts`. Returns the
@@ -317,8 +315,8 @@ def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_s
         while collected < examples:
             count = math.ceil((examples - collected) / per_shard * 1.1)
             batch = [Shard(used + i, seed, shard_runs, run_steps, n, sampling) for i in range(count)]
-            results = iter(runner(batch))
-            try:
+            # closed on leaving: a runner's shards still under way are not needed
+            with contextlib.closing(runner(batch)) as results:
                 for part in results:
                     for key, values in parts.items():
                         values.append(part[key])
@@ -327,10 +325,6 @@ def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_s
                     bar.update(min(len(part["states"]), examples - bar.n))
                     if collected >= examples:
                         break
-            finally:
-                close = getattr(results, "close", None)
-                if close is not None:  # a runner's shards still under way are not needed
-                    close()
     return collected, used
 
 

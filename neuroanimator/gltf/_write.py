@@ -11,6 +11,7 @@ import numpy as np
 from .. import _io
 from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, DolphinModel, MujocoModel
+from ..render import markers_extent
 
 FORMAT_VERSION = 1
 VIEWS = ("physical", "emulated")
@@ -60,8 +61,7 @@ def glb_bytes(model: AbstractModel, physical_frames, emulated_frames, *, fps: fl
     if isinstance(model, MujocoModel):
         from ._mujoco import add_mujoco
 
-        reach = max((float(np.abs(m.position[:2]).max()) + (m.size if m.kind == "arrow" else 0.0)
-                     for m in markers if m.kind != "pose"), default=0.0)
+        reach = float(np.abs(markers_extent(markers)[:, :2]).max(initial=0.0))
         scene = add_mujoco(document, model, views, [(m.state, m.rgba) for m in markers if m.kind == "pose"],
                            goal_reach=reach)
     elif isinstance(model, DolphinModel):
@@ -110,11 +110,9 @@ def _load(path: str | Path):
 
 def _bound_markers(scene: dict, markers) -> None:
     """Widen `scene["bounds"]` to hold the spots and arrows in every view (viewers frame it)."""
-    points = [np.asarray(m.position) + (m.size * m.direction if m.kind == "arrow" else 0.0)
-              for m in markers if m.kind != "pose"]
-    points += [np.asarray(m.position) for m in markers if m.kind != "pose"]
-    if points:
-        placed = np.array([p + np.asarray(o) for p in points for o in scene["offsets"]])
+    points = markers_extent(markers)
+    if len(points):
+        placed = np.concatenate([points + np.asarray(o) for o in scene["offsets"]])
         scene["bounds"] = {"min": np.minimum(scene["bounds"]["min"], placed.min(0)).tolist(),
                            "max": np.maximum(scene["bounds"]["max"], placed.max(0)).tolist()}
 

@@ -5,6 +5,7 @@ from ._animation import unit_quaternions as unit_quaternions
 from ._dolphin import render_dolphin as render_dolphin
 from ._markers import GOAL_RGBA as GOAL_RGBA
 from ._markers import Marker as Marker
+from ._markers import markers_extent as markers_extent
 from ._markers import markers_from_json as markers_from_json
 from ._plot import plot_convergence as plot_convergence
 from ._plot import plot_state_error as plot_state_error

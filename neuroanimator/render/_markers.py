@@ -47,9 +47,24 @@ class Marker:
         """The arrow's unit direction (horizontal)."""
         return np.array([np.cos(self.yaw), np.sin(self.yaw), 0.0])
 
+    def extent(self) -> np.ndarray:
+        """Points `(k, 3)` whose box holds the marker on the ground: a spot's square round
+        its disc, an arrow's tail and tip; none for a pose (the model's own bodies)."""
+        p = np.asarray(self.position)
+        if self.kind == "spot":
+            return np.array([p - [self.size, self.size, 0.0], p + [self.size, self.size, 0.0]])
+        if self.kind == "arrow":
+            return np.array([p, p + self.size * self.direction])
+        return np.zeros((0, 3))
+
     def to_json(self) -> dict:
         """The marker as JSON data (glTF extras, summary.json)."""
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+def markers_extent(markers) -> np.ndarray:
+    """Every marker's `Marker.extent` points together, `(k, 3)`."""
+    return np.concatenate([np.zeros((0, 3)), *(marker.extent() for marker in markers)])
 
 
 def markers_from_json(items) -> tuple[Marker, ...]:

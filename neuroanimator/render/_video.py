@@ -18,7 +18,7 @@ from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
 from .._io import atomic_path
-from ._markers import Marker
+from ._markers import Marker, markers_extent
 
 EMULATOR_RGBA = (0.25, 0.55, 1.0, 1.0)
 TOP_DOWN_EMULATOR_ALPHA = 0.6  # the emulated body over the physical one, both seen
@@ -151,15 +151,9 @@ def _top_down_camera(mjmodel: mujoco.MjModel, qpos_sets, markers, aspect: float)
     """A free camera looking straight down (+x right, +y up the image), fixed on the box
     spanning both animations and the markers, with a margin."""
     low, high = _body_box(mjmodel, qpos_sets)
-    for marker in markers:
-        p = np.asarray(marker.position)
-        if marker.kind == "spot":
-            points = [p - [marker.size, marker.size, 0.0], p + [marker.size, marker.size, 0.0]]
-        elif marker.kind == "arrow":
-            points = [p, p + marker.size * marker.direction]
-        else:
-            continue
-        low, high = np.minimum(low, np.min(points, 0)), np.maximum(high, np.max(points, 0))
+    points = markers_extent(markers)
+    if len(points):
+        low, high = np.minimum(low, points.min(0)), np.maximum(high, points.max(0))
     half = max(0.5 * (high[0] - low[0]) / aspect, 0.5 * (high[1] - low[1])) * 1.15 + 0.5
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
