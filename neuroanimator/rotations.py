@@ -80,6 +80,18 @@ def to_matrix(q):
     ])
 
 
+def to_matrix_centred(q):
+    """`to_matrix(q)` minus the identity, each entry computed without subtracting from 1: near
+    the identity a diagonal entry of `to_matrix` rounds to a float32 step of 1 (6e-8), which
+    may be all that a slightly tilted body's entry varies by; here it keeps its own precision."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return jnp.stack([
+        jnp.stack([-2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
+        jnp.stack([2 * (x * y + w * z), -2 * (x * x + z * z), 2 * (y * z - w * x)]),
+        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), -2 * (x * x + y * y)]),
+    ])
+
+
 def from_matrix(m):
     """The unit quaternion (w >= 0) of rotation matrix `m` `(3, 3)`."""
     w = 0.5 * jnp.sqrt(jnp.maximum(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2]))

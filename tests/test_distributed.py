@@ -131,3 +131,33 @@ def test_sweep_points_on_ray_match_the_local_ones(cluster, tmp_path):
         assert a["validation_loss"] == pytest.approx(b["validation_loss"], rel=1e-5)
         assert a["fig12_error"] == pytest.approx(b["fig12_error"], rel=1e-5)
         assert (tmp_path / "ray" / f"point-{b['index']}.npz").is_file()
+
+
+def test_trials_floors_and_populations_on_ray_match_the_ones_here(cluster, trained, active_model):
+    """Fig. 12's physical trials and floor, CMA-ES's populations on physics and the windows of
+    multi-step training, simulated as Ray tasks in chunks: the same numbers as here, for
+    MuJoCo's runs do not depend on the batch they are simulated in."""
+    from neuroanimator.bench._fig12 import floor_rng, physics_floor, release_trials, super_step_inputs
+    from neuroanimator.control import TaskProblem, get_task, run_baseline
+    from neuroanimator.data import TASK_RUNS, super_step_runs
+
+    s0, u, f = release_trials(active_model, 2 * TASK_RUNS + 3, 4.0, seed=3)
+    us, fs = super_step_inputs(u, f, 50)
+    here = super_step_runs(active_model, s0, us, fs, 50)
+    task = get_task("pendulum-reach")
+    problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
+    alone = run_baseline("cma-es", problem, -1.0, max_evaluations=40, max_seconds=60)
+    floor_here = physics_floor(active_model, s0, u, f, 50, floor_rng(3))
+    with RayRunner(2, address=cluster) as runner:
+        assert np.array_equal(super_step_runs(active_model, s0, us, fs, 50, map=runner.map), here)
+        assert np.array_equal(super_step_runs(active_model, s0, us, fs, 50, map=runner.map, chunk=5),
+                              super_step_runs(active_model, s0, us, fs, 50, chunk=5))
+        on_ray = run_baseline("cma-es", problem, -1.0, max_evaluations=40, max_seconds=60, map=runner.map)
+        floor_on_ray = physics_floor(active_model, s0, u, f, 50, floor_rng(3), map=runner.map)
+        windows = generate(active_model, 50, 0, seed=3, windows=2, window_runs=70, window_seconds=2.0,
+                           progress=False, map=runner.map)  # 2 chunks of 64 runs
+    assert_same(windows, generate(active_model, 50, 0, seed=3, windows=2, window_runs=70, window_seconds=2.0,
+                                  progress=False))
+    assert here.shape == (len(s0), us.shape[1] + 1, s0.shape[1]) and np.array_equal(here[:, 0], s0)
+    assert on_ray.history == alone.history and on_ray.evaluations == alone.evaluations >= 40
+    assert floor_on_ray["mean_abs_error"] == floor_here["mean_abs_error"] > 0

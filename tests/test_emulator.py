@@ -41,6 +41,35 @@ def test_t_sigma_passes_constant_and_empty_groups():
     assert TSigma.fit(np.zeros((10, 0))).mean.shape == (0,)
 
 
+def test_inputs_that_span_little_more_than_their_rounding_are_constant(rng):
+    """Where an input's float32 rounding is measured, one that spans no more than ROUNDING_SPAN
+    times it is centred, not scaled to unit spread, however small the other's spread is; an
+    input passed as given (rounding 0) keeps the rule relative to its size."""
+    from neuroanimator.emulator import ROUNDING_SPAN
+
+    x = np.stack([4e-6 * rng.normal(size=400), 4e-6 * rng.normal(size=400), 1.0 + 1e-7 * rng.normal(size=400)], 1)
+    rounding = np.array([1e-7, 1e-12, 0.0])  # the first spans 40 times its rounding, the second 4e6 times
+    std = np.asarray(TSigma.fit(x, rounding=rounding).std)
+    assert std[0] == 1.0 and 3e-6 < std[1] < 5e-6 and std[2] == 1.0 and ROUNDING_SPAN == 1e3
+    assert np.asarray(TSigma.fit(x).std)[0] < 1e-5  # unmeasured, the size rule would scale the first
+
+
+def test_rotation_inputs_are_centred_and_earlier_checkpoints_keep_the_plain_matrix(lander, lander_emulator, tmp_path):
+    from neuroanimator.emulator import save_checkpoint
+
+    assert lander_emulator.embed.centred and lander_emulator.hyperparameters()["centred_rotations"] is True
+    earlier = {k: v for k, v in lander_emulator.hyperparameters().items() if k != "centred_rotations"}
+    skeleton = Emulator.skeleton(lander.layout, lander_emulator.n, lander_emulator.simulator_dt, **earlier)
+    assert not skeleton.embed.centred  # files from before record no such setting
+    plain = AngleEmbedding(lander.layout.state.size, (), lander.layout.quaternion_indices)
+    s = jnp.asarray(lander.sample_initial_states(np.random.default_rng(0), 1)[0], jnp.float32)
+    centred = lander_emulator.embed
+    np.testing.assert_allclose(centred(s)[:9] + jnp.eye(3).reshape(-1), plain(s)[:9], atol=1e-6)
+    np.testing.assert_allclose(centred.inverse(centred(s)), plain.inverse(plain(s)), atol=1e-5)
+    save_checkpoint(tmp_path / "c.npz", lander_emulator, {"model": "lander", "model_hash": lander.content_hash})
+    assert load_checkpoint(tmp_path / "c.npz")[0].embed.centred
+
+
 def test_t_delta_inverse_is_exact(rng):
     s, s1 = (jnp.asarray(rng.normal(size=6)) for _ in range(2))
     delta = TDelta()

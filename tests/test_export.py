@@ -95,6 +95,17 @@ def test_free_body_steps_agree_with_jax(free_bodies, name, tmp_path):
     for drawn in (states, None) if name == "lander" else (states,):
         agreement = verify_onnx(emulator, path, states=drawn, calls=0)
         assert agreement.passed(), agreement.summary()
+        for variable, (error, step) in agreement.over_tolerance().items():
+            assert error > agreement.tolerance and 0 < step < 1, variable
+    if name == "truck":
+        # The entries of the local rotation of second order in the tilt of a truck on flat
+        # ground vary by a few 1e-6: computed centred and heading-free they keep their own
+        # precision, so they stay inputs of unit spread, and no input's float32 rounding
+        # reaches 1e-4 of its spread (where the plain matrix gave 1-10%).
+        std = np.asarray(emulator.sigma_state.std)
+        assert np.all(std[[0, 1, 4, 8]] < 1e-4) and std[3] == 1.0, std[:9]  # [3]: the heading's, 0
+        scaled = std != 1.0
+        assert np.all(emulator.input_rounding(states)[scaled] < 1e-4 * std[scaled])
 
 
 def test_dolphin_regularisation_steps_are_inside(dolphin, dolphin_states, tmp_path):

@@ -65,3 +65,31 @@ def test_simulate_far_away_equals_transformed_original(lander, lander_emulator):
     near_in_start = frame.into_frames(near, frame.to_start_frame(s0)[1])
     far_in_start = frame.into_frames(far, targets)
     assert np.max(np.abs(far_in_start - near_in_start)) < SIMULATE_EQUIVARIANCE_TOLERANCE
+
+
+def test_local_inputs_keep_the_precision_of_a_slight_tilt(truck, lander):
+    """A slightly tilted body's local rotation, minus the identity, in float32 against the same
+    computation in float64: each entry within 1e-4 of what its second-order entries vary by
+    (their own size), where the plain matrix and the heading's product formula left up to 4%
+    of it. A tumbling body's local orientation is the heading-free rotation either way."""
+    rng = np.random.default_rng(5)
+    heading = rng.uniform(-np.pi, np.pi, 200)
+    tilt = rng.normal(0.0, 1e-3, (200, 2))
+    quaternions = rotations.euler_quaternions_numpy(heading, tilt[:, 0], tilt[:, 1])
+    layout = truck.layout
+    q = layout.frame.quaternion
+    states = np.zeros((200, layout.state.size))
+    states[:, q : q + 4] = quaternions
+    local = lambda s: jax.vmap(lambda x: rotations.to_matrix_centred(layout.frame(x)[q : q + 4]))(s)
+    narrow = np.asarray(local(jnp.asarray(states, jnp.float32)), np.float64).reshape(200, 9)
+    with jax.enable_x64(True):
+        exact = np.asarray(local(jnp.asarray(np.float32(states), jnp.float64))).reshape(200, 9)
+    second_order = np.abs(exact[:, [0, 1, 4, 8]]).mean(axis=0)
+    assert np.all(second_order > 1e-7) and np.max(np.abs(exact[:, 3])) < 1e-12  # no heading left
+    assert np.all(np.abs(narrow - exact).max(axis=0)[[0, 1, 4, 8]] < 1e-4 * second_order)
+    s = jnp.asarray(lander.sample_initial_states(rng, 50), jnp.float32)
+    p = lander.layout.frame.quaternion
+    tumbling = jax.vmap(lambda x: rotations.to_matrix(lander.layout.frame(x)[p : p + 4]))(s)
+    headings = jax.vmap(lambda x: rotations.yaw(x[p : p + 4]))(s)
+    turned = jax.vmap(lambda a, x: rotations.to_matrix(rotations.multiply(rotations.about_z(-a), x[p : p + 4])))(headings, s)
+    assert float(jnp.max(jnp.abs(tumbling - turned))) < 1e-5

@@ -31,7 +31,7 @@ FIG14_TASK = "lander-land"
 
 def _emulator(options, task):
     return task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides, retrain=options.retrain,
-                         progress=options.progress)
+                         progress=options.progress, map=options.map)
 
 
 def _random_goals(options, task, problem_factory, count, replan_every, replan_iterations, progress):
@@ -130,7 +130,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         for b in baselines:
             res = run_baseline(b, problem, loops[goal_loop].objective, max_evaluations=baseline_evaluations,
                                max_seconds=baseline_seconds, seed=options.seed,
-                               milestones={k: r.objective for k, r in loops.items()})
+                               milestones={k: r.objective for k, r in loops.items()}, map=options.map)
             entry["baselines"][b] = res.to_json()
         entry["speedups"] = {}
         for loop, target in entry["baseline_targets"].items():

@@ -30,7 +30,7 @@ from tqdm.auto import tqdm
 
 from .._checks import COUNT, NON_NEGATIVE, SECONDS, Range, check_fields
 from .._errors import NeuroAnimatorError
-from ..data import Dataset, sample_windows, typical_controls
+from ..data import Dataset, Map, sample_windows, super_step_runs, typical_controls
 from ..emulate import compare, time_against_physics
 from ..emulator import HierarchicalEmulator, load_checkpoint
 from ..physics import hold, load_model
@@ -71,10 +71,11 @@ def trials(model, count: int, seconds: float, seed: int):
     return s0, u
 
 
-def fidelity(model, emulator, s0, u) -> dict:
-    """Fig. 12 for the dolphin: state error, shape error and forward distance over the trials."""
+def fidelity(model, emulator, s0, u, physical: np.ndarray | None = None) -> dict:
+    """Fig. 12 for the dolphin: state error, shape error and forward distance over the trials
+    (`physical`: their physical super-step states where already simulated)."""
     f = np.zeros((*u.shape[:2], 0))
-    result = compare(model, emulator, s0, u, f)
+    result = compare(model, emulator, s0, u, f, physical=physical)
     physical, emulated = result.physical, result.emulated
     shape = np.abs(model.spring_lengths(emulated) - model.spring_lengths(physical))
     start = model.centre_of_mass(s0)
@@ -102,7 +103,8 @@ def dataset(options, examples: int, progress: bool) -> tuple[Dataset, dict]:
     """The benchmark dolphin's training data (shared with the control task's emulator)."""
     model = load_model("dolphin")
     spec = default_spec("dolphin", N, seed=options.seed, examples=examples)
-    ds, seconds = cached_dataset(spec, options.cache, model, retrain=options.retrain, progress=progress)
+    ds, seconds = cached_dataset(spec, options.cache, model, retrain=options.retrain, progress=progress,
+                                 map=options.map)
     return ds, {"cached": seconds == 0.0, "seconds": seconds, "key": spec.data_key(model.cache_key)}
 
 
@@ -201,12 +203,13 @@ def _rollout_tuned(options, model, emulator, record, windows, label: str, second
 
 
 def rollout_windows(model, steps: int, runs: int, seconds: float, validation_runs: int, validation_seconds: float,
-                    seed: int, progress: bool) -> tuple[dict, float]:
+                    seed: int, progress: bool, map: Map | None = None) -> tuple[dict, float]:
     """Training and validation windows for rollout training, from streams of their own (the
-    validation runs as long as the trials, for `SCORES`)."""
+    validation runs as long as the trials, for `SCORES`), simulated here or through `map`."""
     t = time.perf_counter()
-    train_w = sample_windows(model, N, runs, seconds, steps, seed=seed, progress=progress)
-    val_w = sample_windows(model, N, validation_runs, validation_seconds, steps, seed=seed + 1000, progress=progress)
+    train_w = sample_windows(model, N, runs, seconds, steps, seed=seed, progress=progress, map=map)
+    val_w = sample_windows(model, N, validation_runs, validation_seconds, steps, seed=seed + 1000, progress=progress,
+                           map=map)
     return {"train": train_w, "validation": val_w}, time.perf_counter() - t
 
 
@@ -267,7 +270,8 @@ def run_dolphin(options, settings: DolphinSettings = DolphinSettings()) -> dict:
     regulariser = model.regulariser()
     one_step = train_seconds * (1 - rollout_share)
     windows, window_seconds_taken = rollout_windows(model, rollout_steps, window_runs, window_seconds,
-                                                    validation_runs, seconds, options.seed, options.progress)
+                                                    validation_runs, seconds, options.seed, options.progress,
+                                                    options.map)
     data_record["windows"] = {"runs": window_runs, "seconds": window_seconds, "steps": rollout_steps,
                               "count": int(windows["train"]["states"].shape[0]),
                               "validation_runs": validation_runs, "validation_seconds": seconds,
@@ -297,9 +301,11 @@ def run_dolphin(options, settings: DolphinSettings = DolphinSettings()) -> dict:
         variants[name + "+regularisation"] = e.with_regulariser(regulariser)
 
     s0, u = trials(model, trial_count, seconds, options.seed)
+    # one physical run serves every variant
+    physical = super_step_runs(model, s0, u, np.zeros((*u.shape[:2], 0)), N, map=options.map)
     rows = {}
     for name, e in tqdm(variants.items(), desc="dolphin fidelity", disable=not options.progress):
-        rows[name] = fidelity(model, e, s0, u)
+        rows[name] = fidelity(model, e, s0, u, physical)
     timing_s0, timing_u = trials(model, 1, physical_steps * model.dt, options.seed + 1)
     timings = {}
     timed = {name: e for name, e in variants.items() if "(seed" not in name}  # the other seeds time the same

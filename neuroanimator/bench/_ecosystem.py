@@ -51,6 +51,9 @@ def run_ecosystem(options: BenchOptions, *, num_envs: int = 1024, onnx_inputs: i
                      "worst": agreement.worst, "tolerance": agreement.tolerance,
                      "within_tolerance": bool(agreement.max_relative_error <= agreement.tolerance),
                      "max_abs_error": agreement.max_abs_error,
+                     "variables": len(agreement.names),
+                     "over_tolerance": {k: {"relative_error": e, "float32_step": r}
+                                        for k, (e, r) in agreement.over_tolerance().items()},
                      "onnx_float64_error": _largest(agreement.onnx_float64_error),
                      "jax_float64_error": _largest(agreement.jax_float64_error),
                      "onnx_latency_s": agreement.onnx_latency_s, "jax_latency_s": agreement.jax_latency_s,

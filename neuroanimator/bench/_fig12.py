@@ -22,7 +22,7 @@ import re
 import numpy as np
 
 from .._errors import NeuroAnimatorError
-from ..data import smooth_random_inputs, typical_controls
+from ..data import Map, smooth_random_inputs, super_step_runs, typical_controls
 from ..emulate import compare, state_error
 from ..emulator import AbstractEmulator
 from ..physics import (
@@ -30,8 +30,6 @@ from ..physics import (
     Layout,
     LocalFrame,
     check_inputs,
-    every_super_step,
-    hold,
 )
 from ..rotations import normalise_numpy
 
@@ -74,17 +72,17 @@ def release_trials(model: AbstractModel, trials: int, seconds: float, seed: int)
     return s0, u, f
 
 
-def drift(model: AbstractModel, emulator: AbstractEmulator, s0, u, f) -> dict:
+def drift(model: AbstractModel, emulator: AbstractEmulator, s0, u, f, *, physical: np.ndarray | None = None,
+          map: Map | None = None) -> dict:
     """One emulator's Fig. 12 curve on trials from `release_trials`.
 
     The inputs are sampled at the start of each super timestep and held over it. Returns
     `times` and `curve` (at each super step, `t = 0` included), `mean_abs_error` over the
     super steps after `t = 0`, and `per_variable` (the time mean of each state variable's
-    error, in its own units).
+    error, in its own units). `physical`: the physical super-step states where already
+    simulated for these trials and `n`; `map`: where to simulate them (`emulate.compare`).
     """
-    n = emulator.n
-    steps = u.shape[1] // n
-    comparison = compare(model, emulator, s0, u[:, : steps * n : n], f[:, : steps * n : n])
+    comparison = compare(model, emulator, s0, *super_step_inputs(u, f, emulator.n), physical=physical, map=map)
     result = summarise(model, comparison)
     result["emulated"] = comparison.emulated  # not written to JSON; for the far-away check
     result["physical"] = comparison.physical
@@ -195,11 +193,12 @@ def fidelity(layout: Layout, error: np.ndarray, step_seconds: float) -> dict:
 
 
 def variant_fidelity(model: AbstractModel, emulator: AbstractEmulator, s0, u, f, *,
-                     physical: np.ndarray | None = None) -> tuple[dict, np.ndarray]:
+                     physical: np.ndarray | None = None, map: Map | None = None) -> tuple[dict, np.ndarray]:
     """An emulator's `fidelity` on trials (per-simulator-step inputs, sampled at the start
     of each super step), and the physical model's super-step states `(trials, steps + 1, S)`;
-    `physical`: those states where already simulated for these trials and `n`."""
-    comparison = compare(model, emulator, s0, *super_step_inputs(u, f, emulator.n), physical=physical)
+    `physical`: those states where already simulated for these trials and `n`; `map`: where
+    to simulate them (`emulate.compare`)."""
+    comparison = compare(model, emulator, s0, *super_step_inputs(u, f, emulator.n), physical=physical, map=map)
     return fidelity(model.layout, comparison.error, comparison.super_step_seconds), comparison.physical
 
 
@@ -216,20 +215,22 @@ def perturbed(layout: Layout, states: np.ndarray, scale: float, rng: np.random.G
 
 
 def physics_floor(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generator, *,
-                  scale: float = FLOOR_PERTURBATION, reference: np.ndarray | None = None) -> dict:
+                  scale: float = FLOOR_PERTURBATION, reference: np.ndarray | None = None,
+                  map: Map | None = None) -> dict:
     """The physics' own floor: the physical model from `s0` perturbed by `scale`
     (`perturbed`) against it from `s0`, under the same inputs (per simulator step, sampled
     at the start of each super step of `n` and held over it, as for the emulators), with the
     emulators' error measure; `fidelity` of that, `times` and `n`.
 
     - `reference`: the unperturbed run's super-step states `(trials, steps + 1, S)` where
-      already simulated (`variant_fidelity` returns them)."""
+      already simulated (`variant_fidelity` returns them).
+    - `map`: where to simulate the runs (`data.super_step_runs`); None: here."""
     us, fs = super_step_inputs(u, f, n)
     s0, us, fs = check_inputs(model.layout, s0, us, fs)
     if reference is None:
-        reference = every_super_step(model.simulate(s0, hold(us, n), hold(fs, n)), n, s0)
+        reference = super_step_runs(model, s0, us, fs, n, map=map)
     s1 = perturbed(model.layout, s0, scale, rng)
-    other = every_super_step(model.simulate(s1, hold(us, n), hold(fs, n)), n, s1)
+    other = super_step_runs(model, s1, us, fs, n, map=map)
     step_seconds = n * model.dt
     error = state_error(model.layout, np.asarray(reference), other)
     return {**fidelity(model.layout, error, step_seconds), "times": (np.arange(error.shape[1]) * step_seconds).tolist(),

@@ -10,6 +10,7 @@ from typing import TypeVar
 
 from .._errors import NeuroAnimatorError
 from .._io import atomic_write_bytes
+from ..data import Map
 from ..emulator import AbstractEmulator
 from ..physics import AbstractModel, model_names
 from ._report import write_report
@@ -38,6 +39,9 @@ class BenchOptions:
     command: str = "neuroanimator bench"
     progress: bool = True
     multistep: dict | None = dataclasses.field(default_factory=lambda: dict(MULTISTEP))  # None: no such variant
+    # Where independent physical runs go (trials, validation runs, populations, the data of
+    # emulators trained now): an ordered map such as `distributed.RayRunner.map`; None: here.
+    map: Map | None = None
 
     def __post_init__(self):
         self.out = Path(self.out)
@@ -60,7 +64,7 @@ class BenchOptions:
         spec = default_spec(model, n, seed=self.seed, **{**self.overrides, **settings})
         assert self.cache is not None  # __post_init__ sets it
         return trained_emulator(spec, self.cache, retrain=self.retrain if retrain is None else retrain,
-                                progress=self.progress)
+                                progress=self.progress, map=self.map)
 
 
 def write_result(options: BenchOptions, name: str, result: dict) -> Path:

@@ -126,12 +126,16 @@ def _summary(d: dict) -> dict:
     return {k: d[k] for k in ("mean_abs_error", "groups")}
 
 
-def _near_and_far(model, emulator, s0, u, f, seed: int) -> tuple[dict, dict]:
+def _near_and_far(model, emulator, s0, u, f, seed: int, *, map=None,
+                  physical: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict, dict]:
     """An emulator's Fig. 12 result near, and far with how far its far-away animation (and
-    MuJoCo's), moved back, is from the near one (the largest entry of `state_error`)."""
-    near = _fig12.drift(model, emulator, s0, u, f)
+    MuJoCo's), moved back, is from the near one (the largest entry of `state_error`).
+    `physical`: the near and far physical runs where already simulated (the far result's
+    `physical` holds the far one); `map`: where to simulate them."""
+    near_physical, far_physical = physical or (None, None)
+    near = _fig12.drift(model, emulator, s0, u, f, physical=near_physical, map=map)
     far_states, moves = _fig12.far_away(model.layout, s0, FAR_DISTANCE, seed)
-    far = _fig12.drift(model, emulator, far_states, u, f)
+    far = _fig12.drift(model, emulator, far_states, u, f, physical=far_physical, map=map)
     frame = model.layout.frame
     deviation = {
         f"{side}_far_vs_near": float(np.max(state_error(emulator.layout, near[side],
@@ -139,7 +143,7 @@ def _near_and_far(model, emulator, s0, u, f, seed: int) -> tuple[dict, dict]:
         for side in ("emulated", "physical")
     }
     return near, {**_summary(far), "emulator_far_vs_near": deviation["emulated_far_vs_near"],
-                  "physics_far_vs_near": deviation["physical_far_vs_near"]}
+                  "physics_far_vs_near": deviation["physical_far_vs_near"], "physical": far["physical"]}
 
 
 # Control tasks whose emulators `bench fig12` measures beside the benchmark's own, on the
@@ -168,7 +172,7 @@ def fidelity_emulators(options: BenchOptions, model_name: str, n: int) -> dict[s
             continue
         assert options.cache is not None  # BenchOptions.__post_init__ sets it
         emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
-                                         retrain=options.retrain, progress=options.progress)
+                                         retrain=options.retrain, progress=options.progress, map=options.map)
         if any(record["path"] == r["path"] for _, r in emulators.values()):
             continue  # the task runs on the benchmark emulator itself
         if task.emulator.regularise:  # as the task runs it
@@ -230,7 +234,10 @@ def _first_variant(options: BenchOptions, model, model_name: str, n: int, emulat
     """The first variant's `models[model][n]` entry (with the far-away and world-frame
     checks for a free body), its error and the physical super-step states."""
     if not isinstance(model.layout.frame, LocalFrame):
-        drifts = {k: _fig12.drift(model, e, s0, u, f) for k, e in variants(model, emulator).items()}
+        drifts, physical = {}, None
+        for k, e in variants(model, emulator).items():  # one physical run serves every variant
+            drifts[k] = _fig12.drift(model, e, s0, u, f, physical=physical, map=options.map)
+            physical = drifts[k]["physical"]
         arrays = {k: (r.pop("emulated"), r.pop("physical"), r.pop("error")) for k, r in drifts.items()}
         for k, r in drifts.items():
             r.update(model.extra_errors(*arrays[k][:2]))  # the dolphin: its shape error
@@ -238,10 +245,12 @@ def _first_variant(options: BenchOptions, model, model_name: str, n: int, emulat
         if drifts:
             result["regularised"] = drifts["regularisation"]
         return result, arrays[""][2], arrays[""][1]
-    result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed)
+    result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed, map=options.map)
     bar.set_postfix_str(f"{model_name} N^{n} without T_0")
     world, _ = options.emulator(model_name, n, local_frame=False)
-    world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed)
+    world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed, map=options.map,
+                                          physical=(result["physical"], result["far"].pop("physical")))
+    world_far.pop("physical")
     result["world_frame"] = {"near": _summary(world_near), "far": world_far}
     result.pop("emulated")
     return result, result.pop("error"), result.pop("physical")
@@ -253,8 +262,10 @@ def _lander_flight(options: BenchOptions, emulators: dict, n: int, trials: int, 
     s0, u, f = _fig12.flight_trials(model, get_task(FLIGHT_TASK).initial_state(model), trials, seconds, options.seed)
     measured, reference = {}, None
     for label, (emulator, _) in emulators.items():  # one physical run serves every variant
-        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference)
-    floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed, flight=True), reference=reference)
+        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference,
+                                                             map=options.map)
+    floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed, flight=True), reference=reference,
+                                 map=options.map)
     return {"command": options.command, "protocol": _fig12.FLIGHT_PROTOCOL, "trials": trials, "seconds": seconds,
             "n": n, "times": floor["times"], "floor": floor, "variants": measured}
 
@@ -296,7 +307,7 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
                     bar.set_postfix_str(f"{model_name} physics floor")
                     floors[model_name] = {"command": options.command,
                                           **_fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed),
-                                                                 reference=physical)}
+                                                                 reference=physical, map=options.map)}
                 if model_name == "lander" and str(n) == _nearest_50([str(k) for k in steps]):
                     bar.set_postfix_str("lander in flight")
                     flight = _lander_flight(options, emulators, n, trials, flight_seconds)

@@ -18,8 +18,8 @@ from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
 from ..control import refine
-from ..data import Dataset, generate
-from ..emulator import AbstractEmulator, load_checkpoint, save_checkpoint
+from ..data import Dataset, Map, generate
+from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
 from ..train import RolloutConfig, TrainConfig, train, train_multistep
 from ._machine import machine_info
@@ -141,14 +141,15 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
 
 
 def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool = False,
-                   progress: bool = True) -> tuple[Dataset, float]:
+                   progress: bool = True, map: Map | None = None) -> tuple[Dataset, float]:
     """The training data of `spec`, from the cache (`<model>-N<n>-data-<key>.npz`) or sampled
-    now and cached; returns it and the seconds its sampling took (0 when cached)."""
+    now (its shards through `map`, as `data.generate` takes it) and cached; returns it and the
+    seconds its sampling took (0 when cached)."""
     path = Path(cache_dir) / f"{model.name}-N{spec.n}-data-{spec.data_key(model.cache_key)}.npz"
     return _cached_data(path, lambda: generate(
         model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
         angle_range=spec.angle_range, velocity_range=spec.velocity_range, rest_fraction=spec.rest_fraction,
-        control_amplitude=spec.control_amplitude, starts=spec.starts, progress=progress), retrain=retrain)
+        control_amplitude=spec.control_amplitude, starts=spec.starts, progress=progress, map=map), retrain=retrain)
 
 
 def _warn_unreadable(path: Path, error: Exception, remedy: str) -> None:
@@ -173,6 +174,14 @@ def _cached_data(path: Path, sample, *, retrain: bool) -> tuple[Dataset, float]:
     return dataset, seconds
 
 
+def _check_current(emulator: AbstractEmulator) -> None:
+    """A one-line error where a cached emulator is one training no longer makes from its
+    settings (`Emulator.rounding_prone`)."""
+    if isinstance(emulator, Emulator) and emulator.rounding_prone():
+        raise NeuroAnimatorError("it scales an input of little more than its float32 rounding to unit spread, "
+                                 "which training no longer does")
+
+
 def _trained_on() -> dict:
     """Where and when an emulator is trained now (its record's `trained_on`)."""
     machine = machine_info()
@@ -180,8 +189,9 @@ def _trained_on() -> dict:
 
 
 def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool = False,
-                     progress: bool = True) -> tuple[AbstractEmulator, dict]:
-    """The emulator for `spec`, from the cache or trained now (and then cached).
+                     progress: bool = True, map: Map | None = None) -> tuple[AbstractEmulator, dict]:
+    """The emulator for `spec`, from the cache or trained now (and then cached); data
+    sampled now go through `map` (see `cached_dataset`).
 
     Returns the emulator and its record: `path`, `cached`, `data_seconds` (sampling),
     `train_seconds` (training wall time, compilation included), `validation_loss`, `epochs`.
@@ -192,13 +202,14 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     if path.exists() and not retrain:
         try:
             emulator, meta, _ = load_checkpoint(path)
+            _check_current(emulator)
             return emulator, {**meta["benchmark"], "cached": True, "path": str(path)}
-        except (NeuroAnimatorError, KeyError) as e:  # unreadable, or from an older layout
+        except (NeuroAnimatorError, KeyError) as e:  # unreadable, from an older layout or normalisation
             _warn_unreadable(path, e, "training it again")
     cache_dir.mkdir(parents=True, exist_ok=True)
     if spec.rollout is not None:
-        return _multistep_emulator(spec, model, cache_dir, path, retrain=retrain, progress=progress)
-    dataset, data_seconds = cached_dataset(spec, cache_dir, model, retrain=retrain, progress=progress)
+        return _multistep_emulator(spec, model, cache_dir, path, retrain=retrain, progress=progress, map=map)
+    dataset, data_seconds = cached_dataset(spec, cache_dir, model, retrain=retrain, progress=progress, map=map)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()
@@ -218,7 +229,7 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
 
 
 def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, *, retrain: bool,
-                        progress: bool) -> tuple[AbstractEmulator, dict]:
+                        progress: bool, map: Map | None) -> tuple[AbstractEmulator, dict]:
     """`trained_emulator` for a spec with `rollout`: its one-step emulator (cached on its own)
     trained on through rollouts on windows sampled from the same starts (cached too)."""
     settings = dict(spec.rollout or {})
@@ -229,7 +240,7 @@ def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, 
         raise NeuroAnimatorError(f"unknown rollout settings: {e}") from None
     # The one-step emulator from the cache even under `retrain`: a run that retrains every
     # emulator has just trained it (its settings are in its key).
-    base, base_record = trained_emulator(dataclasses.replace(spec, rollout=None), cache_dir, progress=progress)
+    base, base_record = trained_emulator(dataclasses.replace(spec, rollout=None), cache_dir, progress=progress, map=map)
     _, base_meta, _ = load_checkpoint(base_record["path"])
     window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
                    "windows": rollout.steps, "window_runs": window_runs, "window_seconds": window_seconds}
@@ -238,8 +249,8 @@ def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, 
     windows, data_seconds = _cached_data(data_path, lambda: generate(
         model, spec.n, 0, seed=spec.data_seed, angle_range=spec.angle_range, velocity_range=spec.velocity_range,
         rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude, starts=spec.starts,
-        windows=rollout.steps, window_runs=window_runs, window_seconds=window_seconds, progress=progress),
-        retrain=retrain)
+        windows=rollout.steps, window_runs=window_runs, window_seconds=window_seconds, progress=progress,
+        map=map), retrain=retrain)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()
@@ -264,7 +275,7 @@ def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, 
 
 
 def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict | None = None,
-                  retrain: bool = False, progress: bool = True) -> tuple[AbstractEmulator, dict]:
+                  retrain: bool = False, progress: bool = True, map: Map | None = None) -> tuple[AbstractEmulator, dict]:
     """The emulator a control task runs on: the benchmark emulator of its settings
     (`task.emulator.training`, then `overrides`), refined on the task by data aggregation
     where the task asks for it (`task.emulator.refine`), from the cache or made now.
@@ -273,7 +284,7 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
     rounds) and `train_seconds` covering the one-step training and the refinement."""
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
     spec = default_spec(task.model, task.n, seed=seed, **{**task.emulator.training, **given})
-    emulator, record = trained_emulator(spec, cache_dir, retrain=retrain, progress=progress)
+    emulator, record = trained_emulator(spec, cache_dir, retrain=retrain, progress=progress, map=map)
     settings = task.emulator.refine
     if settings is None:
         return emulator, record
@@ -285,10 +296,11 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
     if path.exists() and not retrain:
         try:
             refined, meta, _ = load_checkpoint(path)
+            _check_current(refined)
             return refined, {**meta["benchmark"], "cached": True, "path": str(path)}
         except (NeuroAnimatorError, KeyError) as e:
             _warn_unreadable(path, e, "refining it again")
-    dataset, _ = cached_dataset(spec, Path(cache_dir), model, progress=progress)
+    dataset, _ = cached_dataset(spec, Path(cache_dir), model, progress=progress, map=map)
     refined, refinement = refine(task, model, emulator, dataset, settings, config=spec.config, progress=progress)
     refined_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")},
                       "trained_on": _trained_on(),

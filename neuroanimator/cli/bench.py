@@ -3,10 +3,19 @@ time, the dolphin and controller synthesis, written to <out>/<benchmark>.json an
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from .._checks import COUNT, SECONDS, SEED, Range, field_argument
-from ._arguments import csv
+from ._arguments import csv, ray_arguments, ray_map
+
+# The benchmarks whose independent physical runs can go to Ray, and what goes there.
+RAY_BENCHES = {
+    "fig12": "the physical trials (and the data of emulators trained now)",
+    "dolphin": "the physical trials, the windows and validation runs of rollout training (and the data)",
+    "control": "CMA-ES's populations on physics (and the data of emulators trained now); its seconds then "
+               "count the cluster's",
+}
 
 
 def add_parser(sub):
@@ -120,6 +129,8 @@ def add_parser(sub):
             b.add_argument("--no-multistep", action="store_true",
                            help="leave out the multi-step variant of each emulator (its one-step emulator trained on "
                                 "through 4-step rollouts on windows of physical runs)")
+        if name in RAY_BENCHES:
+            ray_arguments(b, RAY_BENCHES[name])
         if name == "fig12":
             b.add_argument("--trials", type=COUNT.argument(), default=30, help="trials (default 30, paper)")
             b.add_argument("--seconds", type=SECONDS.argument(), default=60.0, help="seconds per trial (default 60, paper)")
@@ -140,9 +151,16 @@ def _bench_options(args):
 
 
 def run(args):
+    with contextlib.ExitStack() as stack:
+        _run(args, stack)
+
+
+def _run(args, stack: contextlib.ExitStack):
     from .. import bench
 
     options = _bench_options(args)
+    if args.benchmark in RAY_BENCHES:
+        options.map, _ = ray_map(args, stack)
     if args.benchmark == "table2":
         result = bench.run_table2(options, physical_steps=args.steps, repeats=args.repeats, batch=args.batch,
                                   batch_physical_steps=args.batch_steps)

@@ -17,6 +17,7 @@ import numpy as np
 import scipy.optimize
 
 from .._errors import NeuroAnimatorError
+from ..data import Map
 
 BASELINES = ("simulated-annealing", "nelder-mead", "cma-es")
 # Simulated annealing searches a box of variables; +-4 maps to 2%-98% of each actuator's range.
@@ -72,9 +73,11 @@ class _Tracker:
 
 
 def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 5000, max_seconds: float = 120.0,
-                 seed: int = 0, milestones: dict | None = None) -> BaselineResult:
+                 seed: int = 0, milestones: dict | None = None, map: Map | None = None) -> BaselineResult:
     """Minimise `problem`'s objective on physics from zero variables (the same start as
-    BPTT) until `target` or the budget."""
+    BPTT) until `target` or the budget. `map`: an ordered map (`distributed.RayRunner.map`)
+    that CMA-ES's populations, whose animations are independent, are simulated through, in
+    chunks; the simplex method and simulated annealing evaluate one point after another."""
     if name not in BASELINES:
         raise NeuroAnimatorError(f"unknown baseline {name!r}: use one of {', '.join(BASELINES)}")
     shape = problem.controller.shape
@@ -90,7 +93,7 @@ def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 50
 
     def batch(population):
         controls = np.stack([problem.controls(np.asarray(p).reshape(shape)) for p in population])
-        states = problem.physics_batch(controls)
+        states = problem.physics_batch(controls, map=map)
         values = [problem.score(s, u) for s, u in zip(states, controls)]
         tracker.record(values)
         return values

@@ -14,6 +14,7 @@ import numpy as np
 
 from .._checks import Range, check
 from .._errors import NeuroAnimatorError
+from ..data import Map, super_step_runs
 from ..emulator import AbstractEmulator
 from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
@@ -102,12 +103,11 @@ class TaskProblem:
         fine = self.model.simulate(s0[None], hold(np.asarray(controls)[None], n))[0]
         return every_super_step(fine, n, s0), fine
 
-    def physics_batch(self, controls) -> np.ndarray:
-        """Super-step states of a batch of controls `(batch, steps, U)` (multi-threaded)."""
-        n, batch = self.task.n, len(controls)
-        s0 = np.repeat(self.initial_state[None], batch, axis=0)
-        fine = self.model.simulate(s0, hold(np.asarray(controls), n))
-        return every_super_step(fine, n, s0)
+    def physics_batch(self, controls, map: Map | None = None) -> np.ndarray:
+        """Super-step states of a batch of controls `(batch, steps, U)`: here in one
+        (multi-threaded) call, or in chunks through `map` (`data.super_step_runs`)."""
+        s0 = np.repeat(self.initial_state[None], len(controls), axis=0)
+        return super_step_runs(self.model, s0, controls, None, self.task.n, map=map)
 
     def score(self, states, controls) -> float:
         return float(self._score(np.asarray(states, np.float32), np.asarray(controls, np.float32),

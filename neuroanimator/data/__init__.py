@@ -2,6 +2,12 @@
 
 from ..physics import smooth_random_inputs as smooth_random_inputs
 from ._dataset import Dataset as Dataset
+from ._runs import TASK_RUNS as TASK_RUNS
+from ._runs import Map as Map
+from ._runs import RunsChunk as RunsChunk
+from ._runs import RunsTask as RunsTask
+from ._runs import super_step_runs as super_step_runs
+from ._runs import worker_model as worker_model
 from ._sampling import GENERATE_RANGES as GENERATE_RANGES
 from ._sampling import SHARD_RUNS as SHARD_RUNS
 from ._sampling import Shard as Shard

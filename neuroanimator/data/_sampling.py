@@ -13,15 +13,16 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-from collections.abc import Callable, Generator, Iterable, Sequence
+from collections.abc import Callable, Generator, Sequence
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from .._checks import COUNT, SECONDS, SEED, Range, check, check_memory
 from .._errors import NeuroAnimatorError
-from ..physics import AbstractModel, every_super_step, hold, smooth_random_inputs
+from ..physics import AbstractModel, smooth_random_inputs
 from ._dataset import Dataset
+from ._runs import Map, super_step_runs, worker_model
 
 # Lags between examples of one run, in super timesteps (paper: uniform in [DT, 5 DT]).
 LAG_RANGE = (1, 5)
@@ -68,12 +69,6 @@ class Shard:
         return f"shard {self.index} (seed {self.seed}, child {self.index})"
 
 
-# An ordered map: `(fn, items) -> fn(item) for each item, in order`, wherever fn runs
-# (Python's `map` here; `distributed.RayRunner.map` on Ray).
-Map = Callable[[Callable, Iterable], Iterable]
-
-_MODELS: dict[tuple[str, str], AbstractModel] = {}
-
 
 @dataclasses.dataclass(frozen=True)
 class ShardGroup:
@@ -98,18 +93,8 @@ class ShardTask:
     model_hash: str
 
     def __call__(self, group: ShardGroup) -> list[dict[str, np.ndarray]]:
-        key = (self.model, self.model_hash)
-        if key not in _MODELS:
-            from .._plugins import load_plugins
-            from ..physics import load_model
-
-            load_plugins()
-            model = load_model(self.model)
-            if model.content_hash != self.model_hash:
-                raise NeuroAnimatorError(f"model {self.model!r} rebuilt in a worker differs from the one asked for "
-                                         f"(hash {model.content_hash[:12]}, not {self.model_hash[:12]})")
-            _MODELS[key] = model
-        return [sample_shard(_MODELS[key], shard) for shard in group.shards]
+        model = worker_model(self.model, self.model_hash)
+        return [sample_shard(model, shard) for shard in group.shards]
 
 
 def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
@@ -222,7 +207,8 @@ def generate(
     of `seed`, here one after another, or by `map` (an ordered map such as
     `distributed.RayRunner.map`, given a picklable `ShardTask`). The examples are those of
     the fewest shards, in order, that hold `examples`: the same arrays wherever the shards
-    run and however many at once.
+    run and however many at once. The window runs go through `map` too, `SHARD_RUNS` a task
+    (`super_step_runs`).
     """
     check(GENERATE_RANGES, n=n, examples=examples, seed=seed, run_seconds=run_seconds, windows=windows,
           window_runs=window_runs, window_seconds=window_seconds, shard_runs=shard_runs)
@@ -243,7 +229,7 @@ def generate(
     window_meta: dict | None = None
     if windows:
         window_arrays, window_meta = _sample_run_windows(model, n, windows, window_runs, window_seconds, seed,
-                                                         fractions, sampling, progress)
+                                                         fractions, sampling, progress, map)
     shards = 0
     if examples:
         parts: dict[str, list[np.ndarray]] = {k: [] for k in ("states", "controls", "forces", "next_states")}
@@ -328,19 +314,6 @@ def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_s
     return collected, used
 
 
-def _super_step_runs(model: AbstractModel, s0: np.ndarray, u: np.ndarray, f: np.ndarray | None, n: int,
-                     progress: bool, chunk: int = 64) -> np.ndarray:
-    """Physical runs from `s0` under per-super-step controls `u` (and forces `f`; None:
-    none), each held over its super step of `n`, simulated `chunk` runs at a time: the
-    states at every super step from the start, `(runs, T + 1, S)`."""
-    states = []
-    for i in tqdm(range(0, len(s0), chunk), desc=f"sampling {model.name} windows", unit="chunk", disable=not progress):
-        part = slice(i, i + chunk)
-        forces = None if f is None else hold(f[part], n)
-        states.append(every_super_step(model.simulate(s0[part], hold(u[part], n), forces), n))
-    return np.concatenate([s0[:, None], np.concatenate(states)], axis=1)
-
-
 def _cut_windows(trajectory: np.ndarray, inputs: list[np.ndarray], steps: int) -> tuple[np.ndarray, list[np.ndarray]]:
     """Every window of `steps` super steps of runs: states `(runs, T + 1, S)` ->
     `(runs * (T - steps + 1), steps + 1, S)`, per-super-step inputs `(runs, T, size)` ->
@@ -353,7 +326,8 @@ def _cut_windows(trajectory: np.ndarray, inputs: list[np.ndarray], steps: int) -
 
 
 def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, seconds: float, seed: int,
-                        fractions, sampling: dict, progress: bool) -> tuple[dict[str, np.ndarray], dict]:
+                        fractions, sampling: dict, progress: bool,
+                        map: Map | None = None) -> tuple[dict[str, np.ndarray], dict]:
     """`generate`'s windows: runs from the one-step data's start distribution, the last
     `fractions[1]` share of them (at least one) for validation."""
     super_steps = round(seconds / (model.dt * n))
@@ -370,7 +344,8 @@ def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, sec
         s0[rng.uniform(size=runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
     u = typical_controls(model, rng, runs, super_steps, model.dt * n, amplitude_range=sampling["control_amplitude"])
     f = smooth_random_inputs(rng, layout.force, runs, super_steps, model.dt * n)
-    trajectory = _super_step_runs(model, s0, u, f, n, progress)
+    trajectory = super_step_runs(model, s0, u, f, n, map=map, chunk=SHARD_RUNS, progress=progress,
+                                 desc=f"sampling {model.name} windows")
     window_states, (window_controls, window_forces) = _cut_windows(trajectory, [u, f], steps)
     per_run = super_steps - steps + 1
     validation_runs = max(1, round(runs * fractions[1] / (fractions[0] + fractions[1])))
@@ -383,21 +358,23 @@ def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, sec
 
 
 def sample_windows(model: AbstractModel, n: int, runs: int, seconds: float, steps: int, *, seed: int = 0,
-                   progress: bool = True) -> dict[str, np.ndarray]:
+                   progress: bool = True, map: Map | None = None) -> dict[str, np.ndarray]:
     """Windows of physical trajectories for multi-step training (`train.train_rollout`):
     `runs` runs of `seconds` from where animations start (the model's release states where it
     has them), driven by its typical controls held over each super timestep of `n` steps,
     cut into every window of `steps` consecutive super steps. Returns `states`
     `(W, steps + 1, S)` (the first the window's start) and `controls` `(W, steps, U)`,
     float32, with `W = runs * (super steps per run - steps + 1)`, and the whole runs they
-    were cut from: `run_states` `(runs, T + 1, S)` and `run_controls` `(runs, T, U)`."""
+    were cut from: `run_states` `(runs, T + 1, S)` and `run_controls` `(runs, T, U)`.
+    The runs are simulated in chunks of `SHARD_RUNS`, here or by `map` (as `generate`'s)."""
     rng = np.random.default_rng([seed, 77])  # a stream of its own: not the one-step data's
     super_steps = round(seconds / (model.dt * n))
     if super_steps < steps or steps < 1:
         raise ValueError(f"runs of {seconds} s hold fewer than {steps} super steps of {model.dt * n} s")
     s0 = model.sample_release_states(rng, runs)
     u = typical_controls(model, rng, runs, super_steps, model.dt * n)
-    trajectory = _super_step_runs(model, s0, u, None, n, progress)
+    trajectory = super_step_runs(model, s0, u, None, n, map=map, chunk=SHARD_RUNS, progress=progress,
+                                 desc=f"sampling {model.name} windows")
     window_states, (window_controls,) = _cut_windows(trajectory, [u], steps)
     return {"states": window_states.astype(np.float32), "controls": window_controls.astype(np.float32),
             "run_states": trajectory.astype(np.float32), "run_controls": u.astype(np.float32)}

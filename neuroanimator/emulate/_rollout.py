@@ -10,8 +10,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..data import Map, super_step_runs
 from ..emulator import AbstractEmulator, TDelta
-from ..physics import AbstractModel, Layout, check_inputs, every_super_step, hold, wrap_angle_differences
+from ..physics import AbstractModel, Layout, check_inputs, hold, wrap_angle_differences
 
 
 def resample(states: np.ndarray, step_seconds: float, fps: float) -> np.ndarray:
@@ -49,18 +50,20 @@ class Comparison:
 
 
 def compare(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls=None, forces=None, *, steps=None,
-            physical: np.ndarray | None = None) -> Comparison:
+            physical: np.ndarray | None = None, map: Map | None = None) -> Comparison:
     """Drive the physical model and the emulator with the same super-step inputs.
 
     - `controls`: `(batch, super_steps, control_size)`, each held for `n` simulator steps on
       the physical model (as in the training data); `forces` likewise.
     - `physical`: the physical run of these inputs where already simulated (a `Comparison`'s
       `physical`, for another emulator of the same `n`), so it is not simulated again.
+    - `map`: an ordered map (`distributed.RayRunner.map`) to simulate the physical runs on,
+      in chunks (`data.super_step_runs`); None: here.
     """
     s0, u, f = check_inputs(emulator.layout, initial_states, controls, forces, steps)
     n = emulator.n
     if physical is None:
-        physical = every_super_step(model.simulate(s0, hold(u, n), hold(f, n)), n, s0)
+        physical = super_step_runs(model, s0, u, f, n, map=map)
     emulated = np.concatenate([s0[:, None], emulator.simulate(s0, u, f)], axis=1)
     return Comparison(physical, emulated, state_error(emulator.layout, physical, emulated), emulator.dt)
 

@@ -61,6 +61,7 @@ class Emulator(AbstractEmulator):
         depth: int = 1,
         activation: str = "sigmoid",
         local_frame: bool = True,
+        centred_rotations: bool = True,
         key: jax.Array,
     ) -> Emulator:
         """An untrained emulator with identity normalisation (fit it with `fit_normalisation`).
@@ -68,9 +69,12 @@ class Emulator(AbstractEmulator):
         The default network is the paper's: one hidden layer of `hidden` logistic units,
         linear input and output. Weights start uniformly at random (Equinox's default).
         `T_0` is the model's local frame (`layout.frame`; `local_frame=False` keeps world
-        coordinates, for comparison).
+        coordinates, for comparison). `centred_rotations`: a quaternion enters as its rotation
+        matrix minus the identity (`AngleEmbedding.centred`); False is the plain matrix of
+        emulators saved before, which their checkpoints rebuild.
         """
-        embed = AngleEmbedding(layout.state.size, layout.angle_indices, layout.quaternion_indices)
+        embed = AngleEmbedding(layout.state.size, layout.angle_indices, layout.quaternion_indices,
+                               centred=centred_rotations)
         delta = TDelta(tuple(layout.quaternion_indices))
         change_size = layout.state.size - len(layout.quaternion_indices)
         in_size = embed.size + layout.force.size + layout.control.size
@@ -93,12 +97,16 @@ class Emulator(AbstractEmulator):
 
     @classmethod
     def skeleton(cls, layout: Layout, n: int, simulator_dt: float, **hyperparameters) -> Emulator:
+        hyperparameters.setdefault("centred_rotations", False)  # files from before record none
         return cls.create(layout, n, simulator_dt, key=jax.random.PRNGKey(0), **hyperparameters)
 
     def hyperparameters(self) -> dict:
         activation = next(k for k, f in ACTIVATIONS.items() if f is self.network.activation)
-        return {"hidden": self.network.width_size, "depth": self.network.depth, "activation": activation,
-                "local_frame": not isinstance(self.frame, TZero)}
+        recorded = {"hidden": self.network.width_size, "depth": self.network.depth, "activation": activation,
+                    "local_frame": not isinstance(self.frame, TZero)}
+        if self.layout.quaternion_indices:
+            recorded["centred_rotations"] = self.embed.centred
+        return recorded
 
     def trainable(self):
         return self.network
@@ -123,10 +131,33 @@ class Emulator(AbstractEmulator):
         """The network's target for one transition: the normalised local state change."""
         return self.sigma_output(self.frame.change_to_local(state, self.delta(state, next_state)))
 
+    def input_rounding(self, states, sample: int = 10_000) -> np.ndarray:
+        """Per embedded state entry, the largest float32 rounding error of `T_0` and the
+        embedding over up to `sample` of `states`: the float32 result against the same
+        computation in float64 on the same float32 states."""
+        states = jnp.asarray(np.asarray(states[:sample], np.float32))
+        narrow = np.asarray(jax.vmap(self._embedded_state)(states), np.float64)
+        with jax.enable_x64(True):
+            wide = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64) if eqx.is_inexact_array(a) else a, self)
+            exact = np.asarray(jax.vmap(wide._embedded_state)(jnp.asarray(states, jnp.float64)))
+        return np.abs(narrow - exact).max(axis=0)
+
+    def rounding_prone(self) -> bool:
+        """Whether this emulator was fitted before its rotation inputs were centred and one of
+        its state inputs spans under 1e-4 of its size: an input that may vary by little more
+        than its float32 rounding (the truck's second-order entries did), which training now
+        measures and takes as constant instead."""
+        if not self.layout.quaternion_indices or self.embed.centred:
+            return False
+        mean, std = np.asarray(self.sigma_state.mean, np.float64), np.asarray(self.sigma_state.std, np.float64)
+        return bool(np.any((std != 1.0) & (std < 1e-4 * np.maximum(1.0, np.abs(mean)))))
+
     def fit_normalisation(self, states, controls, forces, next_states, *, pooled: bool = False,
                           robust_output: bool = False) -> Emulator:
         """Fit the `T^sigma` operators once from training data (arrays with an example axis);
-        `robust_output` fits the output's by median and median absolute deviation."""
+        `robust_output` fits the output's by median and median absolute deviation. A state
+        input that spans little more than its measured float32 rounding (`input_rounding`)
+        is constant (per-variable normalisation; the paper's pooled one is left as it is)."""
         embedded = np.asarray(jax.vmap(self._embedded_state)(jnp.asarray(states)))
         changes = np.asarray(
             jax.vmap(lambda s, s1: self.frame.change_to_local(s, self.delta(s, s1)))(
@@ -137,7 +168,7 @@ class Emulator(AbstractEmulator):
             lambda e: (e.sigma_state, e.sigma_force, e.sigma_control, e.sigma_output),
             self,
             (
-                TSigma.fit(embedded, pooled=pooled),
+                TSigma.fit(embedded, pooled=pooled, rounding=None if pooled else self.input_rounding(states)),
                 TSigma.fit(forces, pooled=pooled),
                 TSigma.fit(controls, pooled=pooled),
                 TSigma.fit(changes, pooled=pooled, robust=robust_output),

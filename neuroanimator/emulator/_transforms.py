@@ -63,7 +63,8 @@ class TDelta(eqx.Module):
 
 class AngleEmbedding(eqx.Module):
     """Hinge angles enter the network as `(sin, cos)`, quaternions as their rotation matrix
-    (9 entries); other entries pass unchanged.
+    (9 entries; `centred`: minus the identity, `rotations.to_matrix_centred`, the default of
+    new emulators); other entries pass unchanged.
 
     - `__call__`: `(state_size,)` -> `(size,)`, laid out as
       `[sin(angles), cos(angles), matrices, others]`.
@@ -74,10 +75,13 @@ class AngleEmbedding(eqx.Module):
     angle_indices: tuple[int, ...] = eqx.field(static=True)
     other_indices: tuple[int, ...] = eqx.field(static=True)
     quaternion_indices: tuple[int, ...] = eqx.field(static=True, default=())
+    centred: bool = eqx.field(static=True, default=False)
 
-    def __init__(self, state_size: int, angle_indices: tuple[int, ...], quaternion_indices: tuple[int, ...] = ()):
+    def __init__(self, state_size: int, angle_indices: tuple[int, ...], quaternion_indices: tuple[int, ...] = (),
+                 centred: bool = False):
         self.angle_indices = tuple(int(i) for i in angle_indices)
         self.quaternion_indices = tuple(int(i) for i in quaternion_indices)
+        self.centred = bool(centred)
         inside = {q + k for q in self.quaternion_indices for k in range(4)}
         self.other_indices = tuple(i for i in range(state_size) if i not in self.angle_indices and i not in inside)
 
@@ -88,7 +92,8 @@ class AngleEmbedding(eqx.Module):
     def __call__(self, state):
         angles = state[jnp.asarray(self.angle_indices, dtype=jnp.int32)]
         others = state[jnp.asarray(self.other_indices, dtype=jnp.int32)]
-        matrices = [rotations.to_matrix(state[q : q + 4]).reshape(-1) for q in self.quaternion_indices]
+        matrix = rotations.to_matrix_centred if self.centred else rotations.to_matrix
+        matrices = [matrix(state[q : q + 4]).reshape(-1) for q in self.quaternion_indices]
         return jnp.concatenate([jnp.sin(angles), jnp.cos(angles), *matrices, others])
 
     def inverse(self, embedded):
@@ -99,9 +104,16 @@ class AngleEmbedding(eqx.Module):
         state = state.at[jnp.asarray(self.angle_indices, dtype=jnp.int32)].set(angles)
         at = 2 * k
         for q in self.quaternion_indices:
-            state = state.at[q : q + 4].set(rotations.from_matrix(embedded[at : at + 9].reshape(3, 3)))
+            matrix = embedded[at : at + 9].reshape(3, 3)
+            state = state.at[q : q + 4].set(rotations.from_matrix(matrix + jnp.eye(3) if self.centred else matrix))
             at += 9
         return state.at[jnp.asarray(self.other_indices, dtype=jnp.int32)].set(embedded[at:])
+
+
+# `TSigma.fit` takes as constant a variable that spans no more than this many times its float32
+# rounding (where the caller measures it): scaled to unit spread, such a variable would hand
+# the network its rounding as signal, which another runtime rounds differently.
+ROUNDING_SPAN = 1e3
 
 
 class TSigma(eqx.Module):
@@ -114,7 +126,8 @@ class TSigma(eqx.Module):
     std: jnp.ndarray
 
     @classmethod
-    def fit(cls, x: np.ndarray, *, pooled: bool = False, robust: bool = False) -> TSigma:
+    def fit(cls, x: np.ndarray, *, pooled: bool = False, robust: bool = False,
+            rounding: np.ndarray | None = None) -> TSigma:
         """Fit to samples `x` of shape `(examples, size)`.
 
         `pooled=True` is the paper's Appendix A: one mean and one variance over all of the
@@ -122,7 +135,8 @@ class TSigma(eqx.Module):
         option beyond the paper) centres each variable on its median and scales it by its
         median absolute deviation (times 1.4826, the standard deviation of a normal sample),
         so that rare large values (a lander's touchdowns) do not set the unit of the common
-        small ones (its flight).
+        small ones (its flight). `rounding`: per variable, the largest float32 rounding error
+        of its values where they are computed (`Emulator.input_rounding`; 0: passed as given).
         """
         x = np.asarray(x, dtype=np.float64)
         size = x.shape[1]
@@ -137,10 +151,15 @@ class TSigma(eqx.Module):
             std = np.where(mad > 1e-3 * spread, mad, spread)  # a spike at one value: the plain std
         else:
             mean, std = x.mean(axis=0), x.std(axis=0)
-        # A variable that varies by float32 rounding only (relative precision about 1e-7, like the
-        # heading entry of a local-frame rotation matrix) is constant: passed through centred, not
-        # blown up to unit size.
-        std = np.where(std > 1e-6 * np.maximum(1.0, np.abs(mean)), std, 1.0)
+        # A variable that varies by float32 rounding only is constant: passed through centred,
+        # not blown up to unit size. Where its rounding is measured, "only" is `ROUNDING_SPAN`
+        # times that (a rotation entry centred on 0 keeps digits far below 1e-7); elsewhere a
+        # relative precision of about 1e-7 of `max(1, |mean|)` is assumed, times ten.
+        limit = 1e-6 * np.maximum(1.0, np.abs(mean))
+        if rounding is not None:
+            rounding = np.asarray(rounding, np.float64)
+            limit = np.where(rounding > 0, ROUNDING_SPAN * rounding, limit)
+        std = np.where(std > limit, std, 1.0)
         return cls(jnp.asarray(mean, jnp.float32), jnp.asarray(std, jnp.float32))
 
     @classmethod

@@ -49,7 +49,10 @@ class OnnxAgreement:
     - `relative_error`: `|onnx - jax|`;
     - `onnx_float64_error`, `jax_float64_error`: `|onnx - exact|`, `|jax - exact|`, where
       `exact` is the same step in float64; measured only where `relative_error` exceeds
-      `tolerance` somewhere (None otherwise).
+      `tolerance` somewhere (None otherwise);
+    - `resolution`: one float32 step at the variable's largest |value|: the smallest
+      difference float32 can show there (a variable whose values span fewer than
+      `1 / tolerance` float32 steps cannot agree within `tolerance` of its spread).
 
     `onnx_latency_s`, `jax_latency_s`: median seconds of one single-sample step (ONNX Runtime
     on one thread; the jitted JAX step), over `calls` calls (NaN where none).
@@ -62,6 +65,7 @@ class OnnxAgreement:
     max_abs_error: float
     onnx_float64_error: np.ndarray | None
     jax_float64_error: np.ndarray | None
+    resolution: np.ndarray
     onnx_latency_s: float
     jax_latency_s: float
     calls: int
@@ -69,6 +73,13 @@ class OnnxAgreement:
     @property
     def max_relative_error(self) -> float:
         return float(np.max(self.relative_error))
+
+    def over_tolerance(self) -> dict[str, tuple[float, float]]:
+        """The variables whose difference exceeds `tolerance`: `name -> (relative_error,
+        resolution)`, largest first."""
+        over = np.nonzero(self.relative_error > self.tolerance)[0]
+        order = over[np.argsort(-self.relative_error[over])]
+        return {self.names[i]: (float(self.relative_error[i]), float(self.resolution[i])) for i in order}
 
     @property
     def worst(self) -> str:
@@ -90,6 +101,11 @@ class OnnxAgreement:
         """One line: the agreement, both runtimes' distance from float64, the latencies."""
         text = (f"ONNX Runtime vs JAX on {self.examples} inputs: max |difference| {self.max_relative_error:.2g} "
                 f"of a variable's spread (worst {self.worst}; {self.max_abs_error:.2g} absolute)")
+        over = self.over_tolerance()
+        if over:
+            text += (f"; {len(over)} of {len(self.names)} variables over {self.tolerance:g} (with one float32 step "
+                     "at their values, as a share of the spread): "
+                     + ", ".join(f"{name} {error:.2g} ({step:.2g})" for name, (error, step) in over.items()))
         if self.onnx_float64_error is not None and self.jax_float64_error is not None:
             text += (f"; from the float64 step: ONNX Runtime {np.max(self.onnx_float64_error):.2g}, "
                      f"JAX {np.max(self.jax_float64_error):.2g}")
@@ -205,6 +221,7 @@ def verify_onnx(emulator: AbstractEmulator, path: str | Path, n: int = 1000, see
         max_abs_error=float(np.abs(onnx_next - jax_next).max()),
         onnx_float64_error=None if exact is None else relative(onnx_next, exact),
         jax_float64_error=None if exact is None else relative(jax_next, exact),
+        resolution=np.spacing(np.abs(jax_next).max(axis=0).astype(np.float32)).astype(np.float64) / spread,
         onnx_latency_s=_median_seconds(lambda: session.run([OUTPUT], one_feed), calls),
         jax_latency_s=_median_seconds(lambda: step(*one_args).block_until_ready(), calls), calls=calls,
     )

@@ -109,7 +109,15 @@ class LocalFrame(AbstractFrame):
         p, q, v = self.position, self.quaternion, self.velocity
         state = state.at[p : p + 2].set(0.0)
         local = rotations.multiply(rotations.about_z(-heading), state[q : q + 4])
-        state = state.at[q : q + 4].set(jnp.where(local[0] < 0, -local, local))  # q and -q: one orientation
+        local = jnp.where(local[0] < 0, -local, local)  # q and -q: one orientation
+        # Taking the heading off leaves the body x axis with no y component: 2 (x y + w z) = 0,
+        # so z = -x y / w. Computed as the product it is, z is the difference of two products
+        # near 1 and keeps their rounding (1e-7), which is 2-4% of what the second-order
+        # entries of a slightly tilted body's matrix vary by. Near w = 0 (upside down) the
+        # product is kept.
+        upright = local[0] > 0.5
+        z = jnp.where(upright, -local[1] * local[2] / jnp.where(upright, local[0], 1.0), local[3])
+        state = state.at[q : q + 4].set(local.at[3].set(z))
         return state.at[v : v + 3].set(rotations.rotate_z(-heading, state[v : v + 3]))
 
     def _turn(self, change, angle):

@@ -18,6 +18,12 @@ def _ecosystem_section(result: dict, relative) -> str:
         onnx_rows.append([name, onnx["examples"], onnx["max_relative_error"], onnx["worst"],
                           onnx["within_tolerance"], onnx["jax_float64_error"], onnx["onnx_float64_error"],
                           onnx["onnx_latency_s"] * 1e6, onnx["jax_latency_s"] * 1e6, f"{onnx['bytes'] / 1e3:,.0f} kB"])
+        if "over_tolerance" in onnx:
+            over = onnx["over_tolerance"]
+            onnx_rows[-1].insert(5, "; ".join(f"{k} {_fmt(v['relative_error'])} ({_fmt(v['float32_step'])})"
+                                              for k, v in over.items()) or f"none of {onnx['variables']}")
+        else:
+            onnx_rows[-1].insert(5, "-")
     tolerance = result["rows"][0]["onnx"]["tolerance"] if result["rows"] else None
     return "\n".join([
         "## Gymnasium environments and ONNX export",
@@ -36,10 +42,13 @@ def _ecosystem_section(result: dict, relative) -> str:
         _prose("The same emulators exported as one ONNX step (`neuroanimator export`) and run by ONNX Runtime on "
                "random in-range inputs (states from the test split of the training data): the largest difference "
                f"from JAX as a share of each variable's spread (target {_fmt(tolerance)}), the variable where it "
-               "is largest, the distance of each runtime from the same step in float64 (as a share of the spread), "
-               "and the median latency of one single-sample step (ONNX Runtime on one thread, the jitted JAX step)."),
+               "is largest, the variables over the target (each with one float32 step at its largest value, as "
+               "a share of its spread: the least difference float32 can show there), the distance of each runtime "
+               "from the same step in float64 (as a share of the spread), and the median latency of one "
+               "single-sample step (ONNX Runtime on one thread, the jitted JAX step)."),
         "",
-        _table(["emulator", "inputs", "ONNX vs JAX", "worst variable", "within target", "JAX vs float64",
+        _table(["emulator", "inputs", "ONNX vs JAX", "worst variable", "within target",
+                "variables over target (float32 step)", "JAX vs float64",
                 "ONNX vs float64", "ONNX Runtime step (us)", "JAX step (us)", "file"], onnx_rows),
         "",
     ])

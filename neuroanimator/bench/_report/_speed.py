@@ -87,7 +87,7 @@ def _train_section(result: dict, relative) -> str:
         return ""
 
     rows = [[r["model"], f"N^{r['n']}", r.get("variant", "one-step"), r["examples"], r["hidden"], r["method"],
-             r["epochs"], r["data_seconds"], r["train_seconds"], how(r), r["validation_loss"], target(r),
+             r["epochs"], r["data_seconds"] or "cached", r["train_seconds"], how(r), r["validation_loss"], target(r),
              (r.get("trained_on") or {}).get("date")]
             for r in result["rows"]]
     return "\n".join([
@@ -95,7 +95,8 @@ def _train_section(result: dict, relative) -> str:
         "",
         _prose(
             "Wall time to sample the data and to train each benchmark emulator, compilation included, as "
-            "measured when it was trained (the `trained` column; `--retrain` measures again). Validation loss: "
+            "measured when it was trained (the `trained` column; `--retrain` measures again; sampling \"cached\": "
+            "trained on data an earlier emulator's training had sampled). Validation loss: "
             "the mean squared error of the normalised state change (of the one-step stage). Training time "
             "counts every stage: one-step training, multi-step training through rollouts, and refinement by "
             "data aggregation on a control task (its rounds: random goals of its own, the goals met open loop "
