@@ -1,12 +1,17 @@
 """The local frame `T_0` (`LocalFrame`): its round trips, and the equivariance it gives emulation."""
 
+from pathlib import Path
+
+import gymnasium
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from helpers import ROUND_TRIP_TOLERANCE
 
 from neuroanimator import rotations
-from neuroanimator.emulator import TDelta
+from neuroanimator.emulator import Emulator, TDelta
+from neuroanimator.physics import Layout, PlanarFrame, load_model
 
 # One compiled float32 step 100 m from the origin: positions carry ~1e-5 m of rounding each.
 EQUIVARIANCE_TOLERANCE = 2e-3
@@ -93,3 +98,53 @@ def test_local_inputs_keep_the_precision_of_a_slight_tilt(truck, lander):
     headings = jax.vmap(lambda x: rotations.yaw(x[p : p + 4]))(s)
     turned = jax.vmap(lambda a, x: rotations.to_matrix(rotations.multiply(rotations.about_z(-a), x[p : p + 4])))(headings, s)
     assert float(jnp.max(jnp.abs(tumbling - turned))) < 1e-5
+
+
+GYM_ASSETS = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets"
+
+
+def _planar_moved(frame, states, shift, angle):
+    """Float64 states `(batch, S)` turned by `angle` about the vertical and moved by `shift`
+    (x, y): what `PlanarFrame.from_start_frame` does, given one frame per state."""
+    frames = np.tile(np.array([shift[0], shift[1], angle]), (len(states), 1))
+    return frame.from_start_frame(np.asarray(states, np.float64)[:, None], frames)[:, 0]
+
+
+@pytest.mark.parametrize("name", ["half_cheetah", "swimmer"])
+def test_planar_roots_leave_out_horizontal_position_and_heading(name):
+    """gymnasium's half_cheetah (slide x, slide z, hinge y) and swimmer (slide x, slide y,
+    hinge z): `T_0` removes world x (and y and the heading where they are free), the physics
+    does not change under those moves, the network inputs do not see them, and an emulation
+    from a start 100 m away (turned, for the swimmer) is the near one moved."""
+    model = load_model(str(GYM_ASSETS / f"{name}.xml"))
+    frame = model.layout.frame
+    assert isinstance(frame, PlanarFrame)
+    names = model.layout.state.names
+    if name == "half_cheetah":
+        assert [names[i] for i in frame.slides] == ["rootx"] and frame.heading < 0
+        shift, angle = (100.0, 0.0), 0.0
+    else:
+        assert [names[i] for i in frame.slides] == ["slider1", "slider2"] and names[frame.heading] == "free_body_rot"
+        shift, angle = (100.0, -40.0), 2.1
+    rng = np.random.default_rng(0)
+    s0 = model.sample_initial_states(rng, 3)
+    u = rng.uniform(-1, 1, (3, 100, model.layout.control.size))
+    moved = _planar_moved(frame, s0, shift, angle)
+    assert not np.allclose(moved, s0)
+    # the physics: the moved start's motion is the motion moved
+    near, far = model.simulate(s0, u), model.simulate(moved, u)
+    frames = np.tile(np.array([shift[0], shift[1], angle]), (3, 1))
+    np.testing.assert_allclose(frame.from_start_frame(near, frames), far, atol=1e-6)
+    # the network inputs forget the move; a change turns into the local frame and back
+    inputs = jax.vmap(frame)
+    np.testing.assert_allclose(inputs(jnp.asarray(moved, jnp.float32)), inputs(jnp.asarray(s0, jnp.float32)),
+                               atol=1e-4)
+    change = jnp.asarray(rng.normal(size=model.layout.state.size), jnp.float32)
+    state = jnp.asarray(moved[0], jnp.float32)
+    np.testing.assert_allclose(frame.change_to_world(state, frame.change_to_local(state, change)), change, atol=1e-5)
+    # an (untrained) emulator: the far emulation, moved back, is the near one
+    emulator = Emulator.create(model.layout, 5, model.dt, hidden=16, key=jax.random.PRNGKey(0))
+    us = u[:, ::5][:, :8]
+    emulated_near, emulated_far = emulator.simulate(s0, us), emulator.simulate(moved, us)
+    np.testing.assert_allclose(frame.from_start_frame(emulated_near, frames), emulated_far, atol=1e-6)
+    assert Layout.from_json(model.layout.to_json()).frame == frame

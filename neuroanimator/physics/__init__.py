@@ -1,7 +1,7 @@
 """Physical models: the ground truth that emulators learn (paper sec. 3.6).
 
 Every model answers `AbstractModel`; its `Layout` says what its state and inputs are and
-names its local frame `T_0` (`AbstractFrame`: `TZero`, `LocalFrame`, `NodeFrame`).
+names its local frame `T_0` (`AbstractFrame`: `TZero`, `LocalFrame`, `PlanarFrame`, `NodeFrame`).
 """
 
 from ._base import Group as Group
@@ -16,6 +16,7 @@ from ._dolphin import DolphinModel as DolphinModel
 from ._frames import AbstractFrame as AbstractFrame
 from ._frames import LocalFrame as LocalFrame
 from ._frames import NodeFrame as NodeFrame
+from ._frames import PlanarFrame as PlanarFrame
 from ._frames import TZero as TZero
 from ._frames import frame_from_json as frame_from_json
 from ._inputs import smooth_random_inputs as smooth_random_inputs

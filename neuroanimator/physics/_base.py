@@ -24,7 +24,7 @@ import numpy as np
 
 from .._errors import NeuroAnimatorError
 from ..rotations import wrap_angle_numpy
-from ._frames import AbstractFrame, LocalFrame, NodeFrame, TZero, frame_from_json
+from ._frames import AbstractFrame, LocalFrame, NodeFrame, PlanarFrame, TZero, frame_from_json
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +106,13 @@ class Layout:
         """The `LocalFrame` of a free root body at these state indices."""
         return LocalFrame(position, quaternion, velocity, angular_velocity,
                           self.change_index(position), self.change_index(velocity))
+
+    def planar_frame(self, slides: tuple[int, ...], axes: tuple[int, ...], slide_velocities: tuple[int, ...],
+                     heading: int = -1, heading_velocity: int = -1) -> PlanarFrame:
+        """The `PlanarFrame` of a root moved by slides at these state indices."""
+        return PlanarFrame(tuple(slides), tuple(axes), tuple(slide_velocities), heading, heading_velocity,
+                           tuple(self.change_index(i) for i in slides),
+                           tuple(self.change_index(i) for i in slide_velocities))
 
     def change_index(self, state_index: int) -> int:
         """Where a state entry (not inside a quaternion) sits in a state change, in which each

@@ -6,6 +6,8 @@ frame in its `Layout` and every emulator of it uses that frame:
 - `TZero`: a model fixed in the world (the pendulum): the local frame is the world frame.
 - `LocalFrame`: a free body under gravity along -z (the lander, the truck): horizontal
   position and heading are removed.
+- `PlanarFrame`: a body moved by horizontal slide joints (and a vertical hinge after them)
+  on flat ground: the slides' positions (and that heading) are removed.
 - `NodeFrame`: a body of point masses free in still water (the dolphin): the nodes are seen
   from the body's own centre and axes.
 
@@ -182,6 +184,99 @@ class LocalFrame(AbstractFrame):
         return states
 
 
+class PlanarFrame(AbstractFrame):
+    """`T_0` for a body moved by slide joints along the horizontal axes, and where it slides
+    along both by a hinge about the vertical after them (paper sec. 3.2): on flat ground its
+    horizontal position (and that heading) change nothing in its future motion.
+
+    - gymnasium's walker-style models (slide x, slide z, hinge about y): only world x is
+      horizontal and free, so only it is removed; height and pitch stay.
+    - a swimmer-style model (slide x, slide y, hinge about z): position and heading are
+      removed, the slide velocities turned into the heading frame, and the outputs'
+      position and velocity changes turned back.
+
+    `slides`: state indices of the horizontal slides' positions, `axes` the world axis of
+    each (0: x, 1: y), `slide_velocities` their velocities; `heading`, `heading_velocity`:
+    the vertical hinge's (-1: none; only with slides along x and y, in that order);
+    `change_slides`, `change_slide_velocities`: where those sit in a state change.
+    """
+
+    kind: ClassVar[str] = "planar"
+    slides: tuple[int, ...] = eqx.field(static=True)
+    axes: tuple[int, ...] = eqx.field(static=True)
+    slide_velocities: tuple[int, ...] = eqx.field(static=True)
+    heading: int = eqx.field(static=True, default=-1)
+    heading_velocity: int = eqx.field(static=True, default=-1)
+    change_slides: tuple[int, ...] = eqx.field(static=True, default=())
+    change_slide_velocities: tuple[int, ...] = eqx.field(static=True, default=())
+
+    def __call__(self, state):
+        state = state.at[jnp.asarray(self.slides, dtype=jnp.int32)].set(0.0)
+        if self.heading < 0:
+            return state
+        angle = state[self.heading]
+        vx, vy = self.slide_velocities
+        turned = rotations.rotate_z(-angle, jnp.stack([state[vx], state[vy], 0.0 * angle]))
+        return state.at[self.heading].set(0.0).at[vx].set(turned[0]).at[vy].set(turned[1])
+
+    def _turn(self, state, change, sign: float):
+        if self.heading < 0:
+            return change
+        angle = sign * state[self.heading]
+        for x, y in (self.change_slides, self.change_slide_velocities):
+            turned = rotations.rotate_z(angle, jnp.stack([change[x], change[y], 0.0 * angle]))
+            change = change.at[x].set(turned[0]).at[y].set(turned[1])
+        return change
+
+    def change_to_local(self, state, change):
+        return self._turn(state, change, -1.0)
+
+    def change_to_world(self, state, change):
+        return self._turn(state, change, 1.0)
+
+    # -- whole trajectories, in float64 numpy (as `LocalFrame`'s) ----------------------------
+    def to_start_frame(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States `(batch, S)` moved to their own start frame (horizontal position 0, heading
+        0), and the frames `(batch, 3)`: x, y, heading (0 where the model has none)."""
+        states = np.asarray(states, dtype=np.float64)
+        frames = np.zeros((len(states), 3))
+        for index, axis in zip(self.slides, self.axes):
+            frames[:, axis] = states[:, index]
+        if self.heading >= 0:
+            frames[:, 2] = states[:, self.heading]
+        return self.into_frames(states[:, None], frames)[:, 0], frames
+
+    def into_frames(self, states: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """World trajectories `(batch, T, S)` expressed in frames `(batch, 3)`: shifted
+        back, then turned back."""
+        states = np.array(states, dtype=np.float64, copy=True)
+        for index, axis in zip(self.slides, self.axes):
+            states[..., index] -= frames[:, None, axis]
+        return self._turned(states, -frames[:, 2])
+
+    def from_start_frame(self, states: np.ndarray, frames: np.ndarray | None) -> np.ndarray:
+        """Trajectories `(batch, T, S)` in frames `(batch, 3)` back to the world: turned, then
+        shifted."""
+        if frames is None:
+            return states
+        states = self._turned(np.array(states, dtype=np.float64, copy=True), frames[:, 2])
+        for index, axis in zip(self.slides, self.axes):
+            states[..., index] += frames[:, None, axis]
+        return states
+
+    def _turned(self, states: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """Trajectories `(batch, T, S)` turned by `angle` `(batch,)` about the vertical through
+        the world origin (no heading: unchanged)."""
+        if self.heading < 0:
+            return states
+        c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+        for x, y in (self.slides, self.slide_velocities):
+            px, py = states[..., x].copy(), states[..., y].copy()
+            states[..., x], states[..., y] = c * px - s * py, s * px + c * py
+        states[..., self.heading] += angle[:, None]
+        return states
+
+
 class NodeFrame(AbstractFrame):
     """`T_0` for a body of point masses free in space (the dolphin; paper sec. 3.2): nothing
     outside it (no gravity, still water) tells one place or orientation from another, so the
@@ -231,7 +326,7 @@ class NodeFrame(AbstractFrame):
         return jnp.concatenate([(dx @ r.T).reshape(-1), (dv @ r.T).reshape(-1)])
 
 
-_FRAMES: dict[str, type[AbstractFrame]] = {f.kind: f for f in (TZero, LocalFrame, NodeFrame)}
+_FRAMES: dict[str, type[AbstractFrame]] = {f.kind: f for f in (TZero, LocalFrame, PlanarFrame, NodeFrame)}
 
 
 def frame_from_json(d: dict) -> AbstractFrame:

@@ -8,8 +8,9 @@
 
   their velocities stay in; simulation starts them at their `qpos0` value.
 - Structure the emulator uses (`Layout`): hinge angles without limits (sin/cos inputs),
-  quaternions of free and ball joints, and a free root body under gravity along -z
-  (`T_0`'s local frame).
+  quaternions of free and ball joints, and a root under gravity along -z that `T_0` takes
+  the horizontal position (and heading) off: a free root body (`LocalFrame`), or unlimited
+  slides along the world's x and y and a vertical hinge after them (`PlanarFrame`).
 - Controls: the model's actuators (`ctrl`), within their `ctrlrange`.
 - External forces: named inputs declared in the MJCF as custom text elements
 
@@ -137,6 +138,9 @@ class _Structure:
     angles: list[int]  # state indices
     quaternions: list[int]
     root: tuple[int, int, int, int] | None
+    # A planar root (`PlanarFrame`): slide positions, their world axes, slide velocities,
+    # the vertical hinge's position and velocity (-1: none), as state indices.
+    planar: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...], int, int] | None = None
 
 
 def _structure(m: mujoco.MjModel) -> _Structure:
@@ -172,13 +176,45 @@ def _structure(m: mujoco.MjModel) -> _Structure:
             and np.allclose(gravity[:2], 0.0) and gravity[2] <= 0:
         qa, va = int(m.jnt_qposadr[0]), int(m.jnt_dofadr[0])
         root = (at[qa], at[qa + 3], nstate_q + va, nstate_q + va + 3)
+    planar = None
+    if root is None and np.allclose(gravity[:2], 0.0) and gravity[2] < 0:
+        planar = _planar_root(m, at, nstate_q)
     return _Structure(
         qpos_kept=kept,
         names=[qpos_names[i] for i in kept] + qvel_names,
         angles=[at[i] for i in angles if i in at],
         quaternions=[at[i] for i in quaternions],
         root=root,
+        planar=planar,
     )
+
+
+def _planar_root(m: mujoco.MjModel, at: dict[int, int], nstate_q: int):
+    """The planar root of `_Structure.planar`, or None: the first joints of a child of the
+    world that is not turned, unlimited slides along +x or +y, and after slides along both a
+    hinge about +z through the body's origin (the heading)."""
+    if not m.njnt or m.body_parentid[m.jnt_bodyid[0]] != 0 or not np.allclose(m.body_quat[m.jnt_bodyid[0]], [1, 0, 0, 0]):
+        return None
+    body = m.jnt_bodyid[0]
+    slides: dict[int, tuple[int, int]] = {}  # world axis -> (state index of position, of velocity)
+    heading = heading_velocity = -1
+    for j in range(m.njnt):
+        if m.jnt_bodyid[j] != body:
+            break
+        axis, kind = np.asarray(m.jnt_axis[j]), int(m.jnt_type[j])
+        qa, va = int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+        free = not m.jnt_limited[j] and qa in at
+        if kind == int(mujoco.mjtJoint.mjJNT_SLIDE) and free:
+            for k in (0, 1):
+                if np.allclose(axis, np.eye(3)[k]) and k not in slides:
+                    slides[k] = (at[qa], nstate_q + va)
+        elif kind == int(mujoco.mjtJoint.mjJNT_HINGE) and free and set(slides) == {0, 1} and heading < 0 \
+                and np.allclose(axis, [0, 0, 1]) and np.allclose(m.jnt_pos[j][:2], 0.0):
+            heading, heading_velocity = at[qa], nstate_q + va
+    if not slides:
+        return None
+    axes = tuple(sorted(slides))
+    return (tuple(slides[k][0] for k in axes), axes, tuple(slides[k][1] for k in axes), heading, heading_velocity)
 
 
 class MujocoModel(AbstractModel):
@@ -250,6 +286,8 @@ class MujocoModel(AbstractModel):
         )
         if structure.root is not None:
             self.layout = dataclasses.replace(self.layout, frame=self.layout.free_body_frame(*structure.root))
+        elif structure.planar is not None:
+            self.layout = dataclasses.replace(self.layout, frame=self.layout.planar_frame(*structure.planar))
         self._data = mujoco.MjData(m)
         self._full_template = np.zeros(mujoco.mj_stateSize(m, _FULL))
         mujoco.mj_getState(m, self._data, self._full_template, _FULL)
