@@ -148,3 +148,35 @@ def test_planar_roots_leave_out_horizontal_position_and_heading(name):
     emulated_near, emulated_far = emulator.simulate(s0, us), emulator.simulate(moved, us)
     np.testing.assert_allclose(frame.from_start_frame(emulated_near, frames), emulated_far, atol=1e-6)
     assert Layout.from_json(model.layout.to_json()).frame == frame
+
+
+def test_videos_of_a_moving_root_follow_each_side():
+    """gymnasium's half_cheetah films with its own tracking camera, and without one with a
+    camera that tracks its root: either way each side's body, at the start and 20 m along,
+    fills its panel alike, where the fixed free camera shows it a few pixels wide."""
+    import mujoco
+
+    from neuroanimator.render._video import side_by_side_frames, video_camera
+
+    text = (GYM_ASSETS / "half_cheetah.xml").read_text()
+    own = mujoco.MjModel.from_xml_string(text)
+    bare = mujoco.MjModel.from_xml_string("\n".join(line for line in text.splitlines() if "<camera" not in line))
+    assert video_camera(own) == 0 and isinstance(video_camera(bare), mujoco.MjvCamera)
+    assert video_camera(load_model("pendulum-active").mjmodel) == "front"  # the models' own stay
+    qpos = np.tile(own.qpos0, (2, 1))
+    qpos[1, 0] += 20.0  # rootx: the physical body moves on, the emulated one (reversed) comes back
+
+    def body_pixels(image):  # (physical: its warm colours, emulated: the blue tint) per panel
+        rgb = image.astype(int)
+        r, b = rgb[..., 0], rgb[..., 2]
+        return int(((r - b > 60) & (r > 120))[:, :160].sum()), int(((b - r > 80) & (b > 150))[:, 160:].sum())
+
+    for mjmodel in (own, bare):
+        counts = {}
+        for label, camera in (("chosen", None), ("fixed", -1)):
+            with side_by_side_frames(mjmodel, qpos, qpos[::-1].copy(), width=160, height=128, camera=camera) as frame:
+                counts[label] = [body_pixels(frame(i)) for i in (0, 1)]
+        for side in (0, 1):
+            seen = [counts["chosen"][i][side] for i in (0, 1)]
+            assert min(seen) > 150 and min(seen) > 0.7 * max(seen), counts
+            assert max(counts["fixed"][i][side] for i in (0, 1)) < 0.2 * min(seen), counts

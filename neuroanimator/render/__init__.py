@@ -11,3 +11,4 @@ from ._plot import plot_convergence as plot_convergence
 from ._plot import plot_state_error as plot_state_error
 from ._plot import save_figure as save_figure
 from ._video import render_side_by_side as render_side_by_side
+from ._video import video_camera as video_camera

@@ -147,6 +147,38 @@ def _body_box(mjmodel: mujoco.MjModel, qpos_sets) -> tuple[np.ndarray, np.ndarra
     return low, high
 
 
+_TRACKING_MODES = {int(mujoco.mjtCamLight.mjCAMLIGHT_TRACK), int(mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM),
+                   int(mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODY), int(mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODYCOM)}
+_MOVING_ROOT = {int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_SLIDE)}
+
+
+def video_camera(mjmodel: mujoco.MjModel) -> str | int | mujoco.MjvCamera:
+    """The camera a video of `mjmodel` uses: its `follow` camera, else its `front` one, else
+    the first of its cameras that tracks a body (gymnasium's `track`), else, where the root
+    body moves (a free or slide joint), a camera that tracks it, else MuJoCo's free camera
+    (-1). Each panel renders its own motion, so a tracking camera follows each side's body."""
+    for name in ("follow", "front"):
+        if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
+            return name
+    for c in range(mjmodel.ncam):
+        if int(mjmodel.cam_mode[c]) in _TRACKING_MODES:
+            return c
+    if mjmodel.njnt and mjmodel.body_parentid[mjmodel.jnt_bodyid[0]] == 0 and int(mjmodel.jnt_type[0]) in _MOVING_ROOT:
+        root = int(mjmodel.jnt_bodyid[0])
+        data = mujoco.MjData(mjmodel)
+        mujoco.mj_kinematics(mjmodel, data)
+        geoms = [g for g in range(mjmodel.ngeom) if mjmodel.body_rootid[mjmodel.geom_bodyid[g]] == root]
+        reach = max((float(np.linalg.norm(data.geom_xpos[g] - data.xpos[root]) + mjmodel.geom_rbound[g])
+                     for g in geoms), default=1.0)
+        camera = mujoco.MjvCamera()
+        camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        camera.trackbodyid = root
+        camera.distance = 3.0 * max(reach, 0.05)  # the body's own size, not the scene's (a floor)
+        camera.azimuth, camera.elevation = 90.0, -25.0  # from the side, a little above
+        return camera
+    return -1
+
+
 def _top_down_camera(mjmodel: mujoco.MjModel, qpos_sets, markers, aspect: float) -> mujoco.MjvCamera:
     """A free camera looking straight down (+x right, +y up the image), fixed on the box
     spanning both animations and the markers, with a margin."""
@@ -180,11 +212,7 @@ def side_by_side_frames(
     """Yield `frame(i)`, the image `(height, panels * width, 3)` of frame `i` of the
     side-by-side video (`render_side_by_side`); the renderers close on leaving."""
     if camera is None:
-        camera = -1
-        for name in ("follow", "front"):
-            if mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0:
-                camera = name
-                break
+        camera = video_camera(mjmodel)
     markers = tuple(markers)
     ghosts = {}  # each pose marker's id: the model posed there
     for marker in markers:
@@ -274,8 +302,8 @@ def render_side_by_side(
 ) -> Path:
     """Write an mp4: `physical_qpos` frames left, `emulated_qpos` frames right (`(frames, nq)`).
 
-    The camera is the model's `follow` camera (one that tracks a moving body), else its
-    `front` camera, else MuJoCo's free camera. `controls` `(frames, nu)`, the controls in
+    The camera is `video_camera`'s: the model's `follow` or `front` camera, a camera of its
+    own that tracks a body, one that tracks its moving root, or MuJoCo's free camera. `controls` `(frames, nu)`, the controls in
     force at each frame, drive the firing indicators (`flame:ACTUATOR` geoms). `markers`
     (`Marker`s; a pose marker's `state` is the model's `qpos`) are drawn into every panel;
     `top_down` adds a third panel looking straight down on both animations and the markers,
