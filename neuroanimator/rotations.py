@@ -169,6 +169,22 @@ def turn_about_z_numpy(quaternions: np.ndarray, angle: np.ndarray) -> np.ndarray
     return np.stack([hc * w - hs * z, hc * x - hs * y, hc * y + hs * x, hc * z + hs * w], axis=-1)
 
 
+def multiply_numpy(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """`multiply` in float64 numpy, for quaternions `(..., 4)`."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, np.float64), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, np.float64), -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def from_rotation_vector_numpy(r: np.ndarray) -> np.ndarray:
+    """`from_rotation_vector` in float64 numpy, for rotation vectors `(..., 3)`."""
+    r = np.asarray(r, np.float64)
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    scale = np.where(angle < _SMALL_ANGLE, 0.5 - angle**2 / 48.0, np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0))
+    return np.concatenate([np.cos(0.5 * angle), scale * r], axis=-1)
+
+
 def normalise_numpy(quaternions: np.ndarray) -> np.ndarray:
     """Quaternions `(..., 4)` scaled to unit length."""
     q = np.asarray(quaternions, np.float64)

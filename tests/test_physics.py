@@ -15,6 +15,7 @@ from neuroanimator.physics import (
     LANDER_REST_HEIGHT,
     NODES,
     DolphinModel,
+    MujocoModel,
     TZero,
     hold,
     load_model,
@@ -334,3 +335,42 @@ def test_regulariser_keeps_momentum_and_pulls_towards_rest_shape(dolphin):
     np.testing.assert_allclose(_momentum(dolphin, out), _momentum(dolphin, s), atol=1e-4)
     rest = dolphin.structure.rest_lengths
     assert np.abs(dolphin.spring_lengths(out) - rest).mean() < np.abs(dolphin.spring_lengths(s) - rest).mean()
+
+
+def _gym_asset(name: str) -> str:
+    from pathlib import Path
+
+    import gymnasium
+
+    return (Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / f"{name}.xml").read_text()
+
+
+def test_a_moving_root_starts_near_its_pose_and_the_mjcf_may_say_how_near(tmp_path):
+    """gymnasium's hopper, with no sampler of its own, starts near its qpos0 (not with its
+    height and pitch anywhere in [-pi, pi]) and is still up 0.2 s later; `neuroanimator:starts` sets the spread, the velocity and the keyframe; fixed
+    models keep the paper's releases."""
+    text = _gym_asset("hopper")
+    model = MujocoModel(text, name="hopper")
+    rng = np.random.default_rng(0)
+    states = model.sample_initial_states(rng, 200)
+    names = model.layout.state.names
+    height, pitch = states[:, names.index("rootz")], states[:, names.index("rooty")]
+    assert np.all(np.abs(height - 1.25) <= 0.1 + 1e-12) and np.all(np.abs(pitch) <= 0.1 + 1e-12)
+    assert 0.01 < np.std(states[:, model.layout.position_size:]) < 0.5  # moving, gently
+    after = model.simulate(states, np.zeros((200, 100, model.layout.control.size)))[:, -1, names.index("rootz")]
+    assert np.median(after) > 1.1  # 0.2 s later, unactuated, most hoppers still stand
+    np.testing.assert_array_equal(model.sample_release_states(np.random.default_rng(1), 5),
+                                  model.sample_initial_states(np.random.default_rng(1), 5))
+    keyed = text.replace("</mujoco>", '<keyframe><key name="crouch" qpos="0 1.1 0.2 -0.5 -0.5 0.3"/></keyframe>'
+                         '<custom><text name="neuroanimator:starts" data="spread=0 velocity=0 key=crouch"/></custom>'
+                         "</mujoco>")
+    still = MujocoModel(keyed, name="hopper-keyed").sample_initial_states(rng, 3)
+    np.testing.assert_allclose(still[:, :6], np.tile([0, 1.1, 0.2, -0.5, -0.5, 0.3], (3, 1)))
+    assert np.all(still[:, 6:] == 0)
+    for data, match in (("spread=-1", "finite and >= 0"), ("spread=0 key=nope", "unknown keyframe"),
+                        ("width=3", "must read")):
+        bad = text.replace("</mujoco>", f'<custom><text name="neuroanimator:starts" data="{data}"/></custom></mujoco>')
+        with pytest.raises(NeuroAnimatorError, match=match):
+            MujocoModel(bad, name="bad")
+    pendulum = load_model("pendulum-active").sample_release_states(rng, 100)
+    assert np.all(np.abs(pendulum[:, :3]) <= np.pi / 2) and np.max(np.abs(pendulum[:, :3])) > 1.0

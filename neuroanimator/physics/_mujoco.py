@@ -11,6 +11,12 @@
   quaternions of free and ball joints, and a root under gravity along -z that `T_0` takes
   the horizontal position (and heading) off: a free root body (`LocalFrame`), or unlimited
   slides along the world's x and y and a vertical hinge after them (`PlanarFrame`).
+- Where runs start: a model with a moving root and no sampler of its own starts near its
+  first keyframe (else `qpos0`), its joints moved by a share of their ranges (`PoseStarts`),
+  which the MJCF may set:
+
+      <custom><text name="neuroanimator:starts" data="spread=0.1 velocity=0.1 key=NAME"/></custom>
+
 - Controls: the model's actuators (`ctrl`), within their `ctrlrange`.
 - External forces: named inputs declared in the MJCF as custom text elements
 
@@ -35,13 +41,15 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from .. import rotations
 from .._errors import NeuroAnimatorError
 from ._base import Group, Layout, check_inputs
-from ._frames import LocalFrame
+from ._frames import LocalFrame, PlanarFrame
 from ._model import AbstractModel
 
 FORCE_PREFIX = "neuroanimator:force:"
 STATE_TEXT = "neuroanimator:state"
+STARTS_TEXT = "neuroanimator:starts"
 RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)  # animations start anywhere up to horizontal
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _QPOS = int(mujoco.mjtState.mjSTATE_QPOS)
@@ -101,6 +109,65 @@ def _split_fields(data: str):
             values.append(token)
     if key is not None:
         yield key, values
+
+
+@dataclasses.dataclass(frozen=True)
+class PoseStarts:
+    """Where the runs of a model with a moving root start when it has no sampler of its own:
+    its keyframe `key` (the first where it has keyframes and `key` is None, else `qpos0`),
+    each hinge and slide moved uniformly by up to `spread` of its range (of 1 rad or 1 m
+    where it has none), a free or ball joint turned by a random rotation of `spread` rad
+    (normal per axis), and each velocity normal with `velocity` of that width per second.
+    The MJCF may set them: `<custom><text name="neuroanimator:starts" data="spread=0.05
+    velocity=0.2 key=NAME"/></custom>`."""
+
+    spread: float = 0.1
+    velocity: float = 0.1
+    key: str | None = None
+
+    @classmethod
+    def from_model(cls, m: mujoco.MjModel) -> PoseStarts:
+        data = _custom_text(m, STARTS_TEXT)
+        if data is None:
+            return cls()
+        fields = dict(_split_fields(data))
+        unknown = set(fields) - {"spread", "velocity", "key"}
+        try:
+            if unknown:
+                raise ValueError
+            starts = cls(spread=float(fields["spread"][0]) if "spread" in fields else cls.spread,
+                         velocity=float(fields["velocity"][0]) if "velocity" in fields else cls.velocity,
+                         key=" ".join(fields["key"]) if "key" in fields else None)
+        except (ValueError, IndexError):
+            raise NeuroAnimatorError(f"custom text {STARTS_TEXT!r} must read 'spread=S velocity=V key=NAME' "
+                                     f"(each optional, S and V >= 0), got {data!r}") from None
+        if not (starts.spread >= 0 and starts.velocity >= 0 and np.isfinite([starts.spread, starts.velocity]).all()):
+            raise NeuroAnimatorError(f"custom text {STARTS_TEXT!r}: spread and velocity must be finite and >= 0, "
+                                     f"got {data!r}")
+        if starts.key is not None and mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, starts.key) < 0:
+            raise NeuroAnimatorError(f"custom text {STARTS_TEXT!r} names an unknown keyframe {starts.key!r}")
+        return starts
+
+    def sample(self, m: mujoco.MjModel, rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Full `qpos` `(count, nq)` and `qvel` `(count, nv)`."""
+        key = 0 if self.key is None else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, self.key)
+        base = m.key_qpos[key] if m.nkey else m.qpos0
+        qpos = np.repeat(np.asarray(base, np.float64)[None], count, axis=0)
+        qvel = np.zeros((count, m.nv))
+        for j in range(m.njnt):
+            kind, qa, va = int(m.jnt_type[j]), int(m.jnt_qposadr[j]), int(m.jnt_dofadr[j])
+            if kind in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+                low, high = m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf)
+                width = float(high - low) if m.jnt_limited[j] else 1.0
+                qpos[:, qa] = np.clip(qpos[:, qa] + rng.uniform(-1, 1, count) * self.spread * width, low, high)
+                qvel[:, va] = rng.normal(0.0, self.velocity * width, count)
+            else:  # a free joint's quaternion after its position, a ball joint's alone
+                q = qa + 3 if kind == int(mujoco.mjtJoint.mjJNT_FREE) else qa
+                turn = rotations.from_rotation_vector_numpy(rng.normal(0.0, self.spread, (count, 3)))
+                qpos[:, q : q + 4] = rotations.multiply_numpy(qpos[:, q : q + 4], turn)
+                size = 6 if kind == int(mujoco.mjtJoint.mjJNT_FREE) else 3
+                qvel[:, va : va + size] = rng.normal(0.0, self.velocity, (count, size))
+        return qpos, qvel
 
 
 def _text_data(m: mujoco.MjModel, i: int) -> str:
@@ -288,6 +355,8 @@ class MujocoModel(AbstractModel):
             self.layout = dataclasses.replace(self.layout, frame=self.layout.free_body_frame(*structure.root))
         elif structure.planar is not None:
             self.layout = dataclasses.replace(self.layout, frame=self.layout.planar_frame(*structure.planar))
+        self._moving_root = isinstance(self.layout.frame, (LocalFrame, PlanarFrame))
+        self._pose_starts = PoseStarts.from_model(m)
         self._data = mujoco.MjData(m)
         self._full_template = np.zeros(mujoco.mj_stateSize(m, _FULL))
         mujoco.mj_getState(m, self._data, self._full_template, _FULL)
@@ -359,7 +428,10 @@ class MujocoModel(AbstractModel):
     ) -> np.ndarray:
         """Initial states, `(count, state_size)`: hinge and slide positions and all velocities
         uniform in their ranges (the model's training ranges unless given), or the model's
-        own sampler where it has one, or its named sampler `starts`."""
+        own sampler where it has one, or its named sampler `starts`. A model whose root moves
+        (a free or planar root, `T_0` not the world's) and that has no sampler starts near
+        its keyframe or `qpos0` instead (`PoseStarts`), unless ranges are given: a legged
+        body released anywhere would collapse at once."""
         if starts is not None:
             if starts not in self.samplers:
                 known = ", ".join(self.samplers) or "none"
@@ -368,6 +440,9 @@ class MujocoModel(AbstractModel):
         if self._sampler is not None:
             return self._sampler(self, rng, count)
         m = self.mjmodel
+        if angle_range is None and velocity_range is None and self._moving_root:
+            qpos, qvel = self._pose_starts.sample(m, rng, count)
+            return np.concatenate([qpos[:, self._qpos_kept], qvel], axis=1)
         angle_range = angle_range or self.initial_angle_range
         velocity_range = velocity_range or self.initial_velocity_range
         qpos = np.repeat(m.qpos0[None].astype(np.float64), count, axis=0)
@@ -383,7 +458,7 @@ class MujocoModel(AbstractModel):
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and the Fig. 12 trials start: a hinge model released at rest
         with each joint anywhere up to horizontal; a free body from its own sampler."""
-        if isinstance(self.layout.frame, LocalFrame):
+        if isinstance(self.layout.frame, LocalFrame) or self._moving_root:
             return self.sample_initial_states(rng, count)
         return self.sample_initial_states(rng, count, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
 
