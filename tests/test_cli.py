@@ -348,6 +348,9 @@ def test_control_refine_adds_replays_fine_tunes_and_writes_the_refined_emulator(
     (("--run-seconds", "nan"), "--run-seconds: must be a number > 0, got nan"),
     (("--examples", 10**12), "at most 2147483647"),
     (("--examples", 2_000_000_000), "would need about"),
+    (("--inside", "nope", 0, 1), "inside: 'nope' is no state variable"),
+    (("--inside", "joint1", 1, 0), "inside: the band needs finite LOW < HIGH"),
+    (("--inside", "joint1", "low", 1), "--inside: LOW and HIGH must be numbers"),
 ])
 def test_generate_bad_numbers_and_paths_are_one_line_errors(tmp_path, args, message, capsys):
     from neuroanimator.cli import main

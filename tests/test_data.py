@@ -85,3 +85,43 @@ def test_bad_sampling_settings_are_one_line_errors(active_model, kwargs, message
     settings = {"n": 50, "examples": 100, **kwargs}
     with pytest.raises(NeuroAnimatorError, match=message):
         generate(active_model, settings.pop("n"), settings.pop("examples"), progress=False, **settings)
+
+
+def test_runs_end_where_they_leave_the_band(tmp_path):
+    """gymnasium's hopper under random controls falls within a second or two: with its height
+    band, from `generate --inside` or from the MJCF, no example is recorded once a run has
+    left it, where without one half of them lie on the floor."""
+    from pathlib import Path
+
+    import gymnasium
+
+    from neuroanimator.cli import main
+    from neuroanimator.data import generate
+    from neuroanimator.physics import MujocoModel
+
+    text = (Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / "hopper.xml").read_text()
+    hopper = MujocoModel(text, name="hopper")
+    height = hopper.layout.state.names.index("rootz")
+    run = {"seed": 1, "run_seconds": 1.5, "progress": False}
+    free = generate(hopper, 10, 600, **run)
+    banded = generate(hopper, 10, 600, inside=("rootz", 0.9, 2.0), **run)
+    assert np.mean(free.arrays["states"][:, height] < 0.9) > 0.2
+    for key in ("states", "next_states"):
+        assert np.all((banded.arrays[key][:, height] >= 0.9) & (banded.arrays[key][:, height] <= 2.0))
+    assert banded.metadata["sampling"]["inside"] == ["rootz", 0.9, 2.0] and "inside" not in free.metadata["sampling"]
+    assert banded.metadata["sampling"]["shards"] > free.metadata["sampling"]["shards"]
+    own = MujocoModel(text.replace("</mujoco>", '<custom><text name="neuroanimator:runs" data="inside=rootz 0.9 2.0"/>'
+                                                 "</custom></mujoco>"), name="hopper")
+    assert own.run_band == ("rootz", 0.9, 2.0)
+    np.testing.assert_array_equal(generate(own, 10, 600, **run).arrays["states"], banded.arrays["states"])
+    with pytest.raises(NeuroAnimatorError, match="the runs leave it at once"):
+        generate(hopper, 10, 100, inside=("rootz", 5.0, 6.0), **run)
+    for data in ("inside=rootz 1", "inside=nope 0 1", "outside=rootz 0 1"):
+        with pytest.raises(NeuroAnimatorError, match="neuroanimator:runs"):
+            MujocoModel(text.replace("</mujoco>", f'<custom><text name="neuroanimator:runs" data="{data}"/></custom>'
+                                                  "</mujoco>"), name="bad")
+    path = tmp_path / "hopper.xml"
+    path.write_text(text)
+    assert main(["generate", "--model", str(path), "--n", "10", "--examples", "300", "--run-seconds", "1.5",
+                 "--inside", "rootz", "0.9", "2", "--out", str(tmp_path / "d.npz")]) == 0
+    assert np.all(Dataset.load(tmp_path / "d.npz").arrays["states"][:, height] >= 0.9)

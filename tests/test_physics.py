@@ -59,10 +59,12 @@ def test_batched_simulation_agrees_with_mj_step(name, rng):
 
 
 def test_pendulum_layouts_match_the_paper():
+    shipped = {"pendulum-passive": (6, 0, 0), "pendulum-active": (6, 0, 3), "pendulum-force": (6, 3, 3),
+               "lander": (13, 0, 4), "truck": (19, 0, 2), "dolphin": (138, 0, 6)}
+    assert set(shipped) <= set(model_names())  # with any plugin's models that other tests registered
     sizes = {name: (m.layout.state.size, m.layout.force.size, m.layout.control.size)
-             for name in model_names() for m in [load_model(name)]}
-    assert sizes == {"pendulum-passive": (6, 0, 0), "pendulum-active": (6, 0, 3), "pendulum-force": (6, 3, 3),
-                     "lander": (13, 0, 4), "truck": (19, 0, 2), "dolphin": (138, 0, 6)}
+             for name in shipped for m in [load_model(name)]}
+    assert sizes == shipped
     m = load_model("pendulum-force")
     assert m.dt == 0.01
     assert m.layout.angle_indices == (0, 1, 2)

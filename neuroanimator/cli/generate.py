@@ -21,6 +21,10 @@ def add_parser(sub):
     p.add_argument("--examples", type=R["examples"].argument(), default=30000, help="number of examples (default 30000)")
     p.add_argument("--run-seconds", type=R["run_seconds"].argument(), default=5.0, help="length of each run before a restart from a fresh state (default 5)")
     p.add_argument("--seed", type=R["seed"].argument(), default=0, help="random seed (default 0)")
+    p.add_argument("--inside", nargs=3, metavar=("NAME", "LOW", "HIGH"), default=None,
+                   help="end each run where state variable NAME leaves [LOW, HIGH] (a body fallen below a "
+                        "height), so that no example is recorded after it (default: the model's own band from "
+                        "its MJCF's neuroanimator:runs text, else none)")
     g = p.add_argument_group("windows for multi-step training (`neuroanimator train --rollout K`)")
     g.add_argument("--windows", type=R["windows"].argument(), default=0, metavar="K",
                    help="also record every window of K consecutive super steps of physical runs from the same "
@@ -47,12 +51,21 @@ def run(args):
     out = Path(args.out)
     check_output_file(out, args.overwrite)
     model = load_model(args.model)
+    inside = None
+    if args.inside is not None:
+        from .._errors import NeuroAnimatorError
+
+        name, low, high = args.inside
+        try:
+            inside = (name, float(low), float(high))
+        except ValueError:
+            raise NeuroAnimatorError(f"--inside: LOW and HIGH must be numbers, got {low!r} {high!r}") from None
     t = time.perf_counter()
     with contextlib.ExitStack() as stack:
         shards_map, workers = ray_map(args, stack)
         ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds,
                       windows=args.windows, window_runs=args.window_runs, window_seconds=args.window_seconds,
-                      shard_runs=args.shard_runs, map=shards_map)
+                      shard_runs=args.shard_runs, inside=inside, map=shards_map)
     seconds = time.perf_counter() - t
     ds.metadata["generation"] = {"workers": workers or 1, "address": args.address, "ray": workers is not None,
                                  "seconds": seconds}

@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 
 from .._checks import COUNT, SECONDS, SEED, Range, check, check_memory
 from .._errors import NeuroAnimatorError
-from ..physics import AbstractModel, smooth_random_inputs
+from ..physics import AbstractModel, check_run_band, smooth_random_inputs
 from ._dataset import Dataset
 from ._runs import Map, super_step_runs, worker_model
 
@@ -116,6 +116,12 @@ def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
         raise NeuroAnimatorError(f"{shard}: run {run} of {model.name} left the finite numbers; the model or its "
                                  "ranges need a look")
     trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
+    if sampling.get("inside") is not None:  # a run ends where it leaves the band: later examples go
+        name, low, high = sampling["inside"]
+        value = trajectory[:, :, layout.state.names.index(name)]
+        outside = (value < low) | (value > high)
+        end = np.where(outside.any(axis=1), outside.argmax(axis=1), trajectory.shape[1])  # first step outside
+        times = np.where(times + n < end[:, None], times, -1)
     r, k = np.nonzero(times >= 0)
     t = times[r, k]
     return {"states": trajectory[r, t].astype(np.float32), "controls": u[r, t].astype(np.float32),
@@ -181,6 +187,7 @@ def generate(
     rest_fraction: float = 0.0,
     control_amplitude: tuple[float, float] = (1.0, 1.0),
     starts: str | None = None,
+    inside: tuple[str, float, float] | None = None,
     windows: int = 0,
     window_runs: int = 500,
     window_seconds: float = 10.0,
@@ -194,7 +201,10 @@ def generate(
     A `rest_fraction` of the runs start at rest instead (every velocity zero), where tasks
     such as parking start and end. Each run's random controls have an amplitude drawn from
     `control_amplitude` (see `smooth_random_inputs`). `starts` names one of the model's own
-    start distributions (`model.samplers`) to draw the runs' starts from instead.
+    start distributions (`model.samplers`) to draw the runs' starts from instead. `inside`
+    `(state variable, low, high)` (default: the model's `run_band`) ends each run where that
+    variable leaves the band: a fallen body's examples are not recorded (the one-step
+    examples; windows are cut from whole runs).
 
     With `windows` K > 0, also record windows of K consecutive super steps for multi-step
     training (`train.train_rollout`): `window_runs` runs of `window_seconds` from the same
@@ -223,8 +233,9 @@ def generate(
     run_steps = round(run_seconds / model.dt)
     if examples and run_steps < 2 * n:
         raise NeuroAnimatorError(f"runs of {run_seconds:g} s are too short for a super timestep of {n} steps")
+    inside = check_run_band(layout.state.names, inside, "inside") if inside is not None else model.run_band
     sampling = {"angle_range": angle_range, "velocity_range": velocity_range, "rest_fraction": rest_fraction,
-                "control_amplitude": control_amplitude, "starts": starts}
+                "control_amplitude": control_amplitude, "starts": starts, "inside": inside}
     window_arrays: dict[str, np.ndarray] = {}
     window_meta: dict | None = None
     if windows:
@@ -265,6 +276,7 @@ def generate(
                 "rest_fraction": rest_fraction,
                 "control_amplitude": list(control_amplitude),
                 "starts": starts,
+                **({"inside": list(inside)} if inside is not None else {}),
                 "shard_runs": shard_runs,
                 "shards": shards,
                 "seed_tree": "shard i draws from numpy SeedSequence(seed).spawn child i",
@@ -302,6 +314,7 @@ def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_s
             count = math.ceil((examples - collected) / per_shard * 1.1)
             batch = [Shard(used + i, seed, shard_runs, run_steps, n, sampling) for i in range(count)]
             # closed on leaving: a runner's shards still under way are not needed
+            before = collected
             with contextlib.closing(runner(batch)) as results:
                 for part in results:
                     for key, values in parts.items():
@@ -311,6 +324,10 @@ def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_s
                     bar.update(min(len(part["states"]), examples - bar.n))
                     if collected >= examples:
                         break
+            if collected == before:  # only a band can leave a batch without examples
+                name, low, high = sampling["inside"]
+                raise NeuroAnimatorError(f"no run of {len(batch)} shards stayed inside the band long enough for one "
+                                         f"example ({name} in [{low:g}, {high:g}]): the runs leave it at once")
     return collected, used
 
 

@@ -22,6 +22,7 @@ from ._frames import frame_from_json as frame_from_json
 from ._inputs import smooth_random_inputs as smooth_random_inputs
 from ._model import AbstractModel as AbstractModel
 from ._mujoco import MujocoModel as MujocoModel
+from ._mujoco import check_run_band as check_run_band
 from ._registry import load_model as load_model
 from ._registry import model_names as model_names
 from ._registry import register_mjcf as register_mjcf

@@ -57,6 +57,12 @@ class AbstractModel(abc.ABC):
         """Where training runs start, `(count, S)`; `starts` names one of the model's own
         start distributions where it has several."""
 
+    @property
+    def run_band(self) -> tuple[str, float, float] | None:
+        """`(state variable, low, high)`: a training run ends where that variable leaves the
+        band (a body fallen below a height), or None: runs last their length."""
+        return None
+
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and fidelity trials start, `(count, S)` (by default: where
         training runs start)."""

@@ -17,6 +17,11 @@
 
       <custom><text name="neuroanimator:starts" data="spread=0.1 velocity=0.1 key=NAME"/></custom>
 
+- Where runs end: a training run ends where a state variable leaves a band (a body fallen
+  below a height), as `generate --inside` or the MJCF says:
+
+      <custom><text name="neuroanimator:runs" data="inside=rootz 0.8 2.0"/></custom>
+
 - Controls: the model's actuators (`ctrl`), within their `ctrlrange`.
 - External forces: named inputs declared in the MJCF as custom text elements
 
@@ -50,6 +55,7 @@ from ._model import AbstractModel
 FORCE_PREFIX = "neuroanimator:force:"
 STATE_TEXT = "neuroanimator:state"
 STARTS_TEXT = "neuroanimator:starts"
+RUNS_TEXT = "neuroanimator:runs"
 RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)  # animations start anywhere up to horizontal
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _QPOS = int(mujoco.mjtState.mjSTATE_QPOS)
@@ -168,6 +174,31 @@ class PoseStarts:
                 size = 6 if kind == int(mujoco.mjtJoint.mjJNT_FREE) else 3
                 qvel[:, va : va + size] = rng.normal(0.0, self.velocity, (count, size))
         return qpos, qvel
+
+
+def _run_band(m: mujoco.MjModel, names: tuple[str, ...]) -> tuple[str, float, float] | None:
+    """`neuroanimator:runs` `inside=NAME LOW HIGH`: the band a training run must stay in."""
+    data = _custom_text(m, RUNS_TEXT)
+    if data is None:
+        return None
+    fields = dict(_split_fields(data))
+    try:
+        name, low, high = fields["inside"][0], float(fields["inside"][1]), float(fields["inside"][2])
+        if set(fields) != {"inside"} or len(fields["inside"]) != 3:
+            raise ValueError
+    except (KeyError, IndexError, ValueError):
+        raise NeuroAnimatorError(f"custom text {RUNS_TEXT!r} must read 'inside=NAME LOW HIGH', got {data!r}") from None
+    return check_run_band(names, (name, low, high), f"custom text {RUNS_TEXT!r}")
+
+
+def check_run_band(names: tuple[str, ...], band, what: str) -> tuple[str, float, float]:
+    """`band` `(state variable, low, high)` checked against the state's `names`."""
+    name, low, high = band
+    if name not in names:
+        raise NeuroAnimatorError(f"{what}: {name!r} is no state variable (they are {', '.join(names)})")
+    if not (np.isfinite([low, high]).all() and low < high):
+        raise NeuroAnimatorError(f"{what}: the band needs finite LOW < HIGH, got {low:g} {high:g}")
+    return str(name), float(low), float(high)
 
 
 def _text_data(m: mujoco.MjModel, i: int) -> str:
@@ -357,6 +388,7 @@ class MujocoModel(AbstractModel):
             self.layout = dataclasses.replace(self.layout, frame=self.layout.planar_frame(*structure.planar))
         self._moving_root = isinstance(self.layout.frame, (LocalFrame, PlanarFrame))
         self._pose_starts = PoseStarts.from_model(m)
+        self._run_band = _run_band(m, self.layout.state.names)
         self._data = mujoco.MjData(m)
         self._full_template = np.zeros(mujoco.mj_stateSize(m, _FULL))
         mujoco.mj_getState(m, self._data, self._full_template, _FULL)
@@ -454,6 +486,11 @@ class MujocoModel(AbstractModel):
                 qpos[:, m.jnt_qposadr[j]] = rng.uniform(lo, hi, count)
         qvel = rng.uniform(*velocity_range, size=(count, m.nv))
         return np.concatenate([qpos[:, self._qpos_kept], qvel], axis=1)
+
+    @property
+    def run_band(self) -> tuple[str, float, float] | None:
+        """The MJCF's `neuroanimator:runs` band (None: none)."""
+        return self._run_band
 
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and the Fig. 12 trials start: a hinge model released at rest
