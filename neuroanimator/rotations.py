@@ -71,13 +71,9 @@ def difference(q, q_next):
 
 
 def to_matrix(q):
-    """The rotation matrix `(3, 3)` of unit quaternion `q`: body axes as columns in world."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return jnp.stack([
-        jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
-        jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)]),
-        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]),
-    ])
+    """The rotation matrix `(3, 3)` of unit quaternion `q`: body axes as columns in world
+    (`to_matrix_centred` plus the identity: the same float32 numbers as `1 - 2 (...)`)."""
+    return to_matrix_centred(q) + jnp.eye(3, dtype=q.dtype)
 
 
 def to_matrix_centred(q):

@@ -127,11 +127,11 @@ def _summary(d: dict) -> dict:
 
 
 def _near_and_far(model, emulator, s0, u, f, seed: int, *, map=None,
-                  physical: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict, dict]:
+                  physical: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict, dict, np.ndarray]:
     """An emulator's Fig. 12 result near, and far with how far its far-away animation (and
-    MuJoCo's), moved back, is from the near one (the largest entry of `state_error`).
-    `physical`: the near and far physical runs where already simulated (the far result's
-    `physical` holds the far one); `map`: where to simulate them."""
+    MuJoCo's), moved back, is from the near one (the largest entry of `state_error`), and
+    the far physical run. `physical`: the near and far physical runs where already
+    simulated (the near result's `physical` and this far one); `map`: where to simulate them."""
     near_physical, far_physical = physical or (None, None)
     near = _fig12.drift(model, emulator, s0, u, f, physical=near_physical, map=map)
     far_states, moves = _fig12.far_away(model.layout, s0, FAR_DISTANCE, seed)
@@ -143,7 +143,7 @@ def _near_and_far(model, emulator, s0, u, f, seed: int, *, map=None,
         for side in ("emulated", "physical")
     }
     return near, {**_summary(far), "emulator_far_vs_near": deviation["emulated_far_vs_near"],
-                  "physics_far_vs_near": deviation["physical_far_vs_near"], "physical": far["physical"]}
+                  "physics_far_vs_near": deviation["physical_far_vs_near"]}, far["physical"]
 
 
 # Control tasks whose emulators `bench fig12` measures beside the benchmark's own, on the
@@ -245,12 +245,11 @@ def _first_variant(options: BenchOptions, model, model_name: str, n: int, emulat
         if drifts:
             result["regularised"] = drifts["regularisation"]
         return result, arrays[""][2], arrays[""][1]
-    result, result["far"] = _near_and_far(model, emulator, s0, u, f, options.seed, map=options.map)
+    result, result["far"], far_physical = _near_and_far(model, emulator, s0, u, f, options.seed, map=options.map)
     bar.set_postfix_str(f"{model_name} N^{n} without T_0")
     world, _ = options.emulator(model_name, n, local_frame=False)
-    world_near, world_far = _near_and_far(model, world, s0, u, f, options.seed, map=options.map,
-                                          physical=(result["physical"], result["far"].pop("physical")))
-    world_far.pop("physical")
+    world_near, world_far, _ = _near_and_far(model, world, s0, u, f, options.seed, map=options.map,
+                                             physical=(result["physical"], far_physical))
     result["world_frame"] = {"near": _summary(world_near), "far": world_far}
     result.pop("emulated")
     return result, result.pop("error"), result.pop("physical")

@@ -96,9 +96,9 @@ def super_step_runs(model: AbstractModel, s0, u, f, n: int, *, map: Map | None =
     s0, u = np.asarray(s0, np.float64), np.asarray(u, np.float64)
     f = None if f is None else np.asarray(f, np.float64)
     runs = len(s0)
-    size = max(1, int(chunk)) if chunk is not None else (runs if map is None else TASK_RUNS)
+    size = max(1, int(chunk) if chunk is not None else (runs if map is None else TASK_RUNS))
     chunks = [RunsChunk(i, s0[i:i + size], u[i:i + size], None if f is None else f[i:i + size])
-              for i in range(0, max(runs, 1), size)] if runs else []
+              for i in range(0, runs, size)]
     if map is None:
         parts: Iterable[np.ndarray] = (simulate_chunk(model, c, n) for c in chunks)
     else:

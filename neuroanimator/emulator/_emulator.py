@@ -131,12 +131,15 @@ class Emulator(AbstractEmulator):
         """The network's target for one transition: the normalised local state change."""
         return self.sigma_output(self.frame.change_to_local(state, self.delta(state, next_state)))
 
-    def input_rounding(self, states, sample: int = 10_000) -> np.ndarray:
+    def input_rounding(self, states, sample: int = 10_000, *, embedded: np.ndarray | None = None) -> np.ndarray:
         """Per embedded state entry, the largest float32 rounding error of `T_0` and the
         embedding over up to `sample` of `states`: the float32 result against the same
-        computation in float64 on the same float32 states."""
+        computation in float64 on the same float32 states. `embedded`: the float32 result
+        for those states where already computed."""
         states = jnp.asarray(np.asarray(states[:sample], np.float32))
-        narrow = np.asarray(jax.vmap(self._embedded_state)(states), np.float64)
+        if embedded is None:
+            embedded = np.asarray(jax.vmap(self._embedded_state)(states))
+        narrow = np.asarray(embedded[:sample], np.float64)
         with jax.enable_x64(True):
             wide = jax.tree_util.tree_map(lambda a: jnp.asarray(a, jnp.float64) if eqx.is_inexact_array(a) else a, self)
             exact = np.asarray(jax.vmap(wide._embedded_state)(jnp.asarray(states, jnp.float64)))
@@ -168,7 +171,8 @@ class Emulator(AbstractEmulator):
             lambda e: (e.sigma_state, e.sigma_force, e.sigma_control, e.sigma_output),
             self,
             (
-                TSigma.fit(embedded, pooled=pooled, rounding=None if pooled else self.input_rounding(states)),
+                TSigma.fit(embedded, pooled=pooled,
+                           rounding=None if pooled else self.input_rounding(states, embedded=embedded)),
                 TSigma.fit(forces, pooled=pooled),
                 TSigma.fit(controls, pooled=pooled),
                 TSigma.fit(changes, pooled=pooled, robust=robust_output),

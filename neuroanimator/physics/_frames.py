@@ -75,6 +75,17 @@ class TZero(AbstractFrame):
         return change
 
 
+def _turned_pairs(states: np.ndarray, pairs, angle: np.ndarray) -> np.ndarray:
+    """Float64 `states` `(..., S)` (changed in place and returned) with each pair of entries
+    `(x, y)` in `pairs` turned by `angle` (broadcast against `states[..., x]`) about the
+    vertical."""
+    c, s = np.cos(angle), np.sin(angle)
+    for x, y in pairs:
+        px, py = states[..., x].copy(), states[..., y].copy()
+        states[..., x], states[..., y] = c * px - s * py, s * px + c * py
+    return states
+
+
 class LocalFrame(AbstractFrame):
     """`T_0` for a free body under gravity along -z (paper sec. 3.2, Fig. 6b).
 
@@ -174,11 +185,8 @@ class LocalFrame(AbstractFrame):
     def turned(self, states: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Float64 states `(batch, S)` turned by `angle` `(batch,)` about the vertical (about
         the world origin: position, velocity and orientation alike)."""
-        states = np.array(states, dtype=np.float64, copy=True)
-        c, s = np.cos(angle), np.sin(angle)
-        for block in (self.position, self.velocity):
-            x, y = states[:, block].copy(), states[:, block + 1].copy()
-            states[:, block], states[:, block + 1] = c * x - s * y, s * x + c * y
+        states = _turned_pairs(np.array(states, dtype=np.float64, copy=True),
+                               [(b, b + 1) for b in (self.position, self.velocity)], angle)
         q = self.quaternion
         states[:, q : q + 4] = rotations.turn_about_z_numpy(states[:, q : q + 4], angle)
         return states
@@ -269,10 +277,7 @@ class PlanarFrame(AbstractFrame):
         the world origin (no heading: unchanged)."""
         if self.heading < 0:
             return states
-        c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
-        for x, y in (self.slides, self.slide_velocities):
-            px, py = states[..., x].copy(), states[..., y].copy()
-            states[..., x], states[..., y] = c * px - s * py, s * px + c * py
+        states = _turned_pairs(states, [self.slides, self.slide_velocities], angle[:, None])
         states[..., self.heading] += angle[:, None]
         return states
 

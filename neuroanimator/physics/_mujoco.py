@@ -494,8 +494,8 @@ class MujocoModel(AbstractModel):
 
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and the Fig. 12 trials start: a hinge model released at rest
-        with each joint anywhere up to horizontal; a free body from its own sampler."""
-        if isinstance(self.layout.frame, LocalFrame) or self._moving_root:
+        with each joint anywhere up to horizontal; a moving root where its runs start."""
+        if self._moving_root:
             return self.sample_initial_states(rng, count)
         return self.sample_initial_states(rng, count, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
 
