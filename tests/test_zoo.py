@@ -9,9 +9,9 @@ import pytest
 
 from neuroanimator.bench import BenchOptions, run_zoo
 from neuroanimator.bench._fig12 import state_groups
-from neuroanimator.bench._zoo import default_super_step, valid_horizon
+from neuroanimator.bench._zoo import valid_horizon
 from neuroanimator.cli import main
-from neuroanimator.data import generate
+from neuroanimator.data import generate, suggested_super_step
 from neuroanimator.physics import Layout, PlanarFrame, load_model
 
 # A two-link body on a slide-x, slide-z, hinge-y root (gymnasium's walker-style root) with
@@ -88,7 +88,7 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     options = BenchOptions(models=(), out=tmp_path, report=tmp_path / "BENCHMARKS.md", command="test zoo",
                            progress=False, overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
     model = load_model(str(walker_path))
-    assert default_super_step(model) == 40  # 0.2 s of 0.005 s steps
+    assert suggested_super_step(model) == 40  # 0.2 s of 0.005 s steps
     result = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False, **FAST)
     (row,) = result["rows"]
     assert row["source"] == str(walker_path) and row["machine"]["cores"] >= 1

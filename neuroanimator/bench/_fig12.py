@@ -221,13 +221,13 @@ def perturbed(layout: Layout, states: np.ndarray, scale: float, rng: np.random.G
     return states
 
 
-def physics_floor(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generator, *,
-                  scale: float = FLOOR_PERTURBATION, reference: np.ndarray | None = None,
-                  map: Map | None = None) -> dict:
-    """The physics' own floor: the physical model from `s0` perturbed by `scale`
-    (`perturbed`) against it from `s0`, under the same inputs (per simulator step, sampled
-    at the start of each super step of `n` and held over it, as for the emulators), with the
-    emulators' error measure; `fidelity` of that, `times` and `n`.
+def floor_error(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generator, *,
+                scale: float = FLOOR_PERTURBATION, reference: np.ndarray | None = None,
+                map: Map | None = None) -> np.ndarray:
+    """The physics' own error `(trials, steps + 1, S)`: the physical model from `s0`
+    perturbed by `scale` (`perturbed`) against it from `s0`, under the same inputs (per
+    simulator step, sampled at the start of each super step of `n` and held over it, as for
+    the emulators), with the emulators' error measure.
 
     - `reference`: the unperturbed run's super-step states `(trials, steps + 1, S)` where
       already simulated (`variant_fidelity` returns them).
@@ -236,10 +236,17 @@ def physics_floor(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generat
     s0, us, fs = check_inputs(model.layout, s0, us, fs)
     if reference is None:
         reference = super_step_runs(model, s0, us, fs, n, map=map)
-    s1 = perturbed(model.layout, s0, scale, rng)
-    other = super_step_runs(model, s1, us, fs, n, map=map)
+    other = super_step_runs(model, perturbed(model.layout, s0, scale, rng), us, fs, n, map=map)
+    return state_error(model.layout, np.asarray(reference), other)
+
+
+def physics_floor(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generator, *,
+                  scale: float = FLOOR_PERTURBATION, reference: np.ndarray | None = None,
+                  map: Map | None = None) -> dict:
+    """The physics' own floor (`floor_error`, same arguments) as `fidelity` of it, with its
+    `times`, `n` and `perturbation`."""
+    error = floor_error(model, s0, u, f, n, rng, scale=scale, reference=reference, map=map)
     step_seconds = n * model.dt
-    error = state_error(model.layout, np.asarray(reference), other)
     return {**fidelity(model.layout, error, step_seconds), "times": (np.arange(error.shape[1]) * step_seconds).tolist(),
             "n": n, "perturbation": scale}
 

@@ -7,14 +7,11 @@ emulator's compile time is reported on its own.
 
 from __future__ import annotations
 
-import time
-
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..data import Dataset, smooth_random_inputs, typical_controls
-from ..emulate import median_seconds, time_against_physics
+from ..emulate import compiled_rollout, median_seconds, time_against_physics
 from ..emulator import AbstractEmulator, Emulator, HierarchicalEmulator
 from ..physics import AbstractModel, DolphinModel
 from ..train import train_hierarchical
@@ -80,11 +77,7 @@ def time_emulator_batch(model: AbstractModel, emulator: Emulator, batch: int, ph
     `steps_per_second` (simulated physical steps of all trajectories per second)."""
     n = emulator.n
     s0, u, f = _inputs(model, batch, physical_steps // n, n, seed)
-    args = tuple(jnp.asarray(a, jnp.float32) for a in (s0, u, f))
-    t = time.perf_counter()
-    compiled = jax.jit(jax.vmap(emulator.rollout)).lower(*args).compile()
-    compile_seconds = time.perf_counter() - t
-    run = lambda: compiled(*args).block_until_ready()
+    run, compile_seconds = compiled_rollout(emulator, s0, u, f)
     run()
     seconds = median_seconds(run, repeats)
     super_steps = u.shape[1]

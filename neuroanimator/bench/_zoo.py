@@ -23,12 +23,12 @@ from tqdm.auto import tqdm
 
 from .._checks import COUNT, SECONDS, check
 from .._errors import NeuroAnimatorError
-from ..data import suggested_super_step, super_step_runs
-from ..emulate import compare, state_error
+from ..data import suggested_super_step
+from ..emulate import compare
 from ..emulator import Emulator
 from ..physics import AbstractModel, Layout, LocalFrame, load_model
-from . import _table2
-from ._fig12 import FLOOR_PERTURBATION, fidelity, perturbed, release_trials, state_groups, super_step_inputs
+from . import _fig12, _table2
+from ._fig12 import fidelity, release_trials, state_groups, super_step_inputs
 from ._machine import machine_info
 from ._options import BenchOptions, earlier_result, write_result
 from ._suite import default_spec, trained_emulator
@@ -74,12 +74,6 @@ def label(name: str) -> str:
     return Path(name).stem if name.lower().endswith(".xml") else name
 
 
-def default_super_step(model: AbstractModel) -> int:
-    """The zoo's `N` for a model: the one `neuroanimator demo --model FILE.xml` takes
-    (`data.suggested_super_step`: `SUPER_STEP_SECONDS` in whole simulator steps)."""
-    return suggested_super_step(model)
-
-
 def _horizon_groups(layout: Layout) -> dict[str, tuple[list[int], float]]:
     """The groups the valid horizon watches, with their limits: the root's position (a free
     root's, or the slides'), the joint angles."""
@@ -114,9 +108,8 @@ def zoo_row(model: AbstractModel, name: str, n: int, options: BenchOptions, *, t
     comparison = compare(model, emulator, s0, *super_step_inputs(u, f, n), map=options.map)
     step = comparison.super_step_seconds
     fid = fidelity(model.layout, comparison.error, step)
-    us, fs = super_step_inputs(u, f, n)  # the physics against itself, started 1e-6 away
-    start = perturbed(model.layout, s0, FLOOR_PERTURBATION, np.random.default_rng([options.seed, 17]))
-    floor_error = state_error(model.layout, comparison.physical, super_step_runs(model, start, us, fs, n, map=options.map))
+    floor_error = _fig12.floor_error(model, s0, u, f, n, np.random.default_rng([options.seed, 17]),
+                                     reference=comparison.physical, map=options.map)
     floor = fidelity(model.layout, floor_error, step)
     assert isinstance(emulator, Emulator)  # the zoo's emulators are monolithic
     one = _table2.time_model_and_emulator(model, emulator, physical_steps=timing["physical_steps"], repeats=repeats,
@@ -146,8 +139,8 @@ def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, supe
             physical_steps: int = _table2.PHYSICAL_STEPS, batch: int = ZOO_BATCH,
             batch_physical_steps: int = ZOO_BATCH_STEPS) -> dict:
     """`bench zoo`: each model (a gymnasium asset by name, or an MJCF path) at each super
-    timestep (default: `default_super_step`), written to `<out>/zoo.json` and the report;
-    rows of the models and super timesteps not run now are kept from the earlier result. The one-trajectory speed-up
+    timestep (default: `data.suggested_super_step`, the one `neuroanimator demo --model
+    FILE.xml` takes), written to `<out>/zoo.json` and the report; rows of the models and super timesteps not run now are kept from the earlier result. The one-trajectory speed-up
     times `physical_steps` simulator steps, the batched one `batch` trajectories of
     `batch_physical_steps`."""
     check(ZOO_RANGES, trials=trials, seconds=seconds, repeats=repeats, physical_steps=physical_steps, batch=batch,
@@ -156,7 +149,7 @@ def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, supe
     paths = [zoo_model_path(m) for m in models]
     loaded = [load_model(p) for p in paths]
     rows = []
-    tasks = [(p, m, n) for p, m in zip(paths, loaded) for n in (super_steps or (default_super_step(m),))]
+    tasks = [(p, m, n) for p, m in zip(paths, loaded) for n in (super_steps or (suggested_super_step(m),))]
     with tqdm(total=len(tasks), desc="bench zoo", unit="emulator", disable=not options.progress) as bar:
         for path, model, n in tasks:
             bar.set_postfix_str(f"{label(path)} N^{n}")

@@ -2,6 +2,7 @@
 
 from ._rollout import Comparison as Comparison
 from ._rollout import compare as compare
+from ._rollout import compiled_rollout as compiled_rollout
 from ._rollout import median_seconds as median_seconds
 from ._rollout import resample as resample
 from ._rollout import state_error as state_error

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -113,24 +114,14 @@ def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[f
     return float(np.median(times[physical])), float(np.median(times[emulated])), per_block * blocks
 
 
-def time_against_physics(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls, forces, *,
-                         repeats: int = 7) -> dict:
-    """Wall time of the same motion on MuJoCo and on the emulator, measured in one run.
-
-    - `initial_states` `(batch, S)`, super-step `controls` / `forces` `(batch, steps, size)`,
-      held for `n` simulator steps on MuJoCo (`mujoco.rollout`, multi-threaded over a batch).
-    - One trajectory is the emulator's `rollout` under `jax.jit`, a batch its `vmap`; the
-      weights are closed over, so a call passes only the input arrays (the least dispatch
-      work, as a user who wants speed would call it).
-
-    Compilation is done (and timed) first; the timings are medians of about `repeats`
-    calls each, in alternating blocks.
-    """
-    s0, u, f = check_inputs(emulator.layout, initial_states, controls, forces)
-    n = emulator.n
-    uh, fh = hold(u, n), hold(f, n)
-    args = tuple(jnp.asarray(a, jnp.float32) for a in (s0, u, f))
-    if s0.shape[0] == 1:
+def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, forces) -> tuple[Callable[[], Any], float]:
+    """The emulator's rollout of these inputs (`(batch, S)`, `(batch, steps, size)`),
+    compiled, as a call without arguments that waits for its result, and its compile seconds.
+    One trajectory is `rollout` under `jax.jit`, a batch its `vmap`; the weights are closed
+    over, so a call passes only the input arrays (the least dispatch work, as a user who wants
+    speed would call it)."""
+    args = tuple(jnp.asarray(a, jnp.float32) for a in (initial_states, controls, forces))
+    if args[0].shape[0] == 1:
         rollout = lambda *a: emulator.rollout(*a)  # a plain function: the weights become constants
         args = tuple(a[0] for a in args)
     else:
@@ -138,7 +129,24 @@ def time_against_physics(model: AbstractModel, emulator: AbstractEmulator, initi
     t = time.perf_counter()
     compiled = jax.jit(rollout).lower(*args).compile()
     compile_seconds = time.perf_counter() - t
-    emulate = lambda: compiled(*args).block_until_ready()
+    return (lambda: compiled(*args).block_until_ready()), compile_seconds
+
+
+def time_against_physics(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls, forces, *,
+                         repeats: int = 7) -> dict:
+    """Wall time of the same motion on MuJoCo and on the emulator, measured in one run.
+
+    - `initial_states` `(batch, S)`, super-step `controls` / `forces` `(batch, steps, size)`,
+      held for `n` simulator steps on MuJoCo (`mujoco.rollout`, multi-threaded over a batch).
+    - The emulator's side is `compiled_rollout`.
+
+    Compilation is done (and timed) first; the timings are medians of about `repeats`
+    calls each, in alternating blocks.
+    """
+    s0, u, f = check_inputs(emulator.layout, initial_states, controls, forces)
+    n = emulator.n
+    uh, fh = hold(u, n), hold(f, n)
+    emulate, compile_seconds = compiled_rollout(emulator, s0, u, f)
     simulate = lambda: model.simulate(s0, uh, fh)
     emulate(), simulate()  # warm up both (first-call allocation, thread pool start)
     physical, emulated, calls = _block_medians(simulate, emulate, repeats)
