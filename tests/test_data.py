@@ -125,3 +125,53 @@ def test_runs_end_where_they_leave_the_band(tmp_path):
     assert main(["generate", "--model", str(path), "--n", "10", "--examples", "300", "--run-seconds", "1.5",
                  "--inside", "rootz", "0.9", "2", "--out", str(tmp_path / "d.npz")]) == 0
     assert np.all(Dataset.load(tmp_path / "d.npz").arrays["states"][:, height] >= 0.9)
+
+
+def test_control_families_stay_in_ctrlrange_and_have_their_shapes(tmp_path):
+    """Bang-bang runs sit at the ends of each control's range, periodic ones swing about its
+    middle, and every family stays inside `ctrlrange`; smooth alone draws the numbers it drew
+    before the families were added. The MJCF and `generate --control-families` name them."""
+    from neuroanimator.cli import main
+    from neuroanimator.data import generate
+    from neuroanimator.physics import Group, MujocoModel, smooth_random_inputs
+
+    group = Group("control", ("a", "b"), (-1.0, 0.0), (1.0, 2.0))
+    plain = smooth_random_inputs(np.random.default_rng(3), group, 60, 400, 0.01)
+    again = smooth_random_inputs(np.random.default_rng(3), group, 60, 400, 0.01, families=("smooth",))
+    np.testing.assert_array_equal(plain, again)
+    mixed = smooth_random_inputs(np.random.default_rng(3), group, 60, 400, 0.01,
+                                 families=("smooth", "bang-bang", "periodic"))
+    assert np.all(mixed >= np.array([-1.0, 0.0]) - 1e-12) and np.all(mixed <= np.array([1.0, 2.0]) + 1e-12)
+    at_ends = np.all(np.isin(mixed, [-1.0, 1.0]) | np.isin(mixed, [0.0, 2.0]), axis=(1, 2))
+    assert 10 < at_ends.sum() < 35  # about a third of the runs are bang-bang
+    bang = mixed[at_ends]
+    assert np.any(np.diff(bang, axis=1) != 0, axis=(1, 2)).all()  # and they switch
+    # periodic runs: sinusoids about the middle, reaching near both ends of the range
+    smooth_like = ~at_ends & np.all(np.abs(mixed - plain) > 0, axis=(1, 2))
+    assert smooth_like.sum() > 5
+    swing = mixed[smooth_like][..., 1]
+    assert np.all(swing.max(axis=1) > 1.8) and np.all(swing.min(axis=1) < 0.2)
+    with pytest.raises(NeuroAnimatorError, match="bang-bang"):
+        smooth_random_inputs(np.random.default_rng(0), group, 2, 10, 0.01, families=("square",))
+
+    text = """<mujoco><option timestep="0.01"/><worldbody><body><joint name="j" type="hinge" axis="0 1 0"/>
+      <geom type="capsule" fromto="0 0 0 0 0 -1" size="0.05" mass="1"/></body></worldbody>
+      <actuator><motor joint="j" ctrlrange="-0.5 0.5"/></actuator>{custom}</mujoco>"""
+    own = MujocoModel(text.format(custom='<custom><text name="neuroanimator:runs" data="controls=bang-bang"/></custom>'),
+                      name="swing")
+    assert own.control_families == ("bang-bang",) and own.run_band is None
+    data = generate(own, 10, 200, run_seconds=1.0, progress=False)
+    assert data.metadata["sampling"]["control_families"] == ["bang-bang"]
+    assert np.all(np.isin(data.arrays["controls"], [-0.5, 0.5]))
+    with pytest.raises(NeuroAnimatorError, match="neuroanimator:runs"):
+        MujocoModel(text.format(custom='<custom><text name="neuroanimator:runs" data="controls=wobbly"/></custom>'),
+                    name="bad")
+    path = tmp_path / "swing.xml"
+    path.write_text(text.format(custom=""))
+    out = tmp_path / "periodic.npz"
+    assert main(["generate", "--model", str(path), "--n", "10", "--examples", "200", "--run-seconds", "1",
+                 "--control-families", "periodic", "--out", str(out)]) == 0
+    assert Dataset.load(out).metadata["sampling"]["control_families"] == ["periodic"]
+    assert main(["generate", "--model", str(path), "--n", "10", "--examples", "200", "--control-families",
+                 "smooth,jumpy", "--out", str(tmp_path / "bad.npz")]) != 0
+    assert not (tmp_path / "bad.npz").exists()

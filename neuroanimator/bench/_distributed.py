@@ -27,9 +27,7 @@ EXAMPLES = {"pendulum-active": 300_000, "dolphin": 40_000}
 def _sample(model, spec, examples: int, map=None) -> tuple[dict[str, np.ndarray], float, float]:
     """The dataset's arrays, the wall seconds and this process's CPU seconds (its threads')."""
     before, start = os.times(), time.perf_counter()
-    data = generate(model, spec.n, examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
-                    angle_range=spec.angle_range, velocity_range=spec.velocity_range,
-                    rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude, starts=spec.starts,
+    data = generate(model, spec.n, examples, seed=spec.data_seed, run_seconds=spec.run_seconds, **spec.sampling(),
                     progress=False, map=map)
     wall, after = time.perf_counter() - start, os.times()
     return data.arrays, wall, (after.user - before.user) + (after.system - before.system)

@@ -79,6 +79,7 @@ class EmulatorSpec:
     rest_fraction: float = 0.0  # runs that start at rest (see `data.generate`)
     control_amplitude: tuple[float, float] = (1.0, 1.0)  # per-run control amplitudes (ditto)
     starts: str | None = None  # one of the model's named start distributions (ditto)
+    control_families: tuple[str, ...] | None = None  # None: the model's own, else smooth (ditto)
     # Multi-step training after the one-step emulator (None: none): `RolloutConfig` fields and
     # the windows' `window_runs`, `window_seconds` (see `data.generate`).
     rollout: dict[str, Any] | None = None
@@ -95,9 +96,17 @@ class EmulatorSpec:
             spec["control_amplitude"] = list(self.control_amplitude)
         if self.starts is not None:
             spec["starts"] = self.starts
+        if self.control_families is not None:
+            spec["control_families"] = list(self.control_families)
         if self.rollout is not None:
             spec["rollout"] = dict(sorted(self.rollout.items()))
         return spec
+
+    def sampling(self) -> dict[str, Any]:
+        """`data.generate`'s start and control settings of this spec."""
+        return {"angle_range": self.angle_range, "velocity_range": self.velocity_range,
+                "rest_fraction": self.rest_fraction, "control_amplitude": self.control_amplitude,
+                "control_families": self.control_families, "starts": self.starts}
 
     def cache_key(self, model_hash: str) -> str:
         text = json.dumps({**self.to_json(), "model_hash": model_hash}, sort_keys=True)
@@ -129,7 +138,8 @@ def default_spec(model: str, n: int, *, seed: int = 0, **overrides) -> EmulatorS
     settings.update({k: v for k, v in overrides.items() if v is not None})
     examples = int(settings.pop("examples"))
     data: dict[str, Any] = {}  # the sampling settings, ranges as tuples (JSON gives lists)
-    for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "starts", "rollout"):
+    for k in ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "control_families",
+              "starts", "rollout"):
         if k in settings:
             v = settings.pop(k)
             data[k] = tuple(v) if isinstance(v, list) else v
@@ -147,9 +157,8 @@ def cached_dataset(spec: EmulatorSpec, cache_dir: Path, model, *, retrain: bool 
     seconds its sampling took (0 when cached)."""
     path = Path(cache_dir) / f"{cache_stem(model.name)}-N{spec.n}-data-{spec.data_key(model.cache_key)}.npz"
     return _cached_data(path, lambda: generate(
-        model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds,
-        angle_range=spec.angle_range, velocity_range=spec.velocity_range, rest_fraction=spec.rest_fraction,
-        control_amplitude=spec.control_amplitude, starts=spec.starts, progress=progress, map=map), retrain=retrain)
+        model, spec.n, spec.examples, seed=spec.data_seed, run_seconds=spec.run_seconds, **spec.sampling(),
+        progress=progress, map=map), retrain=retrain)
 
 
 def _warn_unreadable(path: Path, error: Exception, remedy: str) -> None:
@@ -253,10 +262,8 @@ def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, 
     key = hashlib.sha256(json.dumps({**window_spec, "model_hash": model.cache_key}, sort_keys=True).encode()).hexdigest()[:12]
     data_path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-windows-{key}.npz"
     windows, data_seconds = _cached_data(data_path, lambda: generate(
-        model, spec.n, 0, seed=spec.data_seed, angle_range=spec.angle_range, velocity_range=spec.velocity_range,
-        rest_fraction=spec.rest_fraction, control_amplitude=spec.control_amplitude, starts=spec.starts,
-        windows=rollout.steps, window_runs=window_runs, window_seconds=window_seconds, progress=progress,
-        map=map), retrain=retrain)
+        model, spec.n, 0, seed=spec.data_seed, **spec.sampling(), windows=rollout.steps, window_runs=window_runs,
+        window_seconds=window_seconds, progress=progress, map=map), retrain=retrain)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()

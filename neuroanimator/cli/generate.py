@@ -25,6 +25,11 @@ def add_parser(sub):
                    help="end each run where state variable NAME leaves [LOW, HIGH] (a body fallen below a "
                         "height), so that no example is recorded after it (default: the model's own band from "
                         "its MJCF's neuroanimator:runs text, else none)")
+    p.add_argument("--control-families", default=None, metavar="FAMILY[,FAMILY...]",
+                   help="families of random controls, each run drawing one with equal chance: smooth "
+                        "(piecewise-linear through random knots, the paper's), bang-bang (each control at an end "
+                        "of its range, switching at random times), periodic (a sinusoid per control) (default: "
+                        "the model's own from its MJCF's neuroanimator:runs text, else smooth)")
     g = p.add_argument_group("windows for multi-step training (`neuroanimator train --rollout K`)")
     g.add_argument("--windows", type=R["windows"].argument(), default=0, metavar="K",
                    help="also record every window of K consecutive super steps of physical runs from the same "
@@ -60,12 +65,14 @@ def run(args):
             inside = (name, float(low), float(high))
         except ValueError:
             raise NeuroAnimatorError(f"--inside: LOW and HIGH must be numbers, got {low!r} {high!r}") from None
+    families = None if args.control_families is None else tuple(args.control_families.split(","))
     t = time.perf_counter()
     with contextlib.ExitStack() as stack:
         shards_map, workers = ray_map(args, stack)
         ds = generate(model, args.n, args.examples, seed=args.seed, run_seconds=args.run_seconds,
                       windows=args.windows, window_runs=args.window_runs, window_seconds=args.window_seconds,
-                      shard_runs=args.shard_runs, inside=inside, map=shards_map)
+                      shard_runs=args.shard_runs, inside=inside, control_families=families,
+                      map=shards_map)
     seconds = time.perf_counter() - t
     ds.metadata["generation"] = {"workers": workers or 1, "address": args.address, "ray": workers is not None,
                                  "seconds": seconds}

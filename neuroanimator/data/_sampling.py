@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 
 from .._checks import COUNT, SECONDS, SEED, Range, check, check_memory
 from .._errors import NeuroAnimatorError
-from ..physics import AbstractModel, check_run_band, smooth_random_inputs
+from ..physics import AbstractModel, check_input_families, check_run_band, smooth_random_inputs
 from ._dataset import Dataset
 from ._runs import Map, super_step_runs, worker_model
 
@@ -109,7 +109,7 @@ def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
         s0[rng.uniform(size=shard.runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
     times = _sample_times(rng, shard.runs, shard.run_steps, n)
     u = _hold_windows(typical_controls(model, rng, shard.runs, shard.run_steps, model.dt,
-                                       amplitude_range=tuple(sampling["control_amplitude"])), times, n)
+                                       **_control_options(sampling)), times, n)
     f = _hold_windows(smooth_random_inputs(rng, layout.force, shard.runs, shard.run_steps, model.dt), times, n)
     states = model.simulate(s0, u, f)
     if not np.isfinite(states).all():
@@ -127,6 +127,14 @@ def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
     t = times[r, k]
     return {"states": trajectory[r, t].astype(np.float32), "controls": u[r, t].astype(np.float32),
             "forces": f[r, t].astype(np.float32), "next_states": trajectory[r, t + n].astype(np.float32)}
+
+
+def _control_options(sampling: dict) -> dict:
+    """`typical_controls`' options from `generate`'s settings: the amplitude, and the families
+    only where other than smooth (a model's own typical controls need not know of them)."""
+    families = tuple(sampling.get("control_families") or ("smooth",))
+    return {"amplitude_range": tuple(sampling["control_amplitude"]),
+            **({"families": families} if families != ("smooth",) else {})}
 
 
 def typical_controls(model: AbstractModel, rng: np.random.Generator, batch: int, steps: int, dt: float, **kwargs) -> np.ndarray:
@@ -187,6 +195,7 @@ def generate(
     velocity_range: tuple[float, float] | None = None,
     rest_fraction: float = 0.0,
     control_amplitude: tuple[float, float] = (1.0, 1.0),
+    control_families: tuple[str, ...] | None = None,
     starts: str | None = None,
     inside: tuple[str, float, float] | None = None,
     windows: int = 0,
@@ -203,7 +212,9 @@ def generate(
     restart every `run_seconds`.
     A `rest_fraction` of the runs start at rest instead (every velocity zero), where tasks
     such as parking start and end. Each run's random controls have an amplitude drawn from
-    `control_amplitude` (see `smooth_random_inputs`). `starts` names one of the model's own
+    `control_amplitude`, and a family drawn from `control_families` (`physics.INPUT_FAMILIES`:
+    smooth, bang-bang, periodic; default: the model's own `control_families`, else smooth; see
+    `smooth_random_inputs`). `starts` names one of the model's own
     start distributions (`model.samplers`) to draw the runs' starts from instead. `inside`
     `(state variable, low, high)` (default: the model's `run_band`) ends each run where that
     variable leaves the band: a fallen body's examples are not recorded (the one-step
@@ -240,9 +251,11 @@ def generate(
     if examples and run_steps < 2 * n:
         raise NeuroAnimatorError(f"runs of {run_seconds:g} s are too short for a super timestep of {n} steps")
     inside = check_run_band(layout.state.names, inside, "inside") if inside is not None else model.run_band
+    families = check_input_families(control_families or model.control_families or ("smooth",), "control families")
     sampling = {"angle_range": None if own_starts else angle_range,
                 "velocity_range": None if own_starts else velocity_range, "rest_fraction": rest_fraction,
-                "control_amplitude": control_amplitude, "starts": starts, "inside": inside}
+                "control_amplitude": control_amplitude, "control_families": families, "starts": starts,
+                "inside": inside}
     window_arrays: dict[str, np.ndarray] = {}
     window_meta: dict | None = None
     if windows:
@@ -282,6 +295,7 @@ def generate(
                 "initial_velocity_range": list(velocity_range),
                 "rest_fraction": rest_fraction,
                 "control_amplitude": list(control_amplitude),
+                "control_families": list(families),
                 "starts": starts,
                 **({"inside": list(inside)} if inside is not None else {}),
                 "shard_runs": shard_runs,
@@ -366,7 +380,7 @@ def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, sec
                                      velocity_range=sampling["velocity_range"], starts=sampling["starts"])
     if sampling["rest_fraction"]:
         s0[rng.uniform(size=runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
-    u = typical_controls(model, rng, runs, super_steps, model.dt * n, amplitude_range=sampling["control_amplitude"])
+    u = typical_controls(model, rng, runs, super_steps, model.dt * n, **_control_options(sampling))
     f = smooth_random_inputs(rng, layout.force, runs, super_steps, model.dt * n)
     trajectory = super_step_runs(model, s0, u, f, n, map=map, chunk=SHARD_RUNS, progress=progress,
                                  desc=f"sampling {model.name} windows")

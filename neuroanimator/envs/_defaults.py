@@ -30,7 +30,8 @@ N = 50  # the super timestep of the tasks' emulators
 # Bumped when the defaults below change in a way their settings do not record.
 _VERSION = 1
 # The sampling settings `generate` takes; every other setting is a `TrainConfig` field.
-_SAMPLING = ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "starts")
+_SAMPLING = ("run_seconds", "angle_range", "velocity_range", "rest_fraction", "control_amplitude", "control_families",
+             "starts")
 # Per model, the small budget on top of its task's emulator settings (`Task.emulator.training`):
 # examples, network size and training seconds. Models without an entry get `_GENERIC`.
 _GENERIC: dict[str, Any] = {"examples": 8000, "hidden": 48, "max_seconds": 10.0}

@@ -63,6 +63,12 @@ class AbstractModel(abc.ABC):
         band (a body fallen below a height), or None: runs last their length."""
         return None
 
+    @property
+    def control_families(self) -> tuple[str, ...] | None:
+        """The families of random controls (`INPUT_FAMILIES`) the model's training runs draw
+        from where it names them (None: `generate`'s default, smooth)."""
+        return None
+
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and fidelity trials start, `(count, S)` (by default: where
         training runs start)."""

@@ -22,6 +22,9 @@
 
       <custom><text name="neuroanimator:runs" data="inside=rootz 0.8 2.0"/></custom>
 
+  The same text may name the families of the runs' random controls (`INPUT_FAMILIES`:
+  `controls=smooth bang-bang periodic`; `generate --control-families` says the same).
+
 - Controls: the model's actuators (`ctrl`), within their `ctrlrange`.
 - External forces: named inputs declared in the MJCF as custom text elements
 
@@ -50,6 +53,7 @@ from .. import rotations
 from .._errors import NeuroAnimatorError
 from ._base import Group, Layout, check_inputs
 from ._frames import LocalFrame, PlanarFrame
+from ._inputs import check_input_families
 from ._model import AbstractModel
 
 FORCE_PREFIX = "neuroanimator:force:"
@@ -176,19 +180,29 @@ class PoseStarts:
         return qpos, qvel
 
 
-def _run_band(m: mujoco.MjModel, names: tuple[str, ...]) -> tuple[str, float, float] | None:
-    """`neuroanimator:runs` `inside=NAME LOW HIGH`: the band a training run must stay in."""
+def _run_settings(m: mujoco.MjModel, names: tuple[str, ...]) -> tuple[tuple[str, float, float] | None,
+                                                                      tuple[str, ...] | None]:
+    """`neuroanimator:runs` `inside=NAME LOW HIGH` (the band a training run must stay in)
+    and `controls=FAMILY ...` (the families of its random controls), either or both."""
     data = _custom_text(m, RUNS_TEXT)
     if data is None:
-        return None
+        return None, None
+    form = f"custom text {RUNS_TEXT!r} must read 'inside=NAME LOW HIGH' and/or 'controls=FAMILY ...', got {data!r}"
     fields = dict(_split_fields(data))
-    try:
-        name, low, high = fields["inside"][0], float(fields["inside"][1]), float(fields["inside"][2])
-        if set(fields) != {"inside"} or len(fields["inside"]) != 3:
-            raise ValueError
-    except (KeyError, IndexError, ValueError):
-        raise NeuroAnimatorError(f"custom text {RUNS_TEXT!r} must read 'inside=NAME LOW HIGH', got {data!r}") from None
-    return check_run_band(names, (name, low, high), f"custom text {RUNS_TEXT!r}")
+    if not fields or set(fields) - {"inside", "controls"}:
+        raise NeuroAnimatorError(form)
+    band = families = None
+    if "inside" in fields:
+        try:
+            if len(fields["inside"]) != 3:
+                raise ValueError
+            band = check_run_band(names, (fields["inside"][0], float(fields["inside"][1]), float(fields["inside"][2])),
+                                  f"custom text {RUNS_TEXT!r}")
+        except ValueError:
+            raise NeuroAnimatorError(form) from None
+    if "controls" in fields:
+        families = check_input_families(fields["controls"], f"custom text {RUNS_TEXT!r}")
+    return band, families
 
 
 def check_run_band(names: tuple[str, ...], band, what: str) -> tuple[str, float, float]:
@@ -393,7 +407,7 @@ class MujocoModel(AbstractModel):
             self.layout = dataclasses.replace(self.layout, frame=self.layout.planar_frame(*structure.planar))
         self._moving_root = isinstance(self.layout.frame, (LocalFrame, PlanarFrame))
         self._pose_starts = PoseStarts.from_model(m)
-        self._run_band = _run_band(m, self.layout.state.names)
+        self._run_band, self._control_families = _run_settings(m, self.layout.state.names)
         self._data = mujoco.MjData(m)
         self._full_template = np.zeros(mujoco.mj_stateSize(m, _FULL))
         mujoco.mj_getState(m, self._data, self._full_template, _FULL)
@@ -496,6 +510,11 @@ class MujocoModel(AbstractModel):
     def run_band(self) -> tuple[str, float, float] | None:
         """The MJCF's `neuroanimator:runs` band (None: none)."""
         return self._run_band
+
+    @property
+    def control_families(self) -> tuple[str, ...] | None:
+        """The MJCF's `neuroanimator:runs` `controls=` families (None: not set)."""
+        return self._control_families
 
     def sample_release_states(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Where animations and the Fig. 12 trials start: a hinge model released at rest
