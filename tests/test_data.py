@@ -87,10 +87,11 @@ def test_bad_sampling_settings_are_one_line_errors(active_model, kwargs, message
         generate(active_model, settings.pop("n"), settings.pop("examples"), progress=False, **settings)
 
 
-def test_runs_end_where_they_leave_the_band(tmp_path):
+def test_runs_restart_where_they_leave_the_band(tmp_path):
     """gymnasium's hopper under random controls falls within a second or two: with its height
-    band, from `generate --inside` or from the MJCF, no example is recorded once a run has
-    left it, where without one half of them lie on the floor."""
+    band, from `generate --inside` or from the MJCF, a run restarts from a fresh start where it
+    leaves the band, so no example lies outside it (without one, half of them lie on the
+    floor), no example spans a restart, and the runs yield as many examples as without."""
     from pathlib import Path
 
     import gymnasium
@@ -109,7 +110,11 @@ def test_runs_end_where_they_leave_the_band(tmp_path):
     for key in ("states", "next_states"):
         assert np.all((banded.arrays[key][:, height] >= 0.9) & (banded.arrays[key][:, height] <= 2.0))
     assert banded.metadata["sampling"]["inside"] == ["rootz", 0.9, 2.0] and "inside" not in free.metadata["sampling"]
-    assert banded.metadata["sampling"]["shards"] > free.metadata["sampling"]["shards"]
+    assert banded.metadata["sampling"]["shards"] == free.metadata["sampling"]["shards"] == 1
+    # every example is one physical super step from its state, none across a restart
+    s, u, nxt = (banded.arrays[k][:60].astype(np.float64) for k in ("states", "controls", "next_states"))
+    again = hopper.simulate(s, hold(u[:, None], 10))[:, -1]
+    np.testing.assert_allclose(again, nxt, atol=2e-3)
     own = MujocoModel(text.replace("</mujoco>", '<custom><text name="neuroanimator:runs" data="inside=rootz 0.9 2.0"/>'
                                                  "</custom></mujoco>"), name="hopper")
     assert own.run_band == ("rootz", 0.9, 2.0)

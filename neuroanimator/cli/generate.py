@@ -22,8 +22,8 @@ def add_parser(sub):
     p.add_argument("--run-seconds", type=R["run_seconds"].argument(), default=5.0, help="length of each run before a restart from a fresh state (default 5)")
     p.add_argument("--seed", type=R["seed"].argument(), default=0, help="random seed (default 0)")
     p.add_argument("--inside", nargs=3, metavar=("NAME", "LOW", "HIGH"), default=None,
-                   help="end each run where state variable NAME leaves [LOW, HIGH] (a body fallen below a "
-                        "height), so that no example is recorded after it (default: the model's own band from "
+                   help="restart each run from a fresh start where state variable NAME leaves [LOW, HIGH] (a body "
+                        "fallen below a height), so that no example lies outside it (default: the model's own band from "
                         "its MJCF's neuroanimator:runs text, else none)")
     p.add_argument("--control-families", default=None, metavar="FAMILY[,FAMILY...]",
                    help="families of random controls, each run drawing one with equal chance: smooth "

@@ -102,31 +102,75 @@ def sample_shard(model: AbstractModel, shard: Shard) -> dict[str, np.ndarray]:
     `next_states`), or a one-line error naming the shard and its seed if the model's motion
     leaves the finite numbers."""
     rng, layout, n, sampling = shard.rng(), model.layout, shard.n, shard.sampling
-    ranges = {k: None if sampling[k] is None else tuple(sampling[k])  # None: the model's own starts
-              for k in ("angle_range", "velocity_range")}
-    s0 = model.sample_initial_states(rng, shard.runs, **ranges, starts=sampling["starts"])
-    if sampling["rest_fraction"]:
-        s0[rng.uniform(size=shard.runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
+    s0 = _starts(model, rng, shard.runs, sampling)
     times = _sample_times(rng, shard.runs, shard.run_steps, n)
     u = _hold_windows(typical_controls(model, rng, shard.runs, shard.run_steps, model.dt,
                                        **_control_options(sampling)), times, n)
     f = _hold_windows(smooth_random_inputs(rng, layout.force, shard.runs, shard.run_steps, model.dt), times, n)
-    states = model.simulate(s0, u, f)
-    if not np.isfinite(states).all():
-        run = int(np.nonzero(~np.isfinite(states).all(axis=(1, 2)))[0][0])
-        raise NeuroAnimatorError(f"{shard}: run {run} of {model.name} left the finite numbers; the model or its "
-                                 "ranges need a look")
-    trajectory = np.concatenate([s0[:, None], states], axis=1)  # state at step t is [t]
-    if sampling.get("inside") is not None:  # a run ends where it leaves the band: later examples go
-        name, low, high = sampling["inside"]
-        value = trajectory[:, :, layout.state.names.index(name)]
-        outside = (value < low) | (value > high)
-        end = np.where(outside.any(axis=1), outside.argmax(axis=1), trajectory.shape[1])  # first step outside
-        times = np.where(times + n < end[:, None], times, -1)
+    if sampling.get("inside") is None:
+        trajectory = np.concatenate([s0[:, None], _finite(model, shard, model.simulate(s0, u, f))], axis=1)  # [t]: step t
+    else:  # a run restarts where it leaves the band
+        trajectory, segment, dead = _banded_runs(model, shard, rng, s0, u, f, sampling)
+        at, later = np.maximum(times, 0), np.maximum(times, 0) + n
+        same = np.take_along_axis(segment, at, axis=1) == np.take_along_axis(segment, later, axis=1)
+        times = np.where((times >= 0) & same & ~np.take_along_axis(dead, later, axis=1), times, -1)
     r, k = np.nonzero(times >= 0)
     t = times[r, k]
     return {"states": trajectory[r, t].astype(np.float32), "controls": u[r, t].astype(np.float32),
             "forces": f[r, t].astype(np.float32), "next_states": trajectory[r, t + n].astype(np.float32)}
+
+
+# A run that leaves its band restarts at the end of the chunk it left it in: chunks of at
+# least this many seconds (and two super steps), one batched simulation each.
+_RESTART_CHUNK_SECONDS = 0.5
+
+
+def _starts(model: AbstractModel, rng: np.random.Generator, count: int, sampling: dict) -> np.ndarray:
+    """`count` run starts of `generate`'s start settings."""
+    ranges = {k: None if sampling[k] is None else tuple(sampling[k])  # None: the model's own starts
+              for k in ("angle_range", "velocity_range")}
+    s0 = model.sample_initial_states(rng, count, **ranges, starts=sampling["starts"])
+    if sampling["rest_fraction"]:
+        s0[rng.uniform(size=count) < sampling["rest_fraction"], model.layout.position_size:] = 0.0
+    return s0
+
+
+def _finite(model: AbstractModel, shard: Shard, states: np.ndarray) -> np.ndarray:
+    if not np.isfinite(states).all():
+        run = int(np.nonzero(~np.isfinite(states).all(axis=(1, 2)))[0][0])
+        raise NeuroAnimatorError(f"{shard}: run {run} of {model.name} left the finite numbers; the model or its "
+                                 "ranges need a look")
+    return states
+
+
+def _banded_runs(model: AbstractModel, shard: Shard, rng: np.random.Generator, s0: np.ndarray, u: np.ndarray,
+                 f: np.ndarray, sampling: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The runs from `s0` under `u`, `f`, simulated in chunks (`_RESTART_CHUNK_SECONDS`); a run
+    whose band variable left the band during a chunk starts afresh at the chunk's end, under
+    its own later inputs. Returns the states `(runs, T + 1, S)`, each step's segment number
+    (an example may not span two) and whether the step is at or after its segment's first
+    step outside the band (a fallen body, whose examples are not recorded)."""
+    name, low, high = sampling["inside"]
+    column = model.layout.state.names.index(name)
+    runs, total = u.shape[0], u.shape[1]
+    chunk = max(2 * shard.n, round(_RESTART_CHUNK_SECONDS / model.dt))
+    trajectory = np.empty((runs, total + 1, model.layout.state.size))
+    trajectory[:, 0] = s0
+    segment = np.zeros((runs, total + 1), np.int64)
+    dead = np.zeros((runs, total + 1), bool)
+    for c0 in range(0, total, chunk):
+        c1 = min(total, c0 + chunk)
+        trajectory[:, c0 + 1 : c1 + 1] = _finite(model, shard, model.simulate(trajectory[:, c0], u[:, c0:c1], f[:, c0:c1]))
+        value = trajectory[:, c0 : c1 + 1, column]
+        outside = (value < low) | (value > high)
+        left = outside.any(axis=1)
+        first = outside.argmax(axis=1)
+        dead[:, c0 : c1 + 1] |= left[:, None] & (np.arange(c1 + 1 - c0)[None] >= first[:, None])
+        if left.any() and c1 < total:
+            trajectory[left, c1] = _starts(model, rng, int(left.sum()), sampling)
+            segment[left, c1:] += 1
+            dead[left, c1] = False
+    return trajectory, segment, dead
 
 
 def _control_options(sampling: dict) -> dict:
@@ -216,9 +260,10 @@ def generate(
     smooth, bang-bang, periodic; default: the model's own `control_families`, else smooth; see
     `smooth_random_inputs`). `starts` names one of the model's own
     start distributions (`model.samplers`) to draw the runs' starts from instead. `inside`
-    `(state variable, low, high)` (default: the model's `run_band`) ends each run where that
-    variable leaves the band: a fallen body's examples are not recorded (the one-step
-    examples; windows are cut from whole runs).
+    `(state variable, low, high)` (default: the model's `run_band`) restarts each run from a
+    fresh start where that variable leaves the band, under the run's own later controls, up
+    to 8 times a run (then it ends there): a fallen body's examples are not recorded, and no
+    example spans a restart (the one-step examples; windows are cut from whole runs).
 
     With `windows` K > 0, also record windows of K consecutive super steps for multi-step
     training (`train.train_rollout`): `window_runs` runs of `window_seconds` from the same

@@ -17,8 +17,8 @@
 
       <custom><text name="neuroanimator:starts" data="spread=0.1 velocity=0.1 key=NAME"/></custom>
 
-- Where runs end: a training run ends where a state variable leaves a band (a body fallen
-  below a height), as `generate --inside` or the MJCF says:
+- Where runs restart: a training run starts afresh where a state variable leaves a band (a
+  body fallen below a height), as `generate --inside` or the MJCF says:
 
       <custom><text name="neuroanimator:runs" data="inside=rootz 0.8 2.0"/></custom>
 
