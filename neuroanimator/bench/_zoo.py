@@ -140,8 +140,9 @@ def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, supe
             batch_physical_steps: int = ZOO_BATCH_STEPS) -> dict:
     """`bench zoo`: each model (a gymnasium asset by name, or an MJCF path) at each super
     timestep (default: `data.suggested_super_step`, the one `neuroanimator demo --model
-    FILE.xml` takes), written to `<out>/zoo.json` and the report; rows of the models and super timesteps not run now are kept from the earlier result. The one-trajectory speed-up
-    times `physical_steps` simulator steps, the batched one `batch` trajectories of
+    FILE.xml` takes), written to `<out>/zoo.json` and the report; rows of the models and
+    super timesteps not run now are kept from the earlier result. The one-trajectory
+    speed-up times `physical_steps` simulator steps, the batched one `batch` trajectories of
     `batch_physical_steps`."""
     check(ZOO_RANGES, trials=trials, seconds=seconds, repeats=repeats, physical_steps=physical_steps, batch=batch,
           batch_physical_steps=batch_physical_steps)

@@ -176,7 +176,7 @@ def _banded_runs(model: AbstractModel, shard: Shard, rng: np.random.Generator, s
 def _control_options(sampling: dict) -> dict:
     """`typical_controls`' options from `generate`'s settings: the amplitude, and the families
     only where other than smooth (a model's own typical controls need not know of them)."""
-    families = tuple(sampling.get("control_families") or ("smooth",))
+    families = tuple(sampling["control_families"])
     return {"amplitude_range": tuple(sampling["control_amplitude"]),
             **({"families": families} if families != ("smooth",) else {})}
 
@@ -261,9 +261,9 @@ def generate(
     `smooth_random_inputs`). `starts` names one of the model's own
     start distributions (`model.samplers`) to draw the runs' starts from instead. `inside`
     `(state variable, low, high)` (default: the model's `run_band`) restarts each run from a
-    fresh start where that variable leaves the band, under the run's own later controls, up
-    to 8 times a run (then it ends there): a fallen body's examples are not recorded, and no
-    example spans a restart (the one-step examples; windows are cut from whole runs).
+    fresh start where that variable leaves the band (at the end of the 0.5 s chunk it left
+    it in), under the run's own later controls: a fallen body's examples are not recorded, and
+    no example spans a restart (the one-step examples; windows are cut from whole runs).
 
     With `windows` K > 0, also record windows of K consecutive super steps for multi-step
     training (`train.train_rollout`): `window_runs` runs of `window_seconds` from the same
@@ -421,10 +421,7 @@ def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, sec
         raise NeuroAnimatorError(f"windows need at least 2 runs (training and validation), got {runs}")
     rng = np.random.default_rng([seed, _WINDOW_STREAM])
     layout = model.layout
-    s0 = model.sample_initial_states(rng, runs, angle_range=sampling["angle_range"],
-                                     velocity_range=sampling["velocity_range"], starts=sampling["starts"])
-    if sampling["rest_fraction"]:
-        s0[rng.uniform(size=runs) < sampling["rest_fraction"], layout.position_size:] = 0.0
+    s0 = _starts(model, rng, runs, sampling)
     u = typical_controls(model, rng, runs, super_steps, model.dt * n, **_control_options(sampling))
     f = smooth_random_inputs(rng, layout.force, runs, super_steps, model.dt * n)
     trajectory = super_step_runs(model, s0, u, f, n, map=map, chunk=SHARD_RUNS, progress=progress,

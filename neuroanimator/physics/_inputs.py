@@ -55,9 +55,11 @@ def smooth_random_inputs(
     spacing = rng.uniform(*knot_seconds, size=(batch, 1)) / dt  # in steps
     knots = int(np.ceil(steps / spacing.min())) + 2
     values = rng.uniform(low, high, size=(batch, knots, group.size))
+    middle, half = 0.5 * (low + high), 0.5 * (high - low)
+    amplitude = np.ones((batch, 1, 1))
     if tuple(amplitude_range) != (1.0, 1.0):
-        middle = 0.5 * (low + high)
-        values = middle + rng.uniform(*amplitude_range, size=(batch, 1, 1)) * (values - middle)
+        amplitude = rng.uniform(*amplitude_range, size=(batch, 1, 1))
+        values = middle + amplitude * (values - middle)
     position = (np.arange(steps)[None, :] + rng.uniform(0, 1, (batch, 1)) * spacing) / spacing
     left = np.floor(position).astype(np.int64)
     frac = (position - left)[..., None]
@@ -68,9 +70,6 @@ def smooth_random_inputs(
         return smooth
     # The other families from draws after the smooth ones: the knot spacing and the amplitude
     # each trajectory drew are kept, and `position` counts knot spacings from a random offset.
-    middle, half = 0.5 * (low + high), 0.5 * (high - low)
-    amplitude = (rng.uniform(*amplitude_range, size=(batch, 1, 1)) if tuple(amplitude_range) != (1.0, 1.0)
-                 else np.ones((batch, 1, 1)))
     family = rng.integers(len(families), size=batch)
     ends = rng.choice([-1.0, 1.0], size=(batch, knots, group.size))
     bang = middle + amplitude * half * np.take_along_axis(ends, left[..., None], axis=1)
