@@ -264,3 +264,22 @@ def test_bench_dolphin_tiny(tmp_path):
     assert "## The dolphin" in report and "nearest both targets" in report
     lines = dolphin_summary(result).splitlines()  # what `bench dolphin` prints: every row, untimed ones too
     assert len(lines) == 1 + len(result["fidelity"]) and lines[-1].endswith(" -")
+
+
+def test_task_emulator_ends_with_its_multistep_stage(tmp_path):
+    """A task's `EmulatorSettings.rollout`: its emulator trained on through rollouts as the
+    last stage, timed beside the one-step training, cached on its own."""
+    from neuroanimator.bench import task_emulator
+    from neuroanimator.control import EmulatorSettings, get_task
+
+    rollout = {"steps": 2, "max_epochs": 1, "window_runs": 4, "window_seconds": 2.0, "scale": "group"}
+    task = dataclasses.replace(get_task("pendulum-reach"), emulator=EmulatorSettings(training=TINY, rollout=rollout))
+    tuned, record = task_emulator(task, tmp_path, progress=False)
+    base, base_record = trained_emulator(default_spec(task.model, task.n, **TINY), tmp_path, progress=False)
+    assert base_record["cached"] and "multistep" in record["path"] and record["path"] != base_record["path"]
+    assert record["rollout_epochs"] == 1
+    assert record["train_seconds"] == pytest.approx(base_record["train_seconds"] + record["rollout_seconds"])
+    assert not jnp.array_equal(tuned.network.layers[0].weight, base.network.layers[0].weight)
+    again, record_again = task_emulator(task, tmp_path, progress=False)
+    assert record_again["cached"] and record_again["path"] == record["path"]
+    assert jnp.array_equal(again.network.layers[0].weight, tuned.network.layers[0].weight)

@@ -282,9 +282,12 @@ def test_generate_windows_then_train_through_rollouts_and_resume(tmp_path):
     assert ckpt.read_bytes() == before
     # fine-tuning a checkpoint through rollouts
     tuned = tmp_path / "t.npz"
-    result = run_cli("train", "--data", data, "--out", tuned, "--rollout", 2, "--rollout-epochs", 1, "--init", ckpt)
+    result = run_cli("train", "--data", data, "--out", tuned, "--rollout", 2, "--rollout-epochs", 1, "--init", ckpt,
+                     "--rollout-scale", "group")
     assert result.returncode == 0, result.stderr
-    assert load_checkpoint(tuned)[1]["training"]["steps"] == 2
+    training = load_checkpoint(tuned)[1]["training"]
+    assert training["steps"] == 2 and training["scale"] == "group"
+    assert "scale" not in meta["training"]  # the per-variable default, recorded as before
 
 
 @pytest.mark.parametrize("args, message", [

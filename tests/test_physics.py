@@ -376,3 +376,21 @@ def test_a_moving_root_starts_near_its_pose_and_the_mjcf_may_say_how_near(tmp_pa
             MujocoModel(bad, name="bad")
     pendulum = load_model("pendulum-active").sample_release_states(rng, 100)
     assert np.all(np.abs(pendulum[:, :3]) <= np.pi / 2) and np.max(np.abs(pendulum[:, :3])) > 1.0
+
+
+def test_group_scales_pool_each_state_group_in_its_own_unit():
+    """Multi-step training's `scale="group"`: one scale per state group (the RMS of its
+    entries'), the quaternion's four entries in the orientation group; groups stay apart."""
+    from neuroanimator.physics import state_scale_by_group
+
+    layout = load_model("truck").layout
+    names = layout.state.names
+    spread = np.linspace(0.001, 2.0, layout.state.size)
+    pooled = state_scale_by_group(layout, spread)
+    at = {name: i for i, name in enumerate(names)}
+    xyz = [at["root.x"], at["root.y"], at["root.z"]]
+    quaternion = [at[f"root.q{c}"] for c in "wxyz"]
+    np.testing.assert_allclose(pooled[xyz], np.sqrt(np.mean(spread[xyz] ** 2)))
+    np.testing.assert_allclose(pooled[quaternion], np.sqrt(np.mean(spread[quaternion] ** 2)))
+    assert pooled[at["steer"]] == spread[at["steer"]]  # a group of one keeps its own
+    assert len({round(float(pooled[i]), 9) for i in xyz + quaternion + [at["root.vx"]]}) == 3

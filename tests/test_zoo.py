@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from neuroanimator.bench import BenchOptions, run_zoo
-from neuroanimator.bench._fig12 import state_groups
 from neuroanimator.bench._zoo import valid_horizon
 from neuroanimator.cli import main
 from neuroanimator.data import generate, suggested_super_step
-from neuroanimator.physics import Layout, PlanarFrame, load_model
+from neuroanimator.physics import Layout, PlanarFrame, load_model, state_groups
 
 # A two-link body on a slide-x, slide-z, hinge-y root (gymnasium's walker-style root) with
 # two motors: a planar root, a limited slide, ground contact.

@@ -113,7 +113,8 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
                      progress=options.progress)
         entry = result_summary(main)
         entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec",
-                                                         "one_step_seconds", "refinement") if k in record}
+                                                         "one_step_seconds", "refinement", "rollout_seconds",
+                                                         "rollout_epochs") if k in record}
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

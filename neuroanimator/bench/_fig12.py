@@ -28,9 +28,8 @@ from ..emulator import AbstractEmulator
 from ..physics import (
     AbstractModel,
     Layout,
-    LocalFrame,
-    NodeFrame,
     check_inputs,
+    state_groups,
 )
 from ..rotations import normalise_numpy
 
@@ -102,38 +101,6 @@ def summarise(model: AbstractModel, comparison) -> dict:
         "mean_abs_error": float(per_time[1:].mean()),
         "per_variable": dict(zip(names, comparison.error[:, 1:].mean(axis=(0, 1)).tolist())),
     }
-
-
-def state_groups(layout: Layout) -> dict[str, list[int]]:
-    """Entries of a state change by kind and unit: the free root's position (m),
-    orientation (rad), velocity (m/s) and angular velocity (rad/s); the other joints'
-    positions and velocities, hinge angles (rad) apart from the rest (slides, and the
-    point masses of a deformable body: m)."""
-    names = layout.change_names
-    size = len(names)
-    groups = {}
-    taken = set()
-    if isinstance(layout.frame, LocalFrame):
-        p, q, v, w = layout.frame.root
-        for label, start in (("position (m)", layout.change_index(p)), ("orientation (rad)", layout.change_index(q)),
-                             ("velocity (m/s)", layout.change_index(v)),
-                             ("angular velocity (rad/s)", layout.change_index(w))):
-            groups[label] = list(range(start, start + 3))
-            taken.update(groups[label])
-    positions = layout.position_size if layout.position_size is not None else layout.state.size // 2
-    first_velocity = layout.change_index(positions)
-    # Metres and m/s: slides, and a body of point masses; radians and rad/s: the other joints.
-    slides = range(layout.state.size) if isinstance(layout.frame, NodeFrame) else layout.slide_indices
-    linear = {layout.change_index(i) for i in slides}
-    position = [i for i in range(first_velocity) if i not in taken]
-    velocity = [i for i in range(first_velocity, size) if i not in taken]
-    for label, idx in (("joint positions (rad)", [i for i in position if i not in linear]),
-                       ("positions (m)", [i for i in position if i in linear]),
-                       ("joint velocities (rad/s)", [i for i in velocity if i not in linear]),
-                       ("velocities (m/s)", [i for i in velocity if i in linear])):
-        if idx:
-            groups[label] = idx
-    return groups
 
 
 def far_away(layout: Layout, states: np.ndarray, distance: float, seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -22,6 +22,13 @@ _E = TypeVar("_E", bound=AbstractEmulator)
 # emulator trained on through 4-step rollouts (`train.train_multistep`) on windows from the
 # same starts; `rollout` settings of `default_spec`.
 MULTISTEP = {"steps": 4, "max_epochs": 20, "learning_rate": 3e-4, "window_runs": 400, "window_seconds": 10.0}
+# What a model's multi-step variant changes from `MULTISTEP`. The truck's errors count per
+# state group (`scale="group"`): per variable, its height and tilt, whose changes are contact
+# jitter of a millimetre, outweighed its heading and speed; with 8-step windows from 3,000 runs
+# and 100 epochs its 20 s drift from rest halved (docs/design.md, "Multi-step training").
+MULTISTEP_PER_MODEL: dict[str, dict] = {
+    "truck": {"steps": 8, "max_epochs": 100, "scale": "group", "input_noise": 0.1, "window_runs": 3000},
+}
 
 
 @dataclasses.dataclass
@@ -42,6 +49,12 @@ class BenchOptions:
     # Where independent physical runs go (trials, validation runs, populations, the data of
     # emulators trained now): an ordered map such as `distributed.RayRunner.map`; None: here.
     map: Map | None = None
+
+    def multistep_settings(self, model_name: str) -> dict | None:
+        """The `rollout` settings of `model_name`'s multi-step variant (None: no such variant)."""
+        if self.multistep is None:
+            return None
+        return {**self.multistep, **MULTISTEP_PER_MODEL.get(model_name, {})}
 
     def __post_init__(self):
         self.out = Path(self.out)

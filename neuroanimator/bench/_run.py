@@ -193,8 +193,9 @@ def fidelity_emulators(options: BenchOptions, model_name: str, n: int) -> dict[s
     the control tasks on this model and `n` ("task (NAME)", refined by data aggregation where
     the task asks for it), each unless it is the same file as one before it."""
     emulators = {"one-step": options.emulator(model_name, n)}
-    if model_name in MULTISTEP_MODELS and options.multistep is not None:
-        emulators["multi-step"] = options.emulator(model_name, n, rollout=options.multistep)
+    multistep = options.multistep_settings(model_name)
+    if model_name in MULTISTEP_MODELS and multistep is not None:
+        emulators["multi-step"] = options.emulator(model_name, n, rollout=multistep)
     for name in task_names():
         task = get_task(name)
         if task.model != model_name or task.n != n:
@@ -365,7 +366,8 @@ def run_train(options: BenchOptions) -> dict:
     """The training wall time of every benchmark emulator and of its variants (multi-step,
     the control tasks' refined ones: `fidelity_emulators`), as measured when each was trained
     (each record names the machine and date); emulators not in the cache are trained now,
-    and `--retrain` trains them all again."""
+    and `--retrain` trains them all again. Rows of the models not run now are kept from the
+    earlier result."""
     rows = []
     with _bar(options, len(options.tasks()), "bench train") as bar:
         for model_name, n in options.tasks():
@@ -385,7 +387,7 @@ def run_train(options: BenchOptions) -> dict:
                     "trained_on": record.get("trained_on"), "cached": record["cached"],
                 })
             bar.update(1)
-    result = {"command": options.command, "machine": machine_info(), "rows": rows}
+    result = {"command": options.command, "machine": machine_info(), "rows": _merged_rows(options, "train", rows)}
     write_result(options, "train", result)
     return result
 

@@ -243,47 +243,75 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     return emulator, {**record, "cached": False, "path": str(path)}
 
 
-def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, *, retrain: bool,
-                        progress: bool, map: Map | None) -> tuple[AbstractEmulator, dict]:
-    """`trained_emulator` for a spec with `rollout`: its one-step emulator (cached on its own)
-    trained on through rollouts on windows sampled from the same starts (cached too)."""
-    settings = dict(spec.rollout or {})
+def _rollout_settings(settings: dict[str, Any], seed: int) -> tuple[RolloutConfig, int, float]:
+    """A spec's `rollout` dict as a `RolloutConfig` (seeded by the data seed) and its windows'
+    runs and seconds."""
+    settings = dict(settings)
     window_runs, window_seconds = settings.pop("window_runs", 500), settings.pop("window_seconds", 10.0)
     try:
-        rollout = RolloutConfig(**{**settings, "seed": spec.data_seed})
+        return RolloutConfig(**{**settings, "seed": seed}), window_runs, window_seconds
     except TypeError as e:
         raise NeuroAnimatorError(f"unknown rollout settings: {e}") from None
-    # The one-step emulator from the cache even under `retrain`: a run that retrains every
-    # emulator has just trained it (its settings are in its key).
-    base, base_record = trained_emulator(dataclasses.replace(spec, rollout=None), cache_dir, progress=progress, map=map)
-    _, base_meta, _ = load_checkpoint(base_record["path"])
+
+
+def _cached_windows(spec: EmulatorSpec, model, cache_dir: Path, rollout: RolloutConfig, window_runs: int,
+                    window_seconds: float, *, retrain: bool, progress: bool, map: Map | None) -> tuple[Dataset, float]:
+    """Windows of `rollout.steps` super steps from `spec`'s starts and controls, from the cache
+    (`<model>-N<n>-windows-<key>.npz`) or sampled now; and the seconds sampling took."""
     window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
                    "windows": rollout.steps, "window_runs": window_runs, "window_seconds": window_seconds}
     key = hashlib.sha256(json.dumps({**window_spec, "model_hash": model.cache_key}, sort_keys=True).encode()).hexdigest()[:12]
     data_path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-windows-{key}.npz"
-    windows, data_seconds = _cached_data(data_path, lambda: generate(
+    return _cached_data(data_path, lambda: generate(
         model, spec.n, 0, seed=spec.data_seed, **spec.sampling(), windows=rollout.steps, window_runs=window_runs,
         window_seconds=window_seconds, progress=progress, map=map), retrain=retrain)
+
+
+def _through_rollouts(spec: EmulatorSpec, settings: dict[str, Any], model, cache_dir: Path, path: Path,
+                      init: tuple[AbstractEmulator, dict], *, retrain: bool, progress: bool,
+                      map: Map | None) -> tuple[AbstractEmulator, dict, dict]:
+    """`init` (an emulator and its checkpoint metadata) trained on through rollouts (`settings`:
+    `RolloutConfig` fields and the windows' `window_runs`, `window_seconds`) on windows from
+    `spec`'s starts; returns the emulator, its checkpoint metadata and the stage's record
+    (`data_seconds`, `rollout_seconds`, losses, `rollout_epochs`)."""
+    rollout, window_runs, window_seconds = _rollout_settings(settings, spec.data_seed)
+    windows, data_seconds = _cached_windows(spec, model, cache_dir, rollout, window_runs, window_seconds,
+                                            retrain=retrain, progress=progress, map=map)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()
     regulariser = model.regulariser() if rollout.regularise else None
-    emulator, meta = train_multistep(windows, scratch, spec.config, rollout, init=(base, base_meta),
-                                     regulariser=regulariser, progress=progress)
-    rollout_seconds = time.perf_counter() - t
+    emulator, meta = train_multistep(windows, scratch, spec.config, rollout, init=init, regulariser=regulariser,
+                                     progress=progress)
+    scratch.unlink(missing_ok=True)
+    stage = {"data_seconds": data_seconds, "rollout_seconds": time.perf_counter() - t,
+             "rollout_validation_loss": meta["rollout"]["validation_loss"],
+             "rollout_initial_validation_loss": meta["rollout"]["initial_validation_loss"],
+             "rollout_epochs": meta["rollout"]["epochs"]}
+    return emulator, meta, stage
+
+
+def _multistep_emulator(spec: EmulatorSpec, model, cache_dir: Path, path: Path, *, retrain: bool,
+                        progress: bool, map: Map | None) -> tuple[AbstractEmulator, dict]:
+    """`trained_emulator` for a spec with `rollout`: its one-step emulator (cached on its own)
+    trained on through rollouts on windows sampled from the same starts (cached too)."""
+    # The one-step emulator from the cache even under `retrain`: a run that retrains every
+    # emulator has just trained it (its settings are in its key).
+    base, base_record = trained_emulator(dataclasses.replace(spec, rollout=None), cache_dir, progress=progress, map=map)
+    _, base_meta, _ = load_checkpoint(base_record["path"])
+    emulator, meta, stage = _through_rollouts(spec, spec.rollout or {}, model, cache_dir, path, (base, base_meta),
+                                              retrain=retrain, progress=progress, map=map)
     record = {
         "trained_on": _trained_on(),
-        "data_seconds": base_record["data_seconds"] + data_seconds,
-        "one_step_seconds": base_record["train_seconds"], "rollout_seconds": rollout_seconds,
-        "train_seconds": base_record["train_seconds"] + rollout_seconds,
+        **stage,
+        "data_seconds": base_record["data_seconds"] + stage["data_seconds"],
+        "one_step_seconds": base_record["train_seconds"],
+        "train_seconds": base_record["train_seconds"] + stage["rollout_seconds"],
         "validation_loss": base_record["validation_loss"],
-        "rollout_validation_loss": meta["rollout"]["validation_loss"],
-        "rollout_initial_validation_loss": meta["rollout"]["initial_validation_loss"],
-        "epochs": base_record["epochs"], "rollout_epochs": meta["rollout"]["epochs"],
+        "epochs": base_record["epochs"],
         "spec": spec.to_json(),
     }
     save_checkpoint(path, emulator, {**{k: v for k, v in meta.items() if k != "rollout"}, "benchmark": record})
-    scratch.unlink(missing_ok=True)
     return emulator, {**record, "cached": False, "path": str(path)}
 
 
@@ -291,35 +319,72 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
                   retrain: bool = False, progress: bool = True, map: Map | None = None) -> tuple[AbstractEmulator, dict]:
     """The emulator a control task runs on: the benchmark emulator of its settings
     (`task.emulator.training`, then `overrides`), refined on the task by data aggregation
-    where the task asks for it (`task.emulator.refine`), from the cache or made now.
+    where the task asks for it (`task.emulator.refine`), then trained on through rollouts
+    where it asks for that (`task.emulator.rollout`), each stage from the cache or made now.
 
     The record is `trained_emulator`'s, and for a refined emulator also `refinement` (its
-    rounds) and `train_seconds` covering the one-step training and the refinement."""
+    rounds), for a final multi-step stage `rollout_seconds` and `rollout_epochs`;
+    `train_seconds` covers every stage."""
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
     spec = default_spec(task.model, task.n, seed=seed, **{**task.emulator.training, **given})
     emulator, record = trained_emulator(spec, cache_dir, retrain=retrain, progress=progress, map=map)
-    settings = task.emulator.refine
-    if settings is None:
-        return emulator, record
-    settings = dataclasses.replace(settings, seed=seed)
     model = load_model(spec.model)
+    cache_dir = Path(cache_dir)
+    settings = task.emulator.refine
+    if settings is not None:
+        emulator, record = _refined(task, spec, model, emulator, record, dataclasses.replace(settings, seed=seed),
+                                    cache_dir, retrain=retrain, progress=progress, map=map)
+    if task.emulator.rollout is None:
+        return emulator, record
+    key = hashlib.sha256(json.dumps({"task": task.name, "base": Path(record["path"]).name,
+                                     "rollout": dict(sorted(task.emulator.rollout.items()))},
+                                    sort_keys=True).encode()).hexdigest()[:12]
+    path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-multistep-{key}.npz"
+    cached = _cached_checkpoint(path, retrain, "training it again")
+    if cached is not None:
+        return cached
+    _, base_meta, _ = load_checkpoint(record["path"])
+    tuned, meta, stage = _through_rollouts(spec, task.emulator.rollout, model, cache_dir, path, (emulator, base_meta),
+                                           retrain=retrain, progress=progress, map=map)
+    tuned_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")}, **stage,
+                    "trained_on": _trained_on(), "data_seconds": record["data_seconds"] + stage["data_seconds"],
+                    "train_seconds": record["train_seconds"] + stage["rollout_seconds"]}
+    save_checkpoint(path, tuned, {**{k: v for k, v in meta.items() if k != "rollout"}, "seed": seed,
+                                  "base": record["path"], "benchmark": tuned_record})
+    return tuned, {**tuned_record, "cached": False, "path": str(path)}
+
+
+def _cached_checkpoint(path: Path, retrain: bool, remedy: str) -> tuple[AbstractEmulator, dict] | None:
+    """A cached stage's emulator and record, or None where it must be made (absent,
+    unreadable, `retrain`)."""
+    if not path.exists() or retrain:
+        return None
+    try:
+        emulator, meta, _ = load_checkpoint(path)
+        _check_current(emulator)
+        return emulator, {**meta["benchmark"], "cached": True, "path": str(path)}
+    except (NeuroAnimatorError, KeyError) as e:
+        _warn_unreadable(path, e, remedy)
+        return None
+
+
+def _refined(task, spec: EmulatorSpec, model, emulator: AbstractEmulator, record: dict, settings, cache_dir: Path, *,
+             retrain: bool, progress: bool, map: Map | None) -> tuple[AbstractEmulator, dict]:
+    """`task_emulator`'s refinement stage (`control.refine`), cached by the task, the file it
+    starts from and the settings."""
     key = hashlib.sha256(json.dumps({"task": task.name, "base": Path(record["path"]).name,
                                      "refine": settings.to_json()}, sort_keys=True).encode()).hexdigest()[:12]
-    path = Path(cache_dir) / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-refined-{key}.npz"
-    if path.exists() and not retrain:
-        try:
-            refined, meta, _ = load_checkpoint(path)
-            _check_current(refined)
-            return refined, {**meta["benchmark"], "cached": True, "path": str(path)}
-        except (NeuroAnimatorError, KeyError) as e:
-            _warn_unreadable(path, e, "refining it again")
-    dataset, _ = cached_dataset(spec, Path(cache_dir), model, progress=progress, map=map)
+    path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-refined-{key}.npz"
+    cached = _cached_checkpoint(path, retrain, "refining it again")
+    if cached is not None:
+        return cached
+    dataset, _ = cached_dataset(spec, cache_dir, model, progress=progress, map=map)
     refined, refinement = refine(task, model, emulator, dataset, settings, config=spec.config, progress=progress)
     refined_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")},
                       "trained_on": _trained_on(),
                       "one_step_seconds": record["train_seconds"], "refinement": refinement,
                       "train_seconds": record["train_seconds"] + refinement["seconds"],
                       "validation_loss": refinement["rounds"][-1]["validation_loss"]}
-    save_checkpoint(path, refined, {"model": model.name, "model_hash": model.content_hash, "seed": seed,
+    save_checkpoint(path, refined, {"model": model.name, "model_hash": model.content_hash, "seed": settings.seed,
                                     "base": record["path"], "benchmark": refined_record})
     return refined, {**refined_record, "cached": False, "path": str(path)}

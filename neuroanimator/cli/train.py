@@ -42,6 +42,11 @@ def add_parser(sub):
     g.add_argument("--rollout-noise", type=kind("input_noise"), default=0.0,
                    help="noise injection on the windows' start states, in standard deviations of each variable's "
                         "one-step change (default 0: off)")
+    g.add_argument("--rollout-scale", choices=("variable", "group"), default="variable",
+                   help="the unit of each state entry's error: 'variable' (default), the spread of its own "
+                        "one-step change; 'group', that spread pooled over its state group (position, orientation, "
+                        "velocities, joints), so that errors count in metres and radians and entries that barely "
+                        "move weigh little")
     g.add_argument("--regularise", action="store_true",
                    help="train through the model's regularisation steps (deformable models; needs --model or a "
                         "registered model)")
@@ -87,7 +92,8 @@ def _multistep(args, ds):
 
     rollout = RolloutConfig(steps=args.rollout, max_epochs=args.rollout_epochs, max_seconds=args.rollout_seconds,
                             batch_size=args.rollout_batch_size, learning_rate=args.rollout_lr,
-                            input_noise=args.rollout_noise, regularise=args.regularise, seed=args.train_seed)
+                            input_noise=args.rollout_noise, scale=args.rollout_scale, regularise=args.regularise,
+                            seed=args.train_seed)
     init = None
     if args.init:
         emulator, meta, _ = load_checkpoint(args.init)

@@ -33,11 +33,14 @@ class EmulatorSettings:
     """The emulator a task runs on. `training`: its settings beyond the benchmark defaults
     (keyword arguments of `bench.default_spec`: examples, hidden, starts, loss, ...);
     `regularise`: run it with the model's regularisation steps (deformable models, sec. 5.3);
-    `refine`: refine it by data aggregation on the task (`control.refine`; None: not)."""
+    `refine`: refine it by data aggregation on the task (`control.refine`; None: not);
+    `rollout`: then train it on through rollouts, the last stage (`RolloutConfig` fields and
+    the windows' `window_runs`, `window_seconds`, as `bench.default_spec` takes them; None: not)."""
 
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     regularise: bool = False
     refine: RefineSettings | None = None
+    rollout: dict[str, Any] | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -10,6 +10,8 @@ from ._base import check_inputs as check_inputs
 from ._base import every_super_step as every_super_step
 from ._base import hold as hold
 from ._base import normalise_quaternions as normalise_quaternions
+from ._base import state_groups as state_groups
+from ._base import state_scale_by_group as state_scale_by_group
 from ._base import wrap_angle_differences as wrap_angle_differences
 from ._dolphin import NODES as NODES
 from ._dolphin import DolphinModel as DolphinModel

@@ -136,6 +136,57 @@ class Layout:
         return tuple(names + list(self.state.names[i:]))
 
 
+def state_groups(layout: Layout) -> dict[str, list[int]]:
+    """Entries of a state change by kind and unit: the free root's position (m),
+    orientation (rad), velocity (m/s) and angular velocity (rad/s); the other joints'
+    positions and velocities, hinge angles (rad) apart from the rest (slides, and the
+    point masses of a deformable body: m)."""
+    names = layout.change_names
+    size = len(names)
+    groups = {}
+    taken = set()
+    if isinstance(layout.frame, LocalFrame):
+        p, q, v, w = layout.frame.root
+        for label, start in (("position (m)", layout.change_index(p)), ("orientation (rad)", layout.change_index(q)),
+                             ("velocity (m/s)", layout.change_index(v)),
+                             ("angular velocity (rad/s)", layout.change_index(w))):
+            groups[label] = list(range(start, start + 3))
+            taken.update(groups[label])
+    positions = layout.position_size if layout.position_size is not None else layout.state.size // 2
+    first_velocity = layout.change_index(positions)
+    # Metres and m/s: slides, and a body of point masses; radians and rad/s: the other joints.
+    slides = range(layout.state.size) if isinstance(layout.frame, NodeFrame) else layout.slide_indices
+    linear = {layout.change_index(i) for i in slides}
+    position = [i for i in range(first_velocity) if i not in taken]
+    velocity = [i for i in range(first_velocity, size) if i not in taken]
+    for label, idx in (("joint positions (rad)", [i for i in position if i not in linear]),
+                       ("positions (m)", [i for i in position if i in linear]),
+                       ("joint velocities (rad/s)", [i for i in velocity if i not in linear]),
+                       ("velocities (m/s)", [i for i in velocity if i in linear])):
+        if idx:
+            groups[label] = idx
+    return groups
+
+
+def state_scale_by_group(layout: Layout, scale: np.ndarray) -> np.ndarray:
+    """Per-state-entry scales `(state_size,)` pooled within each `state_groups` group: every
+    entry of a group gets the root mean square of the group's scales, so that an error
+    measured against them counts in the group's own unit (metres, radians, m/s, rad/s)
+    whatever the spread of each entry. A quaternion's four entries belong to its rotation
+    vector's group."""
+    scale = np.array(scale, dtype=np.float64, copy=True)
+    members: dict[int, list[int]] = {}  # change index -> the state entries it stands for
+    for i in range(layout.state.size):
+        quaternion = next((q for q in layout.quaternion_indices if q <= i < q + 4), None)
+        members.setdefault(layout.change_index(quaternion) if quaternion is not None else layout.change_index(i),
+                           []).append(i)
+    for indices in state_groups(layout).values():
+        entries = sorted({i for c in indices for i in members.get(c, [])})
+        if entries:
+            scale[entries] = np.sqrt(np.mean(scale[entries] ** 2))
+    return scale
+
+
 def hold(inputs: np.ndarray, n: int) -> np.ndarray:
     """Hold each super-step input constant over `n` simulator steps.
 

@@ -10,6 +10,7 @@ from ._loop import budget_schedule as budget_schedule
 from ._loop import run as run
 from ._loop import scale_by_budget as scale_by_budget
 from ._loop import trainable_partition as trainable_partition
+from ._rollout import ROLLOUT_SCALES as ROLLOUT_SCALES
 from ._rollout import RolloutConfig as RolloutConfig
 from ._rollout import train_multistep as train_multistep
 from ._rollout import train_rollout as train_rollout

@@ -5,7 +5,8 @@ networks trained through `K` of its own composed steps (and through its regulari
 where it has them), so that what is learnt is the error of a free-running emulation and not
 of one step from the true state. The loss is the mean squared error of every predicted state
 in the window, in the local frame of the true state (`T_0`: no place or heading is special),
-each variable divided by the spread of its one-step change. Normalisations stay as fitted.
+each variable divided by the spread of its one-step change (or, with `scale="group"`, by its
+state group's pooled spread: errors in metres and radians). Normalisations stay as fitted.
 
 The window loss cannot see a small bias that only adds up over tens of seconds, so `select`
 can pick the epoch by a score over long free runs instead.
@@ -25,15 +26,19 @@ from .. import _io
 from .._checks import COUNT, NON_NEGATIVE, OPTIONAL_SECONDS, POSITIVE, SEED, check_fields
 from .._errors import NeuroAnimatorError
 from ..emulator import AbstractEmulator, TDelta, load_checkpoint
+from ..physics import state_scale_by_group
 from ._loop import Budget, Checkpointer, Problem, adam_over_budget, run, trainable_partition
 from ._train import train
+
+# How `train_rollout` scales each state entry's error (see there).
+ROLLOUT_SCALES = ("variable", "group")
 
 
 def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
                   max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-4, seed: int = 0,
                   select=None, checkpoint: str | Path | None = None, resume: bool = False,
-                  metadata: dict | None = None, input_noise: float = 0.0, replace: bool = False,
-                  progress: bool = True, desc: str = "rollout training"):
+                  metadata: dict | None = None, input_noise: float = 0.0, scale: str = "variable",
+                  replace: bool = False, progress: bool = True, desc: str = "rollout training"):
     """Fine-tune `emulator`'s networks through `K`-step rollouts.
 
     - `windows`, `validation`: `states` `(W, K + 1, S)` (the first the start), `controls`
@@ -49,6 +54,12 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
       start states are moved by Gaussian noise of this many standard deviations of each
       variable's one-step change, the targets kept, so the networks learn to pull a
       drifting emulation back onto the physical one.
+    - `scale`: the unit each state entry's error is measured in, from the spread of its
+      one-step change: `"variable"`, each entry its own (every entry counts alike, however
+      small its motion); `"group"`, pooled within each `physics.state_groups` group, so that
+      errors count in the group's unit (metres, radians, m/s, rad/s) and an entry that barely
+      moves (a rolling truck's height and tilt, whose change is mostly contact jitter) weighs
+      what its metres or radians are worth instead of as much as the heading.
 
     Returns the emulator (its regulariser as given) and a record of the training: the
     loop's `progress`, and `rollout_steps`, `windows`, `initial_validation_loss`,
@@ -61,7 +72,12 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
     states = data[0]
     frame = emulator.frame
     change = jax.vmap(frame.change_to_local)(states[:, 0], states[:, 1] - states[:, 0])
-    scale = jnp.std(change, axis=0) + 1e-6
+    if scale not in ROLLOUT_SCALES:
+        raise NeuroAnimatorError(f"rollout scale must be one of {', '.join(ROLLOUT_SCALES)}, got {scale!r}")
+    spread = np.asarray(jnp.std(change, axis=0), np.float64) + 1e-6
+    if scale == "group":
+        spread = state_scale_by_group(emulator.layout, spread)
+    error_scale = jnp.asarray(spread, jnp.float32)
     params, static = trainable_partition(emulator)
 
     def loss(p, batch):
@@ -69,7 +85,7 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
 
         def one(w, u, f):
             predicted = e.rollout(w[0], u, f)
-            error = jax.vmap(frame.change_to_local)(w[1:], predicted - w[1:]) / scale
+            error = jax.vmap(frame.change_to_local)(w[1:], predicted - w[1:]) / error_scale
             return jnp.mean(error**2)
 
         return jnp.mean(jax.vmap(one)(*batch))
@@ -89,7 +105,7 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
     problem = Problem(loss=loss, data=data, validation=arrays(validation), batch_size=batch_size, refresh=refresh)
     settings = {"kind": "rollout", "steps": int(data[1].shape[1]), "max_epochs": max_epochs, "max_seconds": max_seconds,
                 "batch_size": batch_size, "learning_rate": learning_rate, "seed": seed,
-                **({"input_noise": input_noise} if input_noise else {})}
+                **({"input_noise": input_noise} if input_noise else {}), **({"scale": scale} if scale != "variable" else {})}
     score = (lambda p: float(select(eqx.combine(p, static)))) if select is not None else None
     state = run(problem, params, adam_over_budget(learning_rate), Budget(max_epochs, max_seconds),
                 key=jax.random.PRNGKey(seed), select=score, initial_is_candidate=True, divergence="stop",
@@ -121,7 +137,7 @@ def _checkpointer(path, static, metadata: dict, replace: bool = False) -> Checkp
 class RolloutConfig:
     """Multi-step training (`train_rollout`) after one-step training: windows of `steps`
     super steps, the budget (`max_epochs`, `max_seconds`), Adam's `learning_rate` annealed
-    over it, `batch_size` windows, `input_noise` (see `train_rollout`), and `regularise`:
+    over it, `batch_size` windows, `input_noise` and `scale` (see `train_rollout`), and `regularise`:
     through the model's regularisation steps (deformable models, paper sec. 5.3)."""
 
     steps: int = dataclasses.field(default=4, metadata=COUNT.field())
@@ -130,11 +146,14 @@ class RolloutConfig:
     batch_size: int = dataclasses.field(default=32, metadata=COUNT.field())
     learning_rate: float = dataclasses.field(default=3e-4, metadata=POSITIVE.field())
     input_noise: float = dataclasses.field(default=0.0, metadata=NON_NEGATIVE.field())
+    scale: str = "variable"  # of ROLLOUT_SCALES (see `train_rollout`)
     regularise: bool = False
     seed: int = dataclasses.field(default=0, metadata=SEED.field())
 
     def __post_init__(self):
         check_fields(self)
+        if self.scale not in ROLLOUT_SCALES:
+            raise NeuroAnimatorError(f"rollout scale must be one of {', '.join(ROLLOUT_SCALES)}, got {self.scale!r}")
 
 
 def _one_step_record(meta: dict) -> dict:
@@ -194,6 +213,6 @@ def train_multistep(dataset, checkpoint_path: str | Path | None, config, rollout
     tuned, record = train_rollout(
         regularised, train_w, val_w, max_seconds=rollout.max_seconds, max_epochs=rollout.max_epochs,
         batch_size=rollout.batch_size, learning_rate=rollout.learning_rate, seed=rollout.seed,
-        input_noise=rollout.input_noise, checkpoint=path, resume=in_rollout, replace=not in_rollout,
+        input_noise=rollout.input_noise, scale=rollout.scale, checkpoint=path, resume=in_rollout, replace=not in_rollout,
         metadata={**base, "rollout": {"regularise": rollout.regularise}}, progress=progress)
     return tuned.with_regulariser(None), {**base, "rollout": {"regularise": rollout.regularise, **record}}

@@ -100,14 +100,15 @@ def _train_section(result: dict, relative) -> str:
         return r["train_seconds"] <= TRAIN_MAX_SECONDS_ANY
 
     def how(r):
+        stages = []
         if "refinement" in r:
             rounds = r["refinement_rounds"]
-            return (f"{len(rounds)} rounds, {r['refinement']['transitions']} transitions, "
-                    f"{r['refinement']['seconds']:.0f} s (met before each: "
-                    + ", ".join(str(x["open_loop_met"]) for x in rounds) + ")")
+            stages.append(f"{len(rounds)} rounds, {r['refinement']['transitions']} transitions, "
+                          f"{r['refinement']['seconds']:.0f} s (met before each: "
+                          + ", ".join(str(x["open_loop_met"]) for x in rounds) + ")")
         if "rollout_seconds" in r:
-            return f"{r['rollout_epochs']} rollout epochs, {r['rollout_seconds']:.0f} s"
-        return ""
+            stages.append(f"{r['rollout_epochs']} rollout epochs, {r['rollout_seconds']:.0f} s")
+        return "; then ".join(stages)
 
     rows = [[r["model"], f"N^{r['n']}", r.get("variant", "one-step"), r["examples"], r["hidden"], r["method"],
              r["epochs"], r["data_seconds"] or "cached", r["train_seconds"], how(r), r["validation_loss"], target(r),

@@ -64,5 +64,10 @@ TRUCK_PARK = Task(
     # A descent from the zero controller cannot find the manoeuvres that goals beside and
     # behind the start need; fixed random starts do (docs/design.md, Controller synthesis).
     synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
-    emulator=EmulatorSettings(refine=RefineSettings()),
+    # 128 units, refined on the task, then trained through 8-step rollouts with errors counted
+    # per state group: open loop, the drift of a 20 s drive fell from 1.0-1.4 m to 0.4-0.5 m
+    # (docs/design.md, "Errors counted in metres and radians").
+    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(),
+                              rollout={"steps": 8, "max_epochs": 100, "scale": "group", "input_noise": 0.1,
+                                       "window_runs": 3000}),
 )
