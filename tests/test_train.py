@@ -209,3 +209,12 @@ def test_a_killed_multistep_run_resumes_where_it_stopped(windowed_dataset, tmp_p
     with pytest.raises(NeuroAnimatorError, match="same options"):
         train_multistep(windowed_dataset, path, config, RolloutConfig(steps=2, max_epochs=4), resume=True,
                         progress=False)
+
+
+def test_a_rollout_scale_outside_the_known_ones_is_a_one_line_error():
+    from neuroanimator import NeuroAnimatorError
+    from neuroanimator.train import ROLLOUT_SCALES, RolloutConfig
+
+    assert [RolloutConfig(scale=s).scale for s in ROLLOUT_SCALES] == list(ROLLOUT_SCALES)
+    with pytest.raises(NeuroAnimatorError, match="rollout scale must be one of variable, group, got 'metres'"):
+        RolloutConfig(scale="metres")

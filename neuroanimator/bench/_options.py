@@ -10,6 +10,7 @@ from typing import TypeVar
 
 from .._errors import NeuroAnimatorError
 from .._io import atomic_write_bytes
+from ..control.tasks.truck_park import TRUCK_ROLLOUT
 from ..data import Dataset, Map
 from ..emulator import AbstractEmulator
 from ..physics import AbstractModel, load_model, model_names
@@ -22,13 +23,10 @@ _E = TypeVar("_E", bound=AbstractEmulator)
 # emulator trained on through 4-step rollouts (`train.train_multistep`) on windows from the
 # same starts; `rollout` settings of `default_spec`.
 MULTISTEP = {"steps": 4, "max_epochs": 20, "learning_rate": 3e-4, "window_runs": 400, "window_seconds": 10.0}
-# What a model's multi-step variant changes from `MULTISTEP`. The truck's errors count per
-# state group (`scale="group"`): per variable, its height and tilt, whose changes are contact
-# jitter of a millimetre, outweighed its heading and speed; with 8-step windows from 3,000 runs
-# and 100 epochs its 20 s drift from rest halved (docs/design.md, "Multi-step training").
-MULTISTEP_PER_MODEL: dict[str, dict] = {
-    "truck": {"steps": 8, "max_epochs": 100, "scale": "group", "input_noise": 0.1, "window_runs": 3000},
-}
+# What a model's multi-step variant changes from `MULTISTEP`: the truck's is the one its parking
+# task's emulator ends with (errors per state group; with it the 20 s drift of the benchmark's
+# emulator from rest fell from 1.12 to 0.74 m, docs/design.md "Errors counted in metres and radians").
+MULTISTEP_PER_MODEL: dict[str, dict] = {"truck": TRUCK_ROLLOUT}
 
 
 @dataclasses.dataclass

@@ -109,15 +109,18 @@ class EmulatorSpec:
                 "control_families": self.control_families, "starts": self.starts}
 
     def cache_key(self, model_hash: str) -> str:
-        text = json.dumps({**self.to_json(), "model_hash": model_hash}, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:12]
+        return _key({**self.to_json(), "model_hash": model_hash})
 
     def data_key(self, model_hash: str) -> str:
         """The key of the training data alone: emulators that differ only in training
         share their dataset."""
         data = {k: v for k, v in self.to_json().items() if k != "training"}
-        text = json.dumps({**data, "model_hash": model_hash}, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:12]
+        return _key({**data, "model_hash": model_hash})
+
+
+def _key(payload: dict) -> str:
+    """A cache file's key: the first 12 hex digits of the SHA-256 of `payload` as sorted JSON."""
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:12]
 
 
 def _training_json(config: TrainConfig) -> dict:
@@ -214,13 +217,9 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     model = load_model(spec.model)
     cache_dir = Path(cache_dir)
     path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{spec.cache_key(model.cache_key)}.npz"
-    if path.exists() and not retrain:
-        try:
-            emulator, meta, _ = load_checkpoint(path)
-            _check_current(emulator)
-            return emulator, {**meta["benchmark"], "cached": True, "path": str(path)}
-        except (NeuroAnimatorError, KeyError) as e:  # unreadable, from an older layout or normalisation
-            _warn_unreadable(path, e, "training it again")
+    cached = _cached_checkpoint(path, retrain, "training it again")
+    if cached is not None:
+        return cached
     cache_dir.mkdir(parents=True, exist_ok=True)
     if spec.rollout is not None:
         return _multistep_emulator(spec, model, cache_dir, path, retrain=retrain, progress=progress, map=map)
@@ -260,7 +259,7 @@ def _cached_windows(spec: EmulatorSpec, model, cache_dir: Path, rollout: Rollout
     (`<model>-N<n>-windows-<key>.npz`) or sampled now; and the seconds sampling took."""
     window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
                    "windows": rollout.steps, "window_runs": window_runs, "window_seconds": window_seconds}
-    key = hashlib.sha256(json.dumps({**window_spec, "model_hash": model.cache_key}, sort_keys=True).encode()).hexdigest()[:12]
+    key = _key({**window_spec, "model_hash": model.cache_key})
     data_path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-windows-{key}.npz"
     return _cached_data(data_path, lambda: generate(
         model, spec.n, 0, seed=spec.data_seed, **spec.sampling(), windows=rollout.steps, window_runs=window_runs,
@@ -336,9 +335,7 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
                                     cache_dir, retrain=retrain, progress=progress, map=map)
     if task.emulator.rollout is None:
         return emulator, record
-    key = hashlib.sha256(json.dumps({"task": task.name, "base": Path(record["path"]).name,
-                                     "rollout": dict(sorted(task.emulator.rollout.items()))},
-                                    sort_keys=True).encode()).hexdigest()[:12]
+    key = _key({"task": task.name, "base": Path(record["path"]).name, "rollout": task.emulator.rollout})
     path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-multistep-{key}.npz"
     cached = _cached_checkpoint(path, retrain, "training it again")
     if cached is not None:
@@ -363,7 +360,7 @@ def _cached_checkpoint(path: Path, retrain: bool, remedy: str) -> tuple[Abstract
         emulator, meta, _ = load_checkpoint(path)
         _check_current(emulator)
         return emulator, {**meta["benchmark"], "cached": True, "path": str(path)}
-    except (NeuroAnimatorError, KeyError) as e:
+    except (NeuroAnimatorError, KeyError) as e:  # unreadable, from an older layout or normalisation
         _warn_unreadable(path, e, remedy)
         return None
 
@@ -372,8 +369,7 @@ def _refined(task, spec: EmulatorSpec, model, emulator: AbstractEmulator, record
              retrain: bool, progress: bool, map: Map | None) -> tuple[AbstractEmulator, dict]:
     """`task_emulator`'s refinement stage (`control.refine`), cached by the task, the file it
     starts from and the settings."""
-    key = hashlib.sha256(json.dumps({"task": task.name, "base": Path(record["path"]).name,
-                                     "refine": settings.to_json()}, sort_keys=True).encode()).hexdigest()[:12]
+    key = _key({"task": task.name, "base": Path(record["path"]).name, "refine": settings.to_json()})
     path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-refined-{key}.npz"
     cached = _cached_checkpoint(path, retrain, "refining it again")
     if cached is not None:

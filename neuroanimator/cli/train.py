@@ -11,7 +11,7 @@ from ._arguments import check_output_file, train_arguments, train_config
 
 
 def add_parser(sub):
-    from ..train import RolloutConfig
+    from ..train import ROLLOUT_SCALES, RolloutConfig
 
     def kind(name):  # the option's type: the range that RolloutConfig declares for the field
         return field_argument(RolloutConfig, name)
@@ -42,7 +42,7 @@ def add_parser(sub):
     g.add_argument("--rollout-noise", type=kind("input_noise"), default=0.0,
                    help="noise injection on the windows' start states, in standard deviations of each variable's "
                         "one-step change (default 0: off)")
-    g.add_argument("--rollout-scale", choices=("variable", "group"), default="variable",
+    g.add_argument("--rollout-scale", choices=ROLLOUT_SCALES, default="variable",
                    help="the unit of each state entry's error: 'variable' (default), the spread of its own "
                         "one-step change; 'group', that spread pooled over its state group (position, orientation, "
                         "velocities, joints), so that errors count in metres and radians and entries that barely "

@@ -34,6 +34,12 @@ from ._train import train
 ROLLOUT_SCALES = ("variable", "group")
 
 
+def _check_scale(scale: str) -> None:
+    """A one-line error for a scale that is not one of `ROLLOUT_SCALES`."""
+    if scale not in ROLLOUT_SCALES:
+        raise NeuroAnimatorError(f"rollout scale must be one of {', '.join(ROLLOUT_SCALES)}, got {scale!r}")
+
+
 def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
                   max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-4, seed: int = 0,
                   select=None, checkpoint: str | Path | None = None, resume: bool = False,
@@ -72,8 +78,7 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
     states = data[0]
     frame = emulator.frame
     change = jax.vmap(frame.change_to_local)(states[:, 0], states[:, 1] - states[:, 0])
-    if scale not in ROLLOUT_SCALES:
-        raise NeuroAnimatorError(f"rollout scale must be one of {', '.join(ROLLOUT_SCALES)}, got {scale!r}")
+    _check_scale(scale)
     spread = np.asarray(jnp.std(change, axis=0), np.float64) + 1e-6
     if scale == "group":
         spread = state_scale_by_group(emulator.layout, spread)
@@ -152,8 +157,7 @@ class RolloutConfig:
 
     def __post_init__(self):
         check_fields(self)
-        if self.scale not in ROLLOUT_SCALES:
-            raise NeuroAnimatorError(f"rollout scale must be one of {', '.join(ROLLOUT_SCALES)}, got {self.scale!r}")
+        _check_scale(self.scale)
 
 
 def _one_step_record(meta: dict) -> dict:

@@ -14,6 +14,11 @@ from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
 from ._rigid import angle_error, at_rest_term, heading_term
 
+# The truck's multi-step training (`RolloutConfig` fields and the windows' runs): 8-step windows
+# from 3,000 runs, 100 epochs, noise injection 0.1, errors counted per state group (per
+# variable, the height and tilt's millimetre contact jitter outweighed the heading and speed).
+TRUCK_ROLLOUT = {"steps": 8, "max_epochs": 100, "scale": "group", "input_noise": 0.1, "window_runs": 3000}
+
 
 def _start(model):
     s = np.zeros(model.layout.state.size)
@@ -64,10 +69,8 @@ TRUCK_PARK = Task(
     # A descent from the zero controller cannot find the manoeuvres that goals beside and
     # behind the start need; fixed random starts do (docs/design.md, Controller synthesis).
     synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
-    # 128 units, refined on the task, then trained through 8-step rollouts with errors counted
-    # per state group: open loop, the drift of a 20 s drive fell from 1.0-1.4 m to 0.4-0.5 m
-    # (docs/design.md, "Errors counted in metres and radians").
-    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(),
-                              rollout={"steps": 8, "max_epochs": 100, "scale": "group", "input_noise": 0.1,
-                                       "window_runs": 3000}),
+    # 128 units, refined on the task, then trained through rollouts (`TRUCK_ROLLOUT`): open
+    # loop, the drift of a 20 s drive fell from 1.0-1.4 m to 0.4-0.5 m (docs/design.md, "Errors
+    # counted in metres and radians").
+    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT),
 )
