@@ -88,7 +88,8 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
                            progress=False, overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
     model = load_model(str(walker_path))
     assert suggested_super_step(model) == 40  # 0.2 s of 0.005 s steps
-    result = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False, **FAST)
+    result = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False,
+                     travel_seconds=0.5, **FAST)
     (row,) = result["rows"]
     assert row["source"] == str(walker_path) and row["machine"]["cores"] >= 1
     assert row["model"] == "walker2link" and row["n"] == 40 and row["examples"] == 400 and not row["cached"]
@@ -97,12 +98,24 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     assert set(row["groups"]) == {"joint positions (rad)", "positions (m)", "joint velocities (rad/s)",
                                   "velocities (m/s)"}
     assert all(v < 0.01 for v in row["floor_groups"].values())
-    # the cache names the file by its stem, and a second run takes the emulator from there
-    assert [p.name.split("-")[0] for p in (tmp_path / "cache").glob("*.npz")] == ["walker2link"] * 2
-    again = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False, **FAST)
+    # the cache names the files by the model's stem, and a second run takes the emulator from there
+    assert {p.name.split("-")[0] for p in (tmp_path / "cache").glob("*.npz")} == {"walker2link"}
+    # travel: the task's own super step (0.05 s), its plan replayed on physics, every baseline
+    (trip,) = result["travel"]
+    assert trip["model"] == "walker2link" and trip["n"] == 10 and trip["seconds"] == pytest.approx(0.5)
+    assert trip["emulator_seconds"] > 0 and trip["synthesis_seconds"] > 0 and not trip["cached"]
+    assert trip["baseline_seconds"] == pytest.approx(10 * trip["synthesis_seconds"])
+    assert set(trip["baselines"]) == {"simulated-annealing", "nelder-mead", "cma-es"}
+    reached = {b: r["errors"]["distance"] for b, r in trip["baselines"].items()}
+    assert trip["best_baseline_distance"] == max(reached.values()) == reached[trip["best_baseline"]]
+    assert trip["met"] == (trip["open_loop"] >= 0.8 * trip["planned"] and trip["planned"] > 0)
+    again = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False,
+                    travel=False, **FAST)
     assert again["rows"][0]["cached"] and again["rows"][0]["validation_loss"] == row["validation_loss"]
+    assert again["travel"] == result["travel"]  # kept from the earlier run
     report = (tmp_path / "BENCHMARKS.md").read_text()
-    assert "## Any MuJoCo model: the zoo" in report and "| walker2link | 40 | 0.2 | 400 |" in report
+    assert "## Any MuJoCo model: the zoo" in report and "| walker2link | 40 | 0.2 | 400 | 8 |" in report
+    assert "### `travel` on the zoo's models" in report and "| walker2link | 10 |" in report
 
 
 def test_zoo_bad_models_are_one_line_errors(tmp_path, capsys):

@@ -37,3 +37,4 @@ from ._table2 import table2_summary as table2_summary
 from ._zoo import ZOO_MODELS as ZOO_MODELS
 from ._zoo import run_zoo as run_zoo
 from ._zoo import zoo_summary as zoo_summary
+from ._zoo_settings import TRAVEL_BASELINE_FACTOR as TRAVEL_BASELINE_FACTOR

@@ -12,10 +12,18 @@ the mean error per state group (`state_groups`) and the valid horizon (the media
 trials of the time until the root's position error exceeds 0.1 m or any joint angle's
 0.2 rad), beside the physics' own (started 1e-6 away); the speed-up over MuJoCo, one
 trajectory and a batch; and a video of one trial (MuJoCo left, the emulator right).
+
+Per model also the `travel` task (default goal and length, on its task emulator, trained and
+refined on first use as `neuroanimator control travel --model FILE.xml` does): the distance
+BPTT's plan promised, what physics travelled open loop and re-planned every super step, and
+what each gradient-free baseline on physics reached in `TRAVEL_BASELINE_FACTOR` times BPTT's
+synthesis time, with a video of the open-loop replay beside the plan.
 """
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +31,7 @@ from tqdm.auto import tqdm
 
 from .._checks import COUNT, SECONDS, check
 from .._errors import NeuroAnimatorError
+from ..control import BASELINES, TaskProblem, baselines_in_budget, solve, task_for, write_outputs
 from ..data import suggested_super_step
 from ..emulate import compare
 from ..emulator import Emulator
@@ -31,10 +40,11 @@ from . import _fig12, _table2
 from ._fig12 import fidelity, release_trials, state_groups, super_step_inputs
 from ._machine import machine_info
 from ._options import BenchOptions, earlier_result, write_result
-from ._suite import default_spec, trained_emulator
+from ._suite import default_spec, task_emulator, trained_emulator
 from ._zoo_settings import (
     JOINT_LIMIT_RAD,
     ROOT_LIMIT_M,
+    TRAVEL_BASELINE_FACTOR,
     ZOO_BATCH,
     ZOO_BATCH_STEPS,
     ZOO_MODELS,
@@ -134,16 +144,58 @@ def zoo_row(model: AbstractModel, name: str, n: int, options: BenchOptions, *, t
     return row
 
 
+def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, seconds: float | None,
+               video: Path | None) -> dict:
+    """`travel` on one model over `seconds` (None: the task's default): its task emulator
+    (from the cache or trained and refined now, the command line's settings over the
+    task's), BPTT's plan replayed on physics open loop and re-planned every super step, and
+    each baseline on physics for `TRAVEL_BASELINE_FACTOR` times BPTT's synthesis time."""
+    assert options.cache is not None  # BenchOptions sets it
+    task = task_for("travel", model, seconds=seconds)
+    emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
+                                     progress=options.progress, map=options.map)
+    goal = task.check_goal(task.default_goal)
+    problem = TaskProblem(task, model, emulator, goal, task.synthesis.method)
+    result = solve(problem, progress=False)
+    closed = solve(problem, replan_every=1, progress=False).closed_loop
+    assert closed is not None  # re-planned every super step
+    synthesis = result.synthesis
+    budget = TRAVEL_BASELINE_FACTOR * synthesis.seconds
+    baselines = baselines_in_budget(problem, BASELINES, budget, result.open_loop.objective, seed=options.seed)
+    reached = {b: r["errors"]["distance"] for b, r in baselines.items() if "errors" in r}
+    best = max(reached, key=lambda b: reached[b]) if reached else None
+    row = {
+        "model": label(name), "source": source(name), "n": task.n, "seconds": task.seconds, "goal": list(goal),
+        "emulator_seconds": record["train_seconds"] + record["data_seconds"], "cached": record["cached"],
+        "synthesis_seconds": synthesis.seconds, "compile_seconds": synthesis.compile_seconds,
+        "iterations": synthesis.iterations, "planned": result.open_loop.errors["planned_distance"],
+        "open_loop": result.open_loop.errors["distance"], "met": result.open_loop.met,
+        "closed_loop": closed.errors["distance"], "closed_loop_seconds": closed.seconds,
+        "baseline_seconds": budget, "baselines": baselines, "best_baseline": best,
+        "best_baseline_distance": reached.get(best) if best else None,
+    }
+    if video is not None:
+        with tempfile.TemporaryDirectory() as folder:
+            files = write_outputs(result, problem, Path(folder), fps=30.0, video=True, progress=options.progress,
+                                  metadata={})["files"]
+            video.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(files["video"], video)
+        row["video"] = str(video)
+    return row
+
+
 def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, super_steps: tuple[int, ...] | None = None,
             trials: int = 30, seconds: float = 10.0, repeats: int = 11, video: bool = True,
             physical_steps: int = _table2.PHYSICAL_STEPS, batch: int = ZOO_BATCH,
-            batch_physical_steps: int = ZOO_BATCH_STEPS) -> dict:
+            batch_physical_steps: int = ZOO_BATCH_STEPS, travel: bool = True,
+            travel_seconds: float | None = None) -> dict:
     """`bench zoo`: each model (a gymnasium asset by name, or an MJCF path) at each super
     timestep (default: `data.suggested_super_step`, the one `neuroanimator demo --model
     FILE.xml` takes), written to `<out>/zoo.json` and the report; rows of the models and
     super timesteps not run now are kept from the earlier result. The one-trajectory
     speed-up times `physical_steps` simulator steps, the batched one `batch` trajectories of
-    `batch_physical_steps`."""
+    `batch_physical_steps`. With `travel`, each model's `travel_row` over `travel_seconds`
+    (None: the task's 5 s) too, under `travel` (models not run now keep theirs)."""
     check(ZOO_RANGES, trials=trials, seconds=seconds, repeats=repeats, physical_steps=physical_steps, batch=batch,
           batch_physical_steps=batch_physical_steps)
     timing = {"physical_steps": physical_steps, "batch": batch, "batch_physical_steps": batch_physical_steps}
@@ -151,19 +203,29 @@ def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, supe
     loaded = [load_model(p) for p in paths]
     rows = []
     tasks = [(p, m, n) for p, m in zip(paths, loaded) for n in (super_steps or (suggested_super_step(m),))]
-    with tqdm(total=len(tasks), desc="bench zoo", unit="emulator", disable=not options.progress) as bar:
+    travels = []
+    with tqdm(total=len(tasks) + (len(paths) if travel else 0), desc="bench zoo", unit="emulator",
+              disable=not options.progress) as bar:
         for path, model, n in tasks:
             bar.set_postfix_str(f"{label(path)} N^{n}")
             clip = options.out / "zoo" / f"{label(path)}-N{n}.mp4" if video else None
             rows.append(zoo_row(model, path, n, options, trials=trials, seconds=seconds, repeats=repeats, video=clip,
                                 timing=timing))
             bar.update(1)
+        for path, model in zip(paths, loaded) if travel else ():
+            bar.set_postfix_str(f"{label(path)} travel")
+            clip = options.out / "zoo" / f"{label(path)}-travel.mp4" if video else None
+            travels.append(travel_row(model, path, options, seconds=travel_seconds, video=clip))
+            bar.update(1)
     earlier = earlier_result(options, "zoo")
     ran = {(r["model"], r["n"]) for r in rows}
     kept = [r for r in earlier.get("rows", []) if (r["model"], r["n"]) not in ran]
+    travelled = {r["model"] for r in travels}
+    kept_travel = [r for r in earlier.get("travel", []) if r["model"] not in travelled]
     machine = machine_info()
-    result = {"command": options.command, "machine": machine,
-              "rows": kept + [{"command": options.command, "machine": machine, **r} for r in rows]}
+    stamp = {"command": options.command, "machine": machine}
+    result = {**stamp, "rows": kept + [{**stamp, **r} for r in rows],
+              "travel": kept_travel + [{**stamp, **r} for r in travels]}
     write_result(options, "zoo", result)
     return result
 
@@ -176,4 +238,12 @@ def zoo_summary(result: dict) -> str:
         lines.append(f"{r['model']:<14}{r['n']:>4}{r['data_seconds'] + r['train_seconds']:>9.0f}"
                      f"{r['validation_loss']:>10.2e}{r['valid_horizon']:>11.2f}{r['floor_valid_horizon']:>9.2f}"
                      f"{r['speedup']:>9.0f}x{r['batched_speedup']:>8.0f}x")
+    if result.get("travel"):
+        lines += ["", (f"{'travel':<14}{'planned m':>10}{'open loop m':>12}{'kept':>7}{'re-planned m':>13}"
+                      f"{'best baseline m':>16}")]
+        for r in result["travel"]:
+            best = r["best_baseline_distance"]
+            lines.append(f"{r['model']:<14}{r['planned']:>10.2f}{r['open_loop']:>12.2f}"
+                         f"{r['open_loop'] / r['planned']:>7.0%}{r['closed_loop']:>13.2f}"
+                         + (f"{best:>16.2f} ({r['best_baseline']})" if best is not None else f"{'-':>16}"))
     return "\n".join(lines)

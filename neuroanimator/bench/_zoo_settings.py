@@ -2,13 +2,16 @@
 
 ZOO_MODELS = ("half_cheetah", "hopper", "swimmer")
 # One setting for every model: what a user gets from `train --model FILE.xml` at the zoo's size.
-ZOO_SETTINGS = {"examples": 30_000, "hidden": 64, "max_epochs": 150, "patience": 20, "run_seconds": 5.0}
+ZOO_SETTINGS = {"examples": 120_000, "hidden": 256, "max_epochs": 300, "patience": 40, "run_seconds": 5.0}
 # The valid horizon's limits: the root's position error, any joint angle's.
 ROOT_LIMIT_M = 0.1
 JOINT_LIMIT_RAD = 0.2
 TRAIN_TARGET_SECONDS = 600.0  # from an empty cache to a trained emulator, on 2 cores
 SPEEDUP_TARGET = 100.0  # one trajectory
 HORIZON_TARGET_SECONDS = 3.0
+# `travel`: the gradient-free baselines on physics get this many times BPTT's synthesis time,
+# and BPTT's open-loop replay is to go farther than the best of them.
+TRAVEL_BASELINE_FACTOR = 10.0
 # The batched speed-up: fewer trajectories than Table 2's, for models whose step costs MuJoCo
 # tens of microseconds (gymnasium's hopper: 29 us; 1,024 x 2,000 steps would take half a minute).
 ZOO_BATCH = 256

@@ -20,7 +20,15 @@ RAY_BENCHES = {
 
 
 def add_parser(sub):
-    from ..bench import BATCH_SWEEP, DISTRIBUTED_MODELS, ECOSYSTEM_MODELS, MODELS, ZOO_MODELS, DolphinSettings
+    from ..bench import (
+        BATCH_SWEEP,
+        DISTRIBUTED_MODELS,
+        ECOSYSTEM_MODELS,
+        MODELS,
+        TRAVEL_BASELINE_FACTOR,
+        ZOO_MODELS,
+        DolphinSettings,
+    )
     from ..control import SOLVE_RANGES
     from ..data import SUPER_STEP_SECONDS
     from ..train import TrainConfig
@@ -138,7 +146,11 @@ def add_parser(sub):
             b.add_argument("--seconds", type=SECONDS.argument(), default=10.0, help="seconds per trial (default 10)")
             b.add_argument("--repeats", type=COUNT.argument(), default=11,
                            help="timing repeats of the one-trajectory speed-up, median reported (default 11)")
-            b.add_argument("--no-video", action="store_true", help="skip the mp4 of one trial per emulator")
+            b.add_argument("--no-video", action="store_true",
+                           help="skip the mp4s of one trial per emulator and of the travel replay")
+            b.add_argument("--no-travel", action="store_true",
+                           help="skip the travel task per model (its task emulator, BPTT open loop and "
+                                f"re-planned, the gradient-free baselines in {TRAVEL_BASELINE_FACTOR:g}x BPTT's time)")
         if name == "gradients":
             from ..bench import GRADIENT_RANGES, GRADIENT_TASKS
 
@@ -249,7 +261,8 @@ def _run(args, stack: contextlib.ExitStack):
         table = bench.distributed_summary(result)
     elif args.benchmark == "zoo":
         result = bench.run_zoo(options, models=args.models, super_steps=args.super_steps, trials=args.trials,
-                               seconds=args.seconds, repeats=args.repeats, video=not args.no_video)
+                               seconds=args.seconds, repeats=args.repeats, video=not args.no_video,
+                               travel=not args.no_travel)
         table = bench.zoo_summary(result)
     elif args.benchmark == "gradients":
         result = bench.run_gradients(options, tasks=args.tasks, seconds=args.seconds, repeats=args.repeats,

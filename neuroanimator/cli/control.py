@@ -219,31 +219,23 @@ def _run_baselines(names, problem, result, args) -> dict:
     """Each baseline for `--baseline-budget` times BPTT's synthesis time (compilation
     excluded), timed where it first matches the objective BPTT's controller reached on
     physics open loop; the best controller it found is replayed on physics."""
-    from ..control import run_baseline
+    from ..control import baselines_in_budget
 
     budget = args.baseline_budget * result.synthesis.seconds
     target = result.open_loop.objective
     print(f"  baselines on physics, each for {budget:.1f} s ({args.baseline_budget:g}x BPTT's synthesis), "
           f"against BPTT's objective on physics, {target:.4g}:")
-    record: dict = {"budget_seconds": budget, "budget_factor": args.baseline_budget, "bptt_objective": target}
-    for name in names:
-        # No target to stop at: each spends its budget, and the milestone times BPTT's value.
-        found = run_baseline(name, problem, float("-inf"), max_evaluations=10**9, max_seconds=budget,
-                             seed=args.seed, milestones={"bptt": target})
+
+    def report(name, found, entry):
         bptt = found.milestones["bptt"]
-        entry = {"objective": found.best, "evaluations": found.evaluations, "iterations": found.iterations,
-                 "seconds": found.seconds, "seconds_to_bptt": bptt["seconds"],
-                 "evaluations_to_bptt": bptt["evaluations"]}
-        if found.variables is not None:
-            replayed = problem.replay(problem.controls(found.variables), found.seconds, found.evaluations)
-            entry.update(errors=replayed.errors, met=replayed.met)
-        record[name] = entry
         errors = ", ".join(f"{k} {v:.3g}" for k, v in entry.get("errors", {}).items())
         matched = ("never matched BPTT's" if bptt["seconds"] is None
                    else f"matched BPTT's after {bptt['seconds']:.1f} s")
         print(f"    {name:<20} objective {found.best:.4g} after {found.evaluations} animations ({matched})"
               + (f"; {errors}" if errors else ""))
-    return record
+
+    record = baselines_in_budget(problem, names, budget, target, seed=args.seed, report=report)
+    return {"budget_seconds": budget, "budget_factor": args.baseline_budget, "bptt_objective": target, **record}
 
 
 def run(args):

@@ -2,6 +2,7 @@
 
 from . import tasks as tasks  # registers the shipped tasks
 from ._baselines import BASELINES as BASELINES
+from ._baselines import baselines_in_budget as baselines_in_budget
 from ._baselines import run_baseline as run_baseline
 from ._controller import Controller as Controller
 from ._objective import Objective as Objective

@@ -129,3 +129,28 @@ def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 50
     return BaselineResult(name, tracker.evaluations, iterations or tracker.evaluations, seconds, tracker.best,
                           hit is not None, hit[0] if hit else None, hit[1] if hit else None, tracker.history,
                           tracker.milestones, variables)
+
+
+def baselines_in_budget(problem, names, budget_seconds: float, target: float, *, seed: int = 0,
+                        report=None) -> dict:
+    """Each baseline in `names` on physics for `budget_seconds` (no target to stop at: each
+    spends its budget), timed where it first matches `target` (the objective BPTT's
+    controller reached on physics); the best controller each found is replayed on physics.
+    `report(name, found, entry)`, where given, is called after each. Returns per baseline its
+    objective, evaluations, iterations, seconds, `seconds_to_bptt`, `evaluations_to_bptt`
+    and the replay's `errors` and `met`."""
+    record: dict = {}
+    for name in names:
+        found = run_baseline(name, problem, float("-inf"), max_evaluations=10**9, max_seconds=budget_seconds,
+                             seed=seed, milestones={"bptt": target})
+        bptt = found.milestones["bptt"]
+        entry = {"objective": found.best, "evaluations": found.evaluations, "iterations": found.iterations,
+                 "seconds": found.seconds, "seconds_to_bptt": bptt["seconds"],
+                 "evaluations_to_bptt": bptt["evaluations"]}
+        if found.variables is not None:
+            replayed = problem.replay(problem.controls(found.variables), found.seconds, found.evaluations)
+            entry.update(errors=replayed.errors, met=replayed.met)
+        record[name] = entry
+        if report is not None:
+            report(name, found, entry)
+    return record

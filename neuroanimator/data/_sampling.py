@@ -375,7 +375,7 @@ def _sample_shards(model: AbstractModel, n: int, examples: int, seed: int, run_s
     examples collected and the shards used."""
     per_shard = shard_runs * max(1.0, run_steps / (float(np.mean(LAG_RANGE)) * n))
     collected = used = 0
-    with tqdm(total=examples, desc=f"sampling {model.name} N^{n}", unit="ex", disable=not progress) as bar:
+    with tqdm(total=examples, desc=f"sampling {model.label} N^{n}", unit="ex", disable=not progress) as bar:
         while collected < examples:
             count = math.ceil((examples - collected) / per_shard * 1.1)
             batch = [Shard(used + i, seed, shard_runs, run_steps, n, sampling) for i in range(count)]
@@ -425,7 +425,7 @@ def _sample_run_windows(model: AbstractModel, n: int, steps: int, runs: int, sec
     u = typical_controls(model, rng, runs, super_steps, model.dt * n, **_control_options(sampling))
     f = smooth_random_inputs(rng, layout.force, runs, super_steps, model.dt * n)
     trajectory = super_step_runs(model, s0, u, f, n, map=map, chunk=SHARD_RUNS, progress=progress,
-                                 desc=f"sampling {model.name} windows")
+                                 desc=f"sampling {model.label} windows")
     window_states, (window_controls, window_forces) = _cut_windows(trajectory, [u, f], steps)
     per_run = super_steps - steps + 1
     validation_runs = max(1, round(runs * fractions[1] / (fractions[0] + fractions[1])))
@@ -454,7 +454,7 @@ def sample_windows(model: AbstractModel, n: int, runs: int, seconds: float, step
     s0 = model.sample_release_states(rng, runs)
     u = typical_controls(model, rng, runs, super_steps, model.dt * n)
     trajectory = super_step_runs(model, s0, u, None, n, map=map, chunk=SHARD_RUNS, progress=progress,
-                                 desc=f"sampling {model.name} windows")
+                                 desc=f"sampling {model.label} windows")
     window_states, (window_controls,) = _cut_windows(trajectory, [u], steps)
     return {"states": window_states.astype(np.float32), "controls": window_controls.astype(np.float32),
             "run_states": trajectory.astype(np.float32), "run_controls": u.astype(np.float32)}

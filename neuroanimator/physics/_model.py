@@ -58,6 +58,12 @@ class AbstractModel(abc.ABC):
         start distributions where it has several."""
 
     @property
+    def label(self) -> str:
+        """How progress bars and messages name the model: the registered name, or the MJCF
+        file's name without its folder."""
+        return self.name.replace("\\", "/").rsplit("/", 1)[-1]
+
+    @property
     def run_band(self) -> tuple[str, float, float] | None:
         """`(state variable, low, high)`: a training run ends where that variable leaves the
         band (a body fallen below a height), or None: runs last their length."""

@@ -8,6 +8,7 @@ from .._zoo_settings import (
     ROOT_LIMIT_M,
     SPEEDUP_TARGET,
     TRAIN_TARGET_SECONDS,
+    TRAVEL_BASELINE_FACTOR,
     ZOO_SETTINGS,
 )
 from ._format import _prose, _run_header, _runs, _table
@@ -23,9 +24,9 @@ def _zoo_section(result: dict, relative) -> str:
         "",
         _prose(
             "MJCF files no one here wrote, by default gymnasium's half_cheetah, hopper and swimmer, each "
-            "loaded, sampled and trained with one set of settings (" + ", ".join(f"{k} {v}" for k, v in
-                                                                                  ZOO_SETTINGS.items())
-            + "). Sampling and training start from an empty cache (target: within "
+            "loaded, sampled and trained with one set of settings (now " + ", ".join(
+                f"{k} {v}" for k, v in ZOO_SETTINGS.items()) + "; each row names its examples and hidden "
+            "units). Sampling and training start from an empty cache (target: within "
             f"{TRAIN_TARGET_SECONDS:g} s on 2 cores). Fidelity: trials under fresh random controls from the "
             "model's own starts, the mean error per state group, and the valid horizon, the median over "
             f"the trials of the time until the root's position error exceeds {ROOT_LIMIT_M:g} m or any "
@@ -37,10 +38,11 @@ def _zoo_section(result: dict, relative) -> str:
     for command, machine, rows in _runs(result, result["rows"]):
         text += [_run_header(command, machine), ""]
         text += [_table(
-            ["model", "N", "DT s", "examples", "sampling s", "training s", "within target", "one-step loss",
+            ["model", "N", "DT s", "examples", "hidden", "sampling s", "training s", "within target", "one-step loss",
              "root position error m", "joint angle error rad", "valid horizon s", "physics' own s", "met",
              "speed-up", "met", "batched speed-up", "video"],
-            [[r["model"], r["n"], r["n"] * r["dt"], r["examples"], r["data_seconds"], r["train_seconds"],
+            [[r["model"], r["n"], r["n"] * r["dt"], r["examples"], r.get("hidden"), r["data_seconds"],
+              r["train_seconds"],
               r["data_seconds"] + r["train_seconds"] <= TRAIN_TARGET_SECONDS, r["validation_loss"],
               _group(r, "groups", "position (m)", "positions (m)"), _group(r, "groups", "joint positions (rad)"),
               r["valid_horizon"], r["floor_valid_horizon"], r["valid_horizon"] >= HORIZON_TARGET_SECONDS,
@@ -49,4 +51,33 @@ def _zoo_section(result: dict, relative) -> str:
         first = rows[0]
         text += [(f"{first['trials']} trials of {first['seconds']:g} s; speed-up over {first['physical_steps']:,} "
                  f"simulator steps, batched: {first['batch']} trajectories."), ""]
+    if result.get("travel"):
+        text += _travel_section(result, relative)
     return "\n".join(text)
+
+
+def _travel_section(result: dict, relative) -> list[str]:
+    text = [
+        "### `travel` on the zoo's models",
+        "",
+        _prose(
+            "`neuroanimator control travel --model FILE.xml` with its defaults (goal heading 0, 5 s): the task "
+            "emulator trained and refined on first use (its seconds from an empty cache), the distance BPTT's "
+            "plan promised on it, what physics travelled replaying the plan open loop (target: at least 80% "
+            "of the promise) and re-planned every super step, and the farthest that a gradient-free baseline "
+            f"on physics (simulated annealing, Nelder-Mead, CMA-ES) travelled in {TRAVEL_BASELINE_FACTOR:g}x "
+            "BPTT's synthesis time (target: BPTT's open-loop replay goes farther). The video shows the "
+            "open-loop replay (left) beside the plan."),
+        "",
+    ]
+    for command, machine, rows in _runs(result, result["travel"]):
+        text += [_run_header(command, machine), ""]
+        text += [_table(
+            ["model", "N", "emulator s", "BPTT s", "planned m", "physics open loop m", "kept", "met",
+             "re-planned m", "baseline s", "best baseline", "its distance m", "farther", "video"],
+            [[r["model"], r["n"], r["emulator_seconds"], r["synthesis_seconds"], r["planned"], r["open_loop"],
+              f"{r['open_loop'] / r['planned']:.0%}", r["met"], r["closed_loop"], r["baseline_seconds"],
+              r["best_baseline"], r["best_baseline_distance"],
+              None if r["best_baseline_distance"] is None else r["open_loop"] > r["best_baseline_distance"],
+              f"[mp4]({relative(r['video'])})" if r.get("video") else None] for r in rows]), ""]
+    return text

@@ -21,10 +21,12 @@ from .._objective import _active
 # of the promised distance against 40%).
 SUPER_STEP_SECONDS = 0.05
 # The emulator such a task trains on first use (`EmulatorSettings.training`, over the
-# benchmark's defaults), in about a minute on two cores. On gymnasium's half_cheetah, 60,000
+# benchmark's defaults), in one to two minutes on two cores. On gymnasium's half_cheetah, 60,000
 # examples and 128 units with noise injection halved the one-step validation loss of 20,000
-# and 64 (0.08 against 0.16).
-TRAINING = {"examples": 60_000, "hidden": 128, "input_noise": 0.05, "max_epochs": 100, "patience": 20}
+# and 64 (0.08 against 0.16); 256 units trained up to 300 epochs (all 100 were used before)
+# kept 83% of `travel`'s plan on physics instead of 68%, and 93% on the swimmer instead of
+# 12% (docs/design.md, Tasks for any model).
+TRAINING = {"examples": 60_000, "hidden": 256, "input_noise": 0.05, "max_epochs": 300, "patience": 40}
 # The controller's knots: one every this many seconds per actuator, the fastest that the
 # training data's random controls change (`physics.smooth_random_inputs`).
 KNOT_SECONDS = 0.25
