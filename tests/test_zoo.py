@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from neuroanimator.bench import BenchOptions, run_zoo
-from neuroanimator.bench._zoo import valid_horizon
+from neuroanimator.bench._zoo import travel_row, valid_horizon
 from neuroanimator.cli import main
 from neuroanimator.data import generate, suggested_super_step
 from neuroanimator.physics import Layout, PlanarFrame, load_model, state_groups
@@ -116,6 +116,15 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     report = (tmp_path / "BENCHMARKS.md").read_text()
     assert "## Any MuJoCo model: the zoo" in report and "| walker2link | 40 | 0.2 | 400 | 8 |" in report
     assert "### `travel` on the zoo's models" in report and "| walker2link | 10 |" in report
+
+
+def test_zoo_skips_travel_for_a_model_without_actuators(tmp_path, capsys):
+    path = tmp_path / "limp.xml"
+    path.write_text(WALKER.split("<actuator>")[0] + "</mujoco>")
+    options = BenchOptions(models=(), out=tmp_path, command="test zoo", progress=False)
+    assert travel_row(load_model(str(path)), str(path), options, seconds=0.5, video=None) is None
+    err = capsys.readouterr().err
+    assert "no travel row for limp" in err and "no actuators" in err
 
 
 def test_zoo_bad_models_are_one_line_errors(tmp_path, capsys):

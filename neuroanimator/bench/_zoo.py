@@ -23,6 +23,7 @@ synthesis time, with a video of the open-loop replay beside the plan.
 from __future__ import annotations
 
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -145,13 +146,19 @@ def zoo_row(model: AbstractModel, name: str, n: int, options: BenchOptions, *, t
 
 
 def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, seconds: float | None,
-               video: Path | None) -> dict:
+               video: Path | None) -> dict | None:
     """`travel` on one model over `seconds` (None: the task's default): its task emulator
     (from the cache or trained and refined now, the command line's settings over the
     task's), BPTT's plan replayed on physics open loop and re-planned every super step, and
-    each baseline on physics for `TRAVEL_BASELINE_FACTOR` times BPTT's synthesis time."""
+    each baseline on physics for `TRAVEL_BASELINE_FACTOR` times BPTT's synthesis time. None,
+    with a line on stderr, for a model `travel` is not for (no actuators, a root that does
+    not move)."""
     assert options.cache is not None  # BenchOptions sets it
-    task = task_for("travel", model, seconds=seconds)
+    try:
+        task = task_for("travel", model, seconds=seconds)
+    except NeuroAnimatorError as e:
+        tqdm.write(f"bench zoo: no travel row for {label(name)}: {e}", file=sys.stderr)
+        return None
     emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
                                      progress=options.progress, map=options.map)
     goal = task.check_goal(task.default_goal)
@@ -215,7 +222,8 @@ def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, supe
         for path, model in zip(paths, loaded) if travel else ():
             bar.set_postfix_str(f"{label(path)} travel")
             clip = options.out / "zoo" / f"{label(path)}-travel.mp4" if video else None
-            travels.append(travel_row(model, path, options, seconds=travel_seconds, video=clip))
+            trip = travel_row(model, path, options, seconds=travel_seconds, video=clip)
+            travels += [trip] if trip is not None else []
             bar.update(1)
     earlier = earlier_result(options, "zoo")
     ran = {(r["model"], r["n"]) for r in rows}
@@ -243,7 +251,7 @@ def zoo_summary(result: dict) -> str:
                       f"{'best baseline m':>16}")]
         for r in result["travel"]:
             best = r["best_baseline_distance"]
-            lines.append(f"{r['model']:<14}{r['planned']:>10.2f}{r['open_loop']:>12.2f}"
-                         f"{r['open_loop'] / r['planned']:>7.0%}{r['closed_loop']:>13.2f}"
+            kept = f"{r['open_loop'] / r['planned']:>7.0%}" if r["planned"] > 0 else f"{'-':>7}"
+            lines.append(f"{r['model']:<14}{r['planned']:>10.2f}{r['open_loop']:>12.2f}{kept}{r['closed_loop']:>13.2f}"
                          + (f"{best:>16.2f} ({r['best_baseline']})" if best is not None else f"{'-':>16}"))
     return "\n".join(lines)

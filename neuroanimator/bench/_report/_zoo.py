@@ -76,7 +76,7 @@ def _travel_section(result: dict, relative) -> list[str]:
             ["model", "N", "emulator s", "BPTT s", "planned m", "physics open loop m", "kept", "met",
              "re-planned m", "baseline s", "best baseline", "its distance m", "farther", "video"],
             [[r["model"], r["n"], r["emulator_seconds"], r["synthesis_seconds"], r["planned"], r["open_loop"],
-              f"{r['open_loop'] / r['planned']:.0%}", r["met"], r["closed_loop"], r["baseline_seconds"],
+              f"{r['open_loop'] / r['planned']:.0%}" if r["planned"] > 0 else None, r["met"], r["closed_loop"], r["baseline_seconds"],
               r["best_baseline"], r["best_baseline_distance"],
               None if r["best_baseline_distance"] is None else r["open_loop"] > r["best_baseline_distance"],
               f"[mp4]({relative(r['video'])})" if r.get("video") else None] for r in rows]), ""]
