@@ -117,7 +117,7 @@ def _commands(files):
                    "--max-seconds": NUMBERS, "--input-noise": NUMBERS, "--train-seed": NUMBERS,
                    "--rollout": NUMBERS, "--init": INPUTS, "--rollout-epochs": NUMBERS,
                    "--rollout-lr": NUMBERS, "--rollout-batch-size": NUMBERS, "--rollout-noise": NUMBERS,
-                   "--rollout-scale": ["group", "variable", "x"]}),
+                   "--rollout-scale": ["group", "variable", "x"], "--selection": ["group", "x"]}),
         "emulate": (["--checkpoint", str(ckpt), "--seconds", "2", "--no-video", "--out", "OUT:em"],
                     {"--checkpoint": INPUTS, "--model": ["pendulum-active", "lander", "nonesuch"], "--n": NUMBERS,
                      "--seconds": NUMBERS, "--fps": NUMBERS, "--seed": NUMBERS,

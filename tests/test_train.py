@@ -211,6 +211,29 @@ def test_a_killed_multistep_run_resumes_where_it_stopped(windowed_dataset, tmp_p
                         progress=False)
 
 
+def test_selection_by_group_counts_errors_in_each_groups_unit(small_dataset, tmp_path):
+    """The weights turn each output's normalised squared error into its group's unit: within a
+    group they average 1 (the group scale is the root mean square of its spreads), and the
+    weighted error of a change equals the squared physical error over the squared scale."""
+    from neuroanimator import NeuroAnimatorError
+    from neuroanimator.physics import state_groups
+    from neuroanimator.train import group_weights
+
+    emulator, meta = train(small_dataset, tmp_path / "g.npz", TrainConfig(hidden=8, max_epochs=3, selection="group"),
+                           progress=False)
+    assert meta["training"]["selection"] == "group" and meta["progress"]["scores"]
+    assert meta["progress"]["best_score"] == min(meta["progress"]["scores"])
+    std = np.asarray(emulator.sigma_output.std, np.float64)
+    weights = group_weights(emulator)
+    for indices in state_groups(emulator.layout).values():
+        scale = np.sqrt(np.mean(std[indices] ** 2))
+        assert np.mean(weights[indices]) == pytest.approx(1.0)
+        error = np.arange(1.0, len(indices) + 1)  # a physical error per output of the group
+        assert np.sum(weights[indices] * (error / std[indices]) ** 2) == pytest.approx(np.sum(error ** 2) / scale ** 2)
+    with pytest.raises(NeuroAnimatorError, match="unknown selection 'best'"):
+        TrainConfig(selection="best")
+
+
 def test_a_rollout_scale_outside_the_known_ones_is_a_one_line_error():
     from neuroanimator import NeuroAnimatorError
     from neuroanimator.train import ROLLOUT_SCALES, RolloutConfig

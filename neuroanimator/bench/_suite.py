@@ -129,6 +129,8 @@ def _training_json(config: TrainConfig) -> dict:
     training = dataclasses.asdict(config)
     if training.get("loss") == "mse":
         del training["loss"]
+    if training.get("selection") == "variable":
+        del training["selection"]
     return training
 
 

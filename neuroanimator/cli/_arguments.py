@@ -29,7 +29,7 @@ def model_argument(parser, default="pendulum-active", required=False):
 
 def train_arguments(p, **defaults):
     """The network and training options, with `TrainConfig`'s defaults (or `defaults`)."""
-    from ..train import METHODS, TrainConfig
+    from ..train import METHODS, SELECTIONS, TrainConfig
 
     d = TrainConfig(**defaults)
 
@@ -59,6 +59,10 @@ def train_arguments(p, **defaults):
     g.add_argument("--loss", default=d.loss, choices=["mse", "huber"],
                    help="training loss on the normalised state change: mse (paper) or huber (squared within one "
                         "normalised unit, linear beyond: unfittable outliers pull less; beyond the paper)")
+    g.add_argument("--selection", default=d.selection, choices=SELECTIONS,
+                   help="the validation loss that keeps the best epoch and stops early: variable (default, the "
+                        "training loss) or group: each output's error in its state group's unit (m, rad, m/s, "
+                        "rad/s), so that an unpredictable small variable does not pick the epoch (beyond the paper)")
     g.add_argument("--input-noise", type=kind("input_noise"), default=d.input_noise,
                    help="train on input states perturbed by this many standard deviations of each variable's "
                         "one-step change, targets to the true next state (beyond the paper; default 0: off)")
@@ -73,7 +77,7 @@ def train_config(args):
         method=args.method, hidden=args.hidden, depth=args.depth, activation=args.activation,
         learning_rate=args.lr, momentum=args.momentum, batch_size=args.batch_size, max_epochs=args.max_epochs,
         patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation,
-        input_noise=args.input_noise, loss=args.loss, seed=args.train_seed,
+        input_noise=args.input_noise, loss=args.loss, selection=args.selection, seed=args.train_seed,
     )
 
 

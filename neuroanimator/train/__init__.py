@@ -15,7 +15,9 @@ from ._rollout import RolloutConfig as RolloutConfig
 from ._rollout import train_multistep as train_multistep
 from ._rollout import train_rollout as train_rollout
 from ._train import METHODS as METHODS
+from ._train import SELECTIONS as SELECTIONS
 from ._train import TrainConfig as TrainConfig
+from ._train import group_weights as group_weights
 from ._train import optimizer as optimizer
 from ._train import train as train
 from ._train import validation_loss as validation_loss

@@ -32,6 +32,7 @@ from .._checks import COUNT, NON_NEGATIVE, OPTIONAL_SECONDS, SEED, Range, check_
 from .._errors import NeuroAnimatorError
 from ..data import Dataset
 from ..emulator import Emulator, emulator_metadata
+from ..physics import state_groups
 from ._loop import Budget, Checkpointer, Problem, adam_over_budget, run
 
 METHODS = ("adam", "sgd-momentum", "lbfgs")
@@ -39,6 +40,7 @@ NORMALISATIONS = ("per-variable", "pooled", "robust")
 LOSSES = ("mse", "huber")
 _DEFAULT_LR = {"adam": 3e-3, "sgd-momentum": 0.02, "lbfgs": 1.0}
 _DEFAULT_BATCH = {"adam": 64, "sgd-momentum": 30, "lbfgs": 0}
+SELECTIONS = ("variable", "group")  # `TrainConfig.selection`
 
 
 @dataclasses.dataclass
@@ -71,10 +73,18 @@ class TrainConfig:
     # T_0: emulate a free body in its local frame (paper sec. 3.2); False keeps world
     # coordinates, to measure what the frame buys. No effect on models fixed in the world.
     local_frame: bool = True
+    # Which validation loss keeps the best epoch and stops training early (an option beyond
+    # the paper): "variable", the training loss, each output in units of its own spread; or
+    # "group", each output's error in its state group's unit (m, rad, m/s, rad/s: the root
+    # mean square of the group's spreads), so that a variable that no network can predict (a
+    # truck's millimetre suspension jitter) does not choose the epoch for the position.
+    selection: str = "variable"
     seed: int = dataclasses.field(default=0, metadata=SEED.field())
 
     def __post_init__(self):
         check_fields(self)
+        if self.selection not in SELECTIONS:
+            raise NeuroAnimatorError(f"unknown selection {self.selection!r}: use one of {', '.join(SELECTIONS)}")
 
     def resolved(self) -> TrainConfig:
         if self.method not in METHODS:
@@ -132,6 +142,20 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
     x, y = prepare(emulator, split)
     params, static = eqx.partition(emulator.network, eqx.is_inexact_array)
     return float(eqx.filter_jit(_loss)(params, static, x, y))
+
+
+def group_weights(emulator: Emulator) -> np.ndarray:
+    """Per network output, the weight `(std / group scale)^2` that turns its normalised
+    squared error into one in its state group's unit (`physics.state_groups`; the group's
+    scale is the root mean square of its outputs' spreads); 1 for an output in no group."""
+    std = np.asarray(emulator.sigma_output.std, np.float64)
+    weights = np.ones_like(std)
+    for indices in state_groups(emulator.layout).values():
+        indices = list(indices)
+        scale = np.sqrt(np.mean(std[indices] ** 2))
+        if scale > 0:
+            weights[indices] = (std[indices] / scale) ** 2
+    return weights
 
 
 def _check_network_memory(dataset: Dataset, config: TrainConfig) -> None:
@@ -212,8 +236,14 @@ def train(
     }
     checkpoint = None if checkpoint_path is None else Checkpointer(checkpoint_path, emulator_with, metadata,
                                                                    match=("dataset", "training"))
-    state = run(problem, params, optimizer(config), budget, key=key, checkpoint=checkpoint, resume=resume,
-                progress=progress)
+    select = None
+    if config.selection == "group":
+        weights = jnp.asarray(group_weights(emulator), jnp.float32)
+        xv, yv = problem.validation
+        grouped = jax.jit(lambda p: jnp.mean(weights * (jax.vmap(eqx.combine(p, static))(xv) - yv) ** 2))
+        select = lambda p: float(grouped(p))
+    state = run(problem, params, optimizer(config), budget, key=key, select=select, checkpoint=checkpoint,
+                resume=resume, progress=progress)
     p = state.progress
     best = emulator_with(state.best_params)
     return best, {**metadata, **emulator_metadata(best), "progress": p, "validation_loss": p["best_validation"]}
