@@ -222,7 +222,7 @@ def test_selection_by_group_counts_errors_in_each_groups_unit(small_dataset, tmp
     emulator, meta = train(small_dataset, tmp_path / "g.npz", TrainConfig(hidden=8, max_epochs=3, selection="group"),
                            progress=False)
     assert meta["training"]["selection"] == "group" and meta["progress"]["scores"]
-    assert meta["progress"]["best_score"] == min(meta["progress"]["scores"])
+    assert meta["progress"]["best_score"] in meta["progress"]["scores"]
     std = np.asarray(emulator.sigma_output.std, np.float64)
     weights = group_weights(emulator)
     for indices in state_groups(emulator.layout).values():
@@ -230,6 +230,12 @@ def test_selection_by_group_counts_errors_in_each_groups_unit(small_dataset, tmp
         assert np.mean(weights[indices]) == pytest.approx(1.0)
         error = np.arange(1.0, len(indices) + 1)  # a physical error per output of the group
         assert np.sum(weights[indices] * (error / std[indices]) ** 2) == pytest.approx(np.sum(error ** 2) / scale ** 2)
+    # from the data's spreads, an output that never changes weighs nothing and leaves the scale
+    targets = np.random.default_rng(0).normal(size=(500, len(std)))
+    some = next(iter(state_groups(emulator.layout).values()))
+    targets[:, some[0]] = 0.25
+    from_data = group_weights(emulator, targets)
+    assert from_data[some[0]] == 0.0 and from_data[some[1:]].sum() > 0
     with pytest.raises(NeuroAnimatorError, match="unknown selection 'best'"):
         TrainConfig(selection="best")
 

@@ -108,7 +108,9 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     assert set(trip["baselines"]) == {"simulated-annealing", "nelder-mead", "cma-es"}
     reached = {b: r["errors"]["distance"] for b, r in trip["baselines"].items()}
     assert trip["best_baseline_distance"] == max(reached.values()) == reached[trip["best_baseline"]]
-    assert trip["met"] == (trip["open_loop"] >= 0.8 * trip["planned"] and trip["planned"] > 0)
+    assert trip["met"] == (trip["shortfall"] <= 0.2)  # the task's own test: 80% of a plan that went somewhere
+    assert trip["shortfall"] == pytest.approx(max(0.0, 1 - trip["open_loop"] / trip["planned"])) or (
+        trip["shortfall"] == float("inf"))
     again = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False,
                     travel=False, **FAST)
     assert again["rows"][0]["cached"] and again["rows"][0]["validation_loss"] == row["validation_loss"]

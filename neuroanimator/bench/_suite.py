@@ -21,7 +21,7 @@ from ..control import refine
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
-from ..train import RolloutConfig, TrainConfig, train, train_multistep
+from ..train import RolloutConfig, TrainConfig, train, train_multistep, training_record
 from ._machine import machine_info
 
 PENDULUMS = ("pendulum-passive", "pendulum-active")
@@ -126,11 +126,9 @@ def _key(payload: dict) -> str:
 def _training_json(config: TrainConfig) -> dict:
     """The training settings of a spec; settings added later are left out at their defaults,
     so that the cache keys of emulators trained before them stay valid."""
-    training = dataclasses.asdict(config)
+    training = training_record(config)
     if training.get("loss") == "mse":
         del training["loss"]
-    if training.get("selection") == "variable":
-        del training["selection"]
     return training
 
 

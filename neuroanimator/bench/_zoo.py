@@ -160,11 +160,11 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
         tqdm.write(f"bench zoo: no travel row for {label(name)}: {e}", file=sys.stderr)
         return None
     emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
-                                     progress=options.progress, map=options.map)
+                                     retrain=options.retrain, progress=options.progress, map=options.map)
     goal = task.check_goal(task.default_goal)
     problem = TaskProblem(task, model, emulator, goal, task.synthesis.method)
-    result = solve(problem, progress=False)
-    closed = solve(problem, replan_every=1, progress=False).closed_loop
+    result = solve(problem, replan_every=1, progress=False)
+    closed = result.closed_loop
     assert closed is not None  # re-planned every super step
     synthesis = result.synthesis
     budget = TRAVEL_BASELINE_FACTOR * synthesis.seconds
@@ -176,7 +176,8 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
         "emulator_seconds": record["train_seconds"] + record["data_seconds"], "cached": record["cached"],
         "synthesis_seconds": synthesis.seconds, "compile_seconds": synthesis.compile_seconds,
         "iterations": synthesis.iterations, "planned": result.open_loop.errors["planned_distance"],
-        "open_loop": result.open_loop.errors["distance"], "met": result.open_loop.met,
+        "open_loop": result.open_loop.errors["distance"], "shortfall": result.open_loop.errors["shortfall"],
+        "met": result.open_loop.met,
         "closed_loop": closed.errors["distance"], "closed_loop_seconds": closed.seconds,
         "baseline_seconds": budget, "baselines": baselines, "best_baseline": best,
         "best_baseline_distance": reached.get(best) if best else None,
@@ -251,7 +252,7 @@ def zoo_summary(result: dict) -> str:
                       f"{'best baseline m':>16}")]
         for r in result["travel"]:
             best = r["best_baseline_distance"]
-            kept = f"{r['open_loop'] / r['planned']:>7.0%}" if r["planned"] > 0 else f"{'-':>7}"
+            kept = f"{1 - r['shortfall']:>7.0%}" if np.isfinite(r["shortfall"]) else f"{'-':>7}"
             lines.append(f"{r['model']:<14}{r['planned']:>10.2f}{r['open_loop']:>12.2f}{kept}{r['closed_loop']:>13.2f}"
                          + (f"{best:>16.2f} ({r['best_baseline']})" if best is not None else f"{'-':>16}"))
     return "\n".join(lines)

@@ -73,8 +73,9 @@ def run(args):
             raise NeuroAnimatorError("--init and --regularise are options of multi-step training: add --rollout K")
         _, meta = train(ds, args.out, train_config(args), resume=args.resume)
         p = meta["progress"]
-        print(f"wrote {args.out}: {meta['model']} N^{meta['n']}, {p['epoch']} epochs, best validation loss "
-              f"{meta['validation_loss']:.3e} (normalised MSE) at epoch {p['best_epoch']}, "
+        by = " (kept by the group-scaled loss)" if args.selection == "group" else ""
+        print(f"wrote {args.out}: {meta['model']} N^{meta['n']}, {p['epoch']} epochs, kept epoch {p['best_epoch']}"
+              f"{by}, validation loss {meta['validation_loss']:.3e} (normalised MSE), "
               f"{time.perf_counter() - t:.1f} s this run")
         return
     _, meta = _multistep(args, ds)

@@ -23,7 +23,7 @@ from ..control import TASKS
 from ..data import generate
 from ..emulator import load_checkpoint, save_checkpoint
 from ..physics import load_model
-from ..train import TrainConfig, train
+from ..train import TrainConfig, train, training_record
 
 CACHE_VARIABLE = "NEUROANIMATOR_CACHE"
 N = 50  # the super timestep of the tasks' emulators
@@ -85,7 +85,7 @@ def default_checkpoint(model_name: str, *, settings: dict[str, Any] | None = Non
     settings = default_settings(model_name) if settings is None else dict(settings)
     examples, sampling, config = _split({**settings, "seed": seed})
     record = {"version": _VERSION, "model": model.cache_key, "n": N, "examples": examples, "seed": seed,
-              "sampling": sampling, "training": dataclasses.asdict(config)}
+              "sampling": sampling, "training": training_record(config)}
     key = hashlib.sha256(json.dumps(record, sort_keys=True, default=list).encode()).hexdigest()[:12]
     folder = cache_dir() if folder is None else Path(folder)
     path = folder / f"{Path(model.name).stem}-N{N}-{key}.npz"

@@ -20,4 +20,5 @@ from ._train import TrainConfig as TrainConfig
 from ._train import group_weights as group_weights
 from ._train import optimizer as optimizer
 from ._train import train as train
+from ._train import training_record as training_record
 from ._train import validation_loss as validation_loss

@@ -144,17 +144,32 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
     return float(eqx.filter_jit(_loss)(params, static, x, y))
 
 
-def group_weights(emulator: Emulator) -> np.ndarray:
+def training_record(config: TrainConfig) -> dict:
+    """`config` as checkpoints and cache keys record it: every field, except a field added
+    later at its default (`selection`), so that a run checkpointed before it resumes, and
+    keys made before it stay valid."""
+    record = dataclasses.asdict(config)
+    if record.get("selection") == "variable":
+        del record["selection"]
+    return record
+
+
+def group_weights(emulator: Emulator, targets: np.ndarray | None = None) -> np.ndarray:
     """Per network output, the weight `(std / group scale)^2` that turns its normalised
     squared error into one in its state group's unit (`physics.state_groups`; the group's
-    scale is the root mean square of its outputs' spreads); 1 for an output in no group."""
+    scale is the root mean square of its outputs' spreads); 1 for an output in no group.
+
+    `targets`: the normalised training targets `(examples, outputs)`. With them the spreads
+    are the data's, so that an output that never changes (whose `T_sigma` scale is 1 by
+    convention) neither sets its group's scale nor weighs in (weight 0)."""
     std = np.asarray(emulator.sigma_output.std, np.float64)
+    spread = std if targets is None else std * np.asarray(targets, np.float64).std(axis=0)
     weights = np.ones_like(std)
     for indices in state_groups(emulator.layout).values():
         indices = list(indices)
-        scale = np.sqrt(np.mean(std[indices] ** 2))
+        scale = np.sqrt(np.mean(spread[indices] ** 2))
         if scale > 0:
-            weights[indices] = (std[indices] / scale) ** 2
+            weights[indices] = np.where(spread[indices] > 0, (std[indices] / scale) ** 2, 0.0)
     return weights
 
 
@@ -231,14 +246,14 @@ def train(
         "model_hash": dataset.metadata["model_hash"],
         "seed": config.seed,
         "dataset": {"sha256": dataset_hash, "seed": dataset.metadata["seed"], "examples": dataset.metadata["examples"]},
-        "training": dataclasses.asdict(config),
+        "training": training_record(config),
         **({"fine_tuned": True} if init is not None else {}),
     }
     checkpoint = None if checkpoint_path is None else Checkpointer(checkpoint_path, emulator_with, metadata,
                                                                    match=("dataset", "training"))
     select = None
     if config.selection == "group":
-        weights = jnp.asarray(group_weights(emulator), jnp.float32)
+        weights = jnp.asarray(group_weights(emulator, np.asarray(problem.data[1])), jnp.float32)
         xv, yv = problem.validation
         grouped = jax.jit(lambda p: jnp.mean(weights * (jax.vmap(eqx.combine(p, static))(xv) - yv) ** 2))
         select = lambda p: float(grouped(p))

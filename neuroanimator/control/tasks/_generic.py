@@ -25,7 +25,8 @@ SUPER_STEP_SECONDS = 0.05
 # examples and 128 units with noise injection halved the one-step validation loss of 20,000
 # and 64 (0.08 against 0.16); 256 units trained up to 300 epochs (all 100 were used before)
 # kept 83% of `travel`'s plan on physics instead of 68%, and 93% on the swimmer instead of
-# 12% (docs/design.md, Tasks for any model).
+# 12% (docs/design.md, Tasks for any model). `reach` shares these settings; it was not
+# measured again with them.
 TRAINING = {"examples": 60_000, "hidden": 256, "input_noise": 0.05, "max_epochs": 300, "patience": 40}
 # The controller's knots: one every this many seconds per actuator, the fastest that the
 # training data's random controls change (`physics.smooth_random_inputs`).
