@@ -53,6 +53,22 @@ def test_emulate_writes_video_plot_and_summary(trained, tmp_path):
     assert_one_line_error(again, "exists")
 
 
+def test_ctrl_c_inside_a_ctypes_call_is_an_interruption(monkeypatch, capsys):
+    """ctypes turns a KeyboardInterrupt raised while it converts a call's arguments (OpenGL,
+    rendering) into an ArgumentError; that is still the user's Ctrl-C, not a bug."""
+    import ctypes
+
+    from neuroanimator.cli import main, models
+
+    def interrupted(args):
+        raise ctypes.ArgumentError("argument 1: KeyboardInterrupt: ")
+
+    monkeypatch.setattr(models, "run", interrupted)
+    assert main(["models"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "internal error" not in err
+
+
 def test_unknown_model(tmp_path):
     assert_one_line_error(run_cli("generate", "--model", "pendulum-quadruple", "--out", tmp_path / "d.npz"),
                           "unknown model")

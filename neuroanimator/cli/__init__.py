@@ -6,6 +6,7 @@ first, so that the models and tasks they register are known to every command."""
 
 from __future__ import annotations
 
+import ctypes
 import os
 import sys
 
@@ -67,6 +68,9 @@ def _run(argv) -> int:
         where = f" ({error.filename})" if error.filename else ""
         return _fail(f"{error.strerror or error}{where}")
     except Exception as e:
+        if isinstance(e, ctypes.ArgumentError) and "KeyboardInterrupt" in str(e):
+            # Ctrl-C while a ctypes call (OpenGL, MuJoCo's rendering) converted its arguments
+            raise KeyboardInterrupt from e
         if os.environ.get("NEUROANIMATOR_DEBUG"):
             raise
         first = (str(e).strip().splitlines() or [""])[0]
