@@ -120,6 +120,20 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     assert "### `travel` on the zoo's models" in report and "| walker2link | 10 |" in report
 
 
+def test_travel_kept_share_from_the_shortfall_or_an_older_row():
+    from neuroanimator.bench._zoo import zoo_summary
+    from neuroanimator.bench._zoo_settings import kept_share
+
+    new = {"model": "m", "planned": 2.0, "open_loop": 1.5, "shortfall": 0.25, "closed_loop": 1.8,
+           "best_baseline": None, "best_baseline_distance": None}
+    nowhere = {**new, "shortfall": float("inf")}
+    older = {k: v for k, v in new.items() if k != "shortfall"}  # written before the shortfall was kept
+    assert kept_share(new) == pytest.approx(0.75) and kept_share(nowhere) is None
+    assert kept_share(older) == pytest.approx(0.75) and kept_share({**older, "planned": 0.0}) is None
+    text = zoo_summary({"rows": [], "travel": [new, nowhere, older]})
+    assert text.count("75%") == 2
+
+
 def test_zoo_skips_travel_for_a_model_without_actuators(tmp_path, capsys):
     path = tmp_path / "limp.xml"
     path.write_text(WALKER.split("<actuator>")[0] + "</mujoco>")

@@ -50,6 +50,7 @@ from ._zoo_settings import (
     ZOO_BATCH_STEPS,
     ZOO_MODELS,
     ZOO_SETTINGS,
+    kept_share,
 )
 
 ZOO_RANGES = {"trials": COUNT, "seconds": SECONDS, "repeats": COUNT, "physical_steps": COUNT, "batch": COUNT,
@@ -252,7 +253,8 @@ def zoo_summary(result: dict) -> str:
                       f"{'best baseline m':>16}")]
         for r in result["travel"]:
             best = r["best_baseline_distance"]
-            kept = f"{1 - r['shortfall']:>7.0%}" if np.isfinite(r["shortfall"]) else f"{'-':>7}"
+            share = kept_share(r)
+            kept = f"{'-':>7}" if share is None else f"{share:>7.0%}"
             lines.append(f"{r['model']:<14}{r['planned']:>10.2f}{r['open_loop']:>12.2f}{kept}{r['closed_loop']:>13.2f}"
                          + (f"{best:>16.2f} ({r['best_baseline']})" if best is not None else f"{'-':>16}"))
     return "\n".join(lines)

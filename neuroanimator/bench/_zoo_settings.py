@@ -1,5 +1,7 @@
 """What `bench zoo` runs and its targets (the bench and its report section share them)."""
 
+import math
+
 ZOO_MODELS = ("half_cheetah", "hopper", "swimmer")
 # One setting for every model: what a user gets from `train --model FILE.xml` at the zoo's size.
 ZOO_SETTINGS = {"examples": 120_000, "hidden": 256, "max_epochs": 300, "patience": 40, "run_seconds": 5.0}
@@ -12,6 +14,17 @@ HORIZON_TARGET_SECONDS = 3.0
 # `travel`: the gradient-free baselines on physics get this many times BPTT's synthesis time,
 # and BPTT's open-loop replay is to go farther than the best of them.
 TRAVEL_BASELINE_FACTOR = 10.0
+
+
+def kept_share(row: dict) -> float | None:
+    """A travel row's share of the plan's distance that physics travelled open loop, where the
+    plan went somewhere (the task's `shortfall` is infinite for a plan that promised under a
+    tenth of the body's size, and then this is None); rows written before the shortfall was
+    recorded give the plain ratio."""
+    shortfall = row.get("shortfall")
+    if shortfall is None:
+        return row["open_loop"] / row["planned"] if row["planned"] > 0 else None
+    return 1.0 - shortfall if math.isfinite(shortfall) else None
 # The batched speed-up: fewer trajectories than Table 2's, for models whose step costs MuJoCo
 # tens of microseconds (gymnasium's hopper: 29 us; 1,024 x 2,000 steps would take half a minute).
 ZOO_BATCH = 256

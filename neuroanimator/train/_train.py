@@ -111,12 +111,14 @@ def optimizer(config: TrainConfig) -> optax.GradientTransformation:
     return optax.lbfgs(learning_rate=config.learning_rate)
 
 
-def _loss(params, static, x, y, kind: str = "mse"):
+def _loss(params, static, x, y, kind: str = "mse", weights=None):
+    """The mean loss of the normalised state change; `weights`: per output, on the squared
+    error (`group_weights`)."""
     network = eqx.combine(params, static)
     residual = jax.vmap(network)(x) - y
     if kind == "huber":
         return jnp.mean(optax.huber_loss(residual, delta=1.0))
-    return jnp.mean(residual ** 2)
+    return jnp.mean(residual ** 2 if weights is None else weights * residual ** 2)
 
 
 def prepare(emulator: Emulator, split: dict[str, np.ndarray]) -> tuple[jax.Array, jax.Array]:
@@ -255,7 +257,7 @@ def train(
     if config.selection == "group":
         weights = jnp.asarray(group_weights(emulator, np.asarray(problem.data[1])), jnp.float32)
         xv, yv = problem.validation
-        grouped = jax.jit(lambda p: jnp.mean(weights * (jax.vmap(eqx.combine(p, static))(xv) - yv) ** 2))
+        grouped = jax.jit(lambda p: _loss(p, static, xv, yv, "mse", weights))
         select = lambda p: float(grouped(p))
     state = run(problem, params, optimizer(config), budget, key=key, select=select, checkpoint=checkpoint,
                 resume=resume, progress=progress)

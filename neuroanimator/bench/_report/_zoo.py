@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from .._zoo_settings import (
     HORIZON_TARGET_SECONDS,
     JOINT_LIMIT_RAD,
@@ -12,6 +10,7 @@ from .._zoo_settings import (
     TRAIN_TARGET_SECONDS,
     TRAVEL_BASELINE_FACTOR,
     ZOO_SETTINGS,
+    kept_share,
 )
 from ._format import _prose, _run_header, _runs, _table
 
@@ -58,14 +57,8 @@ def _zoo_section(result: dict, relative) -> str:
     return "\n".join(text)
 
 
-def _kept(row: dict) -> str | None:
-    """The share of the plan's distance that physics travelled, where the plan went somewhere
-    (the task's `shortfall` is infinite for a plan that promised under a tenth of the body's
-    size); rows written before the shortfall was recorded show the plain ratio."""
-    shortfall = row.get("shortfall")
-    if shortfall is None:
-        return f"{row['open_loop'] / row['planned']:.0%}" if row["planned"] > 0 else None
-    return f"{1 - shortfall:.0%}" if math.isfinite(shortfall) else None
+def _percent(share: float | None) -> str | None:
+    return None if share is None else f"{share:.0%}"
 
 
 def _travel_section(result: dict, relative) -> list[str]:
@@ -88,7 +81,7 @@ def _travel_section(result: dict, relative) -> list[str]:
             ["model", "N", "emulator s", "BPTT s", "planned m", "physics open loop m", "kept", "met",
              "re-planned m", "baseline s", "best baseline", "its distance m", "farther", "video"],
             [[r["model"], r["n"], r["emulator_seconds"], r["synthesis_seconds"], r["planned"], r["open_loop"],
-              _kept(r), r["met"], r["closed_loop"], r["baseline_seconds"],
+              _percent(kept_share(r)), r["met"], r["closed_loop"], r["baseline_seconds"],
               r["best_baseline"], r["best_baseline_distance"],
               None if r["best_baseline_distance"] is None else r["open_loop"] > r["best_baseline_distance"],
               f"[mp4]({relative(r['video'])})" if r.get("video") else None] for r in rows]), ""]
