@@ -31,6 +31,7 @@ from neuroanimator.control import (
     solve,
     synthesise,
     task_names,
+    write_outputs,
 )
 from neuroanimator.control.tasks.dolphin_swim import _muscle_work
 from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
@@ -480,3 +481,28 @@ def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, acti
     assert met.succeeded and met.iterations == 3
     again = problem.synthesise(success=lambda states: False)
     assert again.history == never.history  # the same starts every time
+
+
+def test_correction_meets_with_physical_replays_what_the_emulator_alone_misses(trained, active_model, tmp_path):
+    """`solve(correct=R)`: the open-loop controller corrected by replays on the physical model
+    meets a goal that the small test emulator's plan misses open loop; its replays count the
+    plain open-loop one, its controls replay to its errors, its variables give its controls,
+    and it is the controller written."""
+    task = get_task("pendulum-reach")
+    problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
+    result = solve(problem, correct=8, correct_iterations=5, progress=False)
+    plain, corrected = result.open_loop, result.corrected
+    assert not plain.met and corrected.met
+    assert 2 <= corrected.replays <= 8 and corrected.iterations > result.synthesis.iterations
+    states, fine = problem.physics(corrected.controls)
+    np.testing.assert_allclose(corrected.states, states, atol=1e-9)
+    assert corrected.errors == task.errors(active_model, problem.goal, states, fine)
+    np.testing.assert_allclose(problem.controls(corrected.variables), corrected.controls, atol=1e-6)
+    assert problem.correction_compile_seconds > 0
+    summary = write_outputs(result, problem, tmp_path, fps=10.0, video=False, progress=False, metadata={})
+    arrays, meta = load_controller(tmp_path / "controller.npz")
+    np.testing.assert_allclose(arrays["controls"], corrected.controls)
+    assert meta["corrected_replays"] == corrected.replays == summary["corrected"]["replays"] and not meta["closed_loop"]
+    assert solve(problem, iterations=2, progress=False).corrected is None
+    with pytest.raises(NeuroAnimatorError, match="correct"):
+        solve(problem, correct=-1, progress=False)

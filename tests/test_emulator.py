@@ -211,3 +211,23 @@ def test_hierarchy_round_trips_the_state(dolphin):
     g_in, g_out, l_in, l_out = e.training_pairs(a, jnp.zeros(6), b)
     assert g_in.shape == (90,) and g_out.shape == (72,) and len(l_in) == len(l_out) == 6
     assert [x.shape[0] for x in l_out] == [6 * len(seg) for seg in dolphin.structure.segments]
+
+
+def test_offsets_make_the_rollout_reproduce_a_physical_animation(lander, lander_emulator, rng):
+    """The model-bias correction: the offsets measured on a physical animation (a free body:
+    quaternions and the local frame) take every emulated step onto the physical next state;
+    without them the emulator drifts from it."""
+    s0 = np.zeros(13)
+    s0[2], s0[3] = 6.0, 1.0
+    controls = rng.uniform(0.2, 0.8, (8, 4))
+    states = lander.simulate(s0[None], np.repeat(controls, 50, axis=0)[None])[0, 49::50]
+    physical = jnp.asarray(np.concatenate([s0[None], states]), jnp.float32)
+    u = jnp.asarray(controls, jnp.float32)
+    offsets = lander_emulator.offsets(physical, u)
+    assert offsets.shape == (8, lander_emulator.change_size) == (8, 12)
+    corrected = lander_emulator.rollout(physical[0], u, offsets=offsets)
+    plain = lander_emulator.rollout(physical[0], u)
+    # float32: a rounding error of 1e-7 grows through the emulator's steps, as any error does
+    off, drift = (float(jnp.max(jnp.abs(x - physical[1:]))) for x in (corrected, plain))
+    np.testing.assert_allclose(corrected[:2], physical[1:3], atol=1e-5)
+    assert off < 0.01 and drift > 100 * off

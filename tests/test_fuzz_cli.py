@@ -128,7 +128,7 @@ def _commands(files):
                     {"TASK": ["pendulum-reach", "truck-park", "nonesuch", ""], "--goal": GOALS,
                      "--method": ["momentum", "adam", "x"], "--lr": NUMBERS, "--momentum": NUMBERS,
                      "--iterations": NUMBERS, "--replan-every": NUMBERS, "--replan-iterations": NUMBERS,
-                     "--checkpoint": INPUTS, "--refine": NUMBERS, "--refine-goals": NUMBERS,
+                     "--correct": NUMBERS, "--correct-iterations": NUMBERS, "--checkpoint": INPUTS, "--refine": NUMBERS, "--refine-goals": NUMBERS,
                      "--refine-epochs": NUMBERS, "--data": INPUTS, "--seed": NUMBERS, "--fps": NUMBERS,
                      "--out": OUTPUTS}),
         "demo": (["--examples", "100", "--max-epochs", "1", "--hidden", "4", "--seconds", "1", "--out", "OUT:demo"],

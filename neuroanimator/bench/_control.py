@@ -34,19 +34,21 @@ def _emulator(options, task):
                          progress=options.progress, map=options.map)
 
 
-def _random_goals(options, task, problem_factory, count, replan_every, replan_iterations, progress):
+def _random_goals(options, task, problem_factory, count, progress, **loops):
     rng = np.random.default_rng(options.seed + GOAL_SEED_OFFSET)
     rows = []
     for _ in tqdm(range(count), desc=f"{task.name} goals", unit="goal", disable=not progress):
         goal = task.goal_sampler(rng)
         problem = problem_factory(goal)
-        r = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations, progress=False)
+        r = solve(problem, progress=False, **loops)
         rows.append({"goal": goal.tolist(), "iterations": r.synthesis.iterations,
                      "succeeded_on_emulator": r.synthesis.succeeded, "seconds": r.synthesis.seconds,
                      "compile_seconds": problem.compile_seconds,
                      "open_loop": replay_summary(r.open_loop),
                      # open loop only (replan_every 0): the closed-loop columns repeat it
-                     "closed_loop": replay_summary(r.closed_loop or r.open_loop)})
+                     "closed_loop": replay_summary(r.closed_loop or r.open_loop),
+                     "corrected": None if r.corrected is None else replay_summary(r.corrected)})
+    corrected = [r["corrected"] for r in rows if r["corrected"] is not None]
     return {
         "count": count,
         "open_loop_met": sum(r["open_loop"]["met"] for r in rows),
@@ -56,6 +58,10 @@ def _random_goals(options, task, problem_factory, count, replan_every, replan_it
         "median_seconds": float(np.median([r["seconds"] for r in rows])),
         "median_compile_seconds": float(np.median([r["compile_seconds"] for r in rows])),
         "median_closed_loop_seconds": float(np.median([r["closed_loop"]["seconds"] for r in rows])),
+        **({"corrected_met": sum(c["met"] for c in corrected),
+            "median_replays": float(np.median([c["replays"] for c in corrected])),
+            "max_replays": int(max(c["replays"] for c in corrected)),
+            "median_corrected_seconds": float(np.median([c["seconds"] for c in corrected]))} if corrected else {}),
         "goals": rows,
     }
 
@@ -94,9 +100,13 @@ def fig14(options, emulator, model, *, iterations: int = 60,
 
 
 def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
-                baseline_evaluations: int = 20_000, baseline_seconds: float = 120.0, baselines=BASELINES,
-                video: bool = True) -> dict:
-    """`bench control` over `tasks` (default: every registered task)."""
+                correct: int = 10, correct_iterations: int = 5, baseline_evaluations: int = 20_000,
+                baseline_seconds: float = 120.0, baselines=BASELINES, video: bool = True) -> dict:
+    """`bench control` over `tasks` (default: every registered task): each goal open loop,
+    closed loop (`replan_every`; 0: not) and open loop corrected with up to `correct` physical
+    replays (0: not)."""
+    loops = {"replan_every": replan_every, "replan_iterations": replan_iterations, "correct": correct,
+             "correct_iterations": correct_iterations}
     chosen = [get_task(name) for name in (task_names() if tasks is None else tasks)]  # all known, or stop now
     results = {}
     for task in chosen:
@@ -109,8 +119,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         def factory(goal, task=task, model=model, emulator=emulator, problem=problem):
             return TaskProblem(task, model, emulator, goal, task.synthesis.method, like=problem)  # compiled once per task
 
-        main = solve(problem, replan_every=replan_every, replan_iterations=replan_iterations,
-                     progress=options.progress)
+        main = solve(problem, progress=options.progress, **loops)
         entry = result_summary(main)
         entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec",
                                                          "one_step_seconds", "refinement", "rollout_seconds",
@@ -121,17 +130,19 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
             out = write_outputs(main, problem, options.out / "control" / task.name, fps=30.0, video=True,
                                 progress=options.progress, metadata={"emulator": record["path"]})
             entry["files"] = out["files"]
-        # The baselines chase what BPTT delivered on physics: the closed-loop controller's
-        # objective (its time counts the re-plans and physical steps) where the loop is
-        # closed, timing on the way when they pass the open-loop controller's (the paper's).
-        loops = {"open loop": main.open_loop, **({"closed loop": main.closed_loop} if main.closed_loop else {})}
-        goal_loop = "closed loop" if main.closed_loop else "open loop"
-        entry["baseline_targets"] = {k: {"objective": r.objective, "seconds": r.seconds} for k, r in loops.items()}
+        # The baselines chase the best that BPTT delivered on physics: the lowest objective of
+        # its controllers (open loop, closed loop: its time counts the re-plans and physical
+        # steps, corrected: its replays), timed on the way where they pass each of the others,
+        # so that a ratio with no baseline there is a lower bound over their whole run.
+        replays = {"open loop": main.open_loop, **({"closed loop": main.closed_loop} if main.closed_loop else {}),
+                   **({"corrected": main.corrected} if main.corrected else {})}
+        goal_loop = min(replays, key=lambda k: replays[k].objective)
+        entry["baseline_targets"] = {k: {"objective": r.objective, "seconds": r.seconds} for k, r in replays.items()}
         entry["baselines"] = {}
         for b in baselines:
-            res = run_baseline(b, problem, loops[goal_loop].objective, max_evaluations=baseline_evaluations,
+            res = run_baseline(b, problem, replays[goal_loop].objective, max_evaluations=baseline_evaluations,
                                max_seconds=baseline_seconds, seed=options.seed,
-                               milestones={k: r.objective for k, r in loops.items()}, map=options.map)
+                               milestones={k: r.objective for k, r in replays.items()}, map=options.map)
             entry["baselines"][b] = res.to_json()
         entry["speedups"] = {}
         for loop, target in entry["baseline_targets"].items():
@@ -143,17 +154,14 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
             entry["speedups"][loop] = {"best_baseline": best, "baseline_seconds": seconds,
                                        "speedup": seconds / max(target["seconds"], 1e-9), "lower_bound": best is None}
         if task.hard_goal is not None:
-            hard = solve(factory(np.asarray(task.hard_goal)), replan_every=replan_every,
-                         replan_iterations=replan_iterations, progress=False)
+            hard = solve(factory(np.asarray(task.hard_goal)), progress=False, **loops)
             entry["hard_goal"] = result_summary(hard)
-        entry["random_goals"] = _random_goals(options, task, factory, goals, replan_every, replan_iterations,
-                                              options.progress)
+        entry["random_goals"] = _random_goals(options, task, factory, goals, options.progress, **loops)
         results[name] = entry
         if name == FIG14_TASK:
             results["fig14"] = fig14(options, emulator, model)
     fig = results.pop("fig14", None)
-    settings = {"replan_every": replan_every, "replan_iterations": replan_iterations,
-                "baseline_budget": {"evaluations": baseline_evaluations, "seconds": baseline_seconds}}
+    settings = {**loops, "baseline_budget": {"evaluations": baseline_evaluations, "seconds": baseline_seconds}}
     for entry in results.values():
         entry.update(command=options.command, machine=machine_info(), settings=settings)
     # A run over some tasks keeps the other tasks' last results (each records its own run).
@@ -169,12 +177,14 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
 def control_summary(result: dict) -> str:
     """`bench control`'s table on the terminal (`run_control`'s result)."""
     lines = [(f"{'task':<16}{'iterations':>11}{'s':>7}{'compile s':>10}{'open met':>9}{'closed met':>11}"
-              f"{'goals open':>11}{'goals closed':>13}  vs best baseline (open, closed loop)")]
+              f"{'goals open':>11}{'goals closed':>13}{'goals corrected':>16}  vs best baseline (open, closed loop, "
+              "corrected)")]
     for name, t in result["tasks"].items():
         s, g = t["synthesis"], t["random_goals"]
+        corrected = f"{g['corrected_met']:>13}/{g['count']:<2}" if "corrected_met" in g else f"{'-':>16}"
         lines.append(f"{name:<16}{s['iterations']:>11}{s['seconds']:>7.2f}{s['compile_seconds']:>10.2f}"
                      f"{t['open_loop']['met']!s:>9}{(t['closed_loop'] or {}).get('met')!s:>11}"
-                     f"{g['open_loop_met']:>8}/{g['count']:<2}{g['closed_loop_met']:>10}/{g['count']:<2}"
+                     f"{g['open_loop_met']:>8}/{g['count']:<2}{g['closed_loop_met']:>10}/{g['count']:<2}{corrected}"
                      "  " + ", ".join(f"{'>' if v['lower_bound'] else ''}{v['speedup']:.0f}x"
                                       for v in t["speedups"].values()))
     return "\n".join(lines)

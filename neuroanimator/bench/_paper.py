@@ -47,3 +47,5 @@ CONTROL_PAPER_ITERATIONS = {"pendulum-reach": 20, "truck-park": 15, "lander-land
 CONTROL_MAX_SECONDS = 2.0  # wall time per controller, compilation included (paper: under 10 s)
 CONTROL_MIN_SPEEDUP = 100.0  # over the best gradient-free baseline on physics, same objective value
 CONTROL_MIN_SUCCESS = 0.9  # share of random goals met on the physical model
+# Random goals (of 20) met open loop on the physical model, per task: the long-rollout targets.
+CONTROL_OPEN_LOOP_TARGETS = {"pendulum-reach": 19, "truck-park": 16, "lander-land": 14, "dolphin-swim": 20}

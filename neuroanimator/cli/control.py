@@ -55,6 +55,14 @@ def add_parser(sub):
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper)")
     p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
+    p.add_argument("--correct", type=SOLVE_RANGES["correct"].argument(), default=0, metavar="R",
+                   help="correct the open-loop controller with up to R replays of it on the physical model (the "
+                        "model-bias correction of Abbeel et al. 2006): each replay's differences from the emulator's "
+                        "steps are added to them, and synthesis goes on through the corrected emulator, until a "
+                        "replay meets the goal. The controller stays open loop; 0, the default: none, as in the "
+                        "paper. The controller written is the corrected one")
+    p.add_argument("--correct-iterations", type=SOLVE_RANGES["correct_iterations"].argument(), default=5,
+                   help="synthesis iterations per correction (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
     m = p.add_argument_group(
         "tasks for any model (" + ", ".join(TASK_FACTORIES) + ")",
@@ -262,7 +270,8 @@ def run(args):
     problem = TaskProblem(task, model, emulator, goal, method)
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
-                   replan_iterations=args.replan_iterations, progress=True)
+                   replan_iterations=args.replan_iterations, correct=args.correct,
+                   correct_iterations=args.correct_iterations, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, gltf=args.gltf,
                             progress=True,
                             metadata={**source, "model_hash": model.content_hash, "method": method,
@@ -274,9 +283,12 @@ def run(args):
     rows = [("emulator", result.emulator_errors, None), ("physics, open loop", result.open_loop.errors, result.open_loop.met)]
     if result.closed_loop is not None:
         rows.append((f"physics, re-planned every {args.replan_every}", result.closed_loop.errors, result.closed_loop.met))
+    if result.corrected is not None:
+        rows.append((f"physics, corrected ({result.corrected.replays} replays)", result.corrected.errors,
+                     result.corrected.met))
     for label, errors, met in rows:
         text = ", ".join(f"{k} {v:.3g}" for k, v in errors.items())
-        print(f"  {label:<30} {text}" + ("" if met is None else ("  -> goal met" if met else "  -> goal missed")))
+        print(f"  {label:<34} {text}" + ("" if met is None else ("  -> goal met" if met else "  -> goal missed")))
     print(f"  tolerances: {', '.join(f'{k} {v:g}' for k, v in task.tolerances.items())}")
     if baselines:
         summary["baselines"] = _run_baselines(baselines, problem, result, args)

@@ -19,7 +19,7 @@ from ._solve import TaskResult
 def replay_summary(replay) -> dict:
     """A replay on the physical model as summary.json records it (objective, errors, met, cost)."""
     return {"objective": replay.objective, "errors": replay.errors, "met": replay.met, "seconds": replay.seconds,
-            "iterations": replay.iterations}
+            "iterations": replay.iterations, "replays": replay.replays}
 
 
 def result_summary(result: TaskResult) -> dict:
@@ -35,6 +35,7 @@ def result_summary(result: TaskResult) -> dict:
         "open_loop": replay_summary(result.open_loop),
         "closed_loop": None if result.closed_loop is None else {**replay_summary(result.closed_loop),
                                                                  "replan_every": result.replan_every},
+        "corrected": None if result.corrected is None else replay_summary(result.corrected),
     }
 
 
@@ -44,12 +45,15 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
     right, with the goal's markers and the task's top-down view), with `gltf` the same
     animation as control.glb, and summary.json under `out`."""
     task, model = result.task, problem.model
-    final = result.closed_loop or result.open_loop
+    # The controller written: the corrected one where asked for, else the re-planned one.
+    final = result.corrected or result.closed_loop or result.open_loop
     out.mkdir(parents=True, exist_ok=True)
-    save_controller(out / "controller.npz", controls=final.controls, variables=result.synthesis.variables,
+    variables = result.synthesis.variables if final.variables is None else final.variables
+    save_controller(out / "controller.npz", controls=final.controls, variables=variables,
                     initial_state=result.initial_state,
                     metadata={**metadata, "task": task.name, "goal": result.goal.tolist(), "n": task.n,
-                              "closed_loop": result.closed_loop is not None})
+                              "closed_loop": final is result.closed_loop,
+                              "corrected_replays": final.replays if final is result.corrected else 0})
     files = {"controller": str(out / "controller.npz")}
     markers = task.markers(model, result.goal)
     files["convergence"] = str(plot_convergence(

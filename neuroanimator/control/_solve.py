@@ -35,6 +35,8 @@ class Replay:
     met: bool
     seconds: float  # synthesis and simulation wall time (closed loop: all re-plans)
     iterations: int
+    replays: int = 1  # physical replays the controller's synthesis used (`TaskProblem.corrected`)
+    variables: np.ndarray | None = None  # the controller's variables where they are not the synthesis's
 
 
 @dataclasses.dataclass
@@ -47,6 +49,7 @@ class TaskResult:
     open_loop: Replay
     closed_loop: Replay | None
     replan_every: int
+    corrected: Replay | None = None  # open loop, synthesised with physical replays (`TaskProblem.corrected`)
 
 
 RESTART_SEED = 4242  # the fixed random starts of `SynthesisSettings.restarts`
@@ -66,6 +69,7 @@ class TaskProblem:
     compiled: Callable
     _score: Callable
     emulated_errors: Callable[[np.ndarray, np.ndarray], dict[str, float]]  # `(goal, states) -> errors`
+    _lazy: dict  # compiled on first use, shared with the problems made `like` this one
 
     def __init__(self, task: Task, model: AbstractModel, emulator: AbstractEmulator, goal,
                  method: str | None = None, like: TaskProblem | None = None):
@@ -84,7 +88,7 @@ class TaskProblem:
                 raise ValueError("`like` must be a problem of the same task, model, emulator and method")
             self.base_emulator, self.emulator, self.controller = like.base_emulator, like.emulator, like.controller
             self.compiled, self._score, self.compile_seconds = like.compiled, like._score, 0.0
-            self.emulated_errors = like.emulated_errors
+            self.emulated_errors, self._lazy = like.emulated_errors, like._lazy
             return
         self.base_emulator = emulator
         if task.emulator.regularise and emulator.regulariser is None:
@@ -94,6 +98,7 @@ class TaskProblem:
                                                                 method, len(task.goal_names))
         self._score = jax.jit(lambda states, controls, goal: self.objective_of(goal)(states, controls))
         self.emulated_errors = task.emulated_check(model, self.emulator)
+        self._lazy = {}
 
     def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
         """The physical animation of per-super-step controls: super-step states (with the
@@ -186,18 +191,83 @@ class TaskProblem:
             controls[start:] = self.controls(variables)[start:]
         return self.replay(controls, time.perf_counter() - t, total, planned)
 
+    def _corrected_functions(self):
+        """The synthesis function that takes per-step offsets, and the offsets of a physical
+        animation, compiled on first use (the compile time in `correction_compile_seconds`)."""
+        if "synthesis" not in self._lazy:
+            compiled, seconds = compile_synthesis(self.emulator, self.controller, self.objective_of, self.method,
+                                                  len(self.task.goal_names), corrected=True)
+            t = time.perf_counter()
+            offsets = jax.jit(lambda states, controls: self.emulator.offsets(states, controls))
+            steps = self.controller.matrix.shape[0]
+            jax.block_until_ready(offsets(np.zeros((steps + 1, self.model.layout.state.size), np.float32),
+                                          np.zeros((steps, self.model.layout.control.size), np.float32)))
+            self._lazy.update(synthesis=compiled, seconds=seconds + time.perf_counter() - t, offsets=offsets)
+        return self._lazy["synthesis"], self._lazy["offsets"]
+
+    @property
+    def correction_compile_seconds(self) -> float:
+        return self._lazy.get("seconds", 0.0)
+
+    def corrected(self, variables, replays: int, iterations: int, planned=None, first: Replay | None = None) -> Replay:
+        """An open-loop controller synthesised with up to `replays` physical replays: the
+        model-bias correction of Abbeel, Quigley and Ng (2006). Each round replays the
+        controls on the physical model, corrects every emulated step by what took the
+        emulator's prediction from that replay's state to its next one (so that the corrected
+        emulator reproduces the replay exactly), and re-synthesises on the corrected emulator
+        (`iterations`, warm-started): its gradients are the emulator's, taken along the real
+        motion. A replay that does worse than the best so far (met first, then the objective
+        on physics) is refused, and the step halved for the next. A task with a goal state
+        stops once a replay meets it; one without (`travel`, `dolphin-swim`) spends its
+        replays. Each replay's errors are measured against the corrected emulator's animation
+        of its controls (the first: against `planned`). `first`: the replay of `variables`,
+        where already made (it counts as one)."""
+        synthesis, offsets_of = self._corrected_functions()
+        own = self.task.synthesis
+        goal_state = own.converged_below is None and own.stop_at_goal
+        settings = dataclasses.replace(self.settings(iterations=iterations), converged_below=None, restarts=0)
+        t = time.perf_counter()
+        variables = np.asarray(variables, np.float32)
+        best = first if first is not None else self.replay(self.controls(variables), 0.0, 0, planned)
+        used, total, step = 1, 0, None
+        rank = lambda r: (goal_state and not r.met, r.objective)
+        s0, start = np.asarray(self.initial_state, np.float32), np.int32(0)
+        goal = np.asarray(self.goal, np.float32)
+        while used < replays and not (goal_state and best.met):
+            if step is None:  # synthesise along the best replay so far
+                offsets = np.asarray(offsets_of(np.asarray(best.states, np.float32),
+                                                np.asarray(best.controls, np.float32)))
+                plan = synthesise(self.emulator, self.controller, self.objective_of, self.initial_state, settings,
+                                  initial_variables=variables, goal=self.goal, compiled=synthesis, offsets=offsets,
+                                  progress=False)
+                total += plan.iterations
+                step, promised = plan.variables - variables, plan.states
+            else:  # a halved step: the corrected emulator's animation of it
+                promised = np.asarray(synthesis(variables + step, s0, start, goal, offsets)[0][1])
+            trial = self.replay(self.controls(variables + step), 0.0, 0, promised)
+            used += 1
+            if rank(trial) < rank(best):
+                variables, best, step = variables + step, trial, None
+            else:
+                step = 0.5 * step
+        return dataclasses.replace(best, seconds=time.perf_counter() - t, iterations=total, replays=used,
+                                   variables=variables)
+
 
 # `solve`'s numeric arguments beside the synthesis settings, checked by it and used by
 # `neuroanimator control`'s options.
-SOLVE_RANGES = {"replan_every": Range(0, 10**6, integer=True), "replan_iterations": ITERATIONS}
+SOLVE_RANGES = {"replan_every": Range(0, 10**6, integer=True), "replan_iterations": ITERATIONS,
+                "correct": Range(0, 10**4, integer=True), "correct_iterations": ITERATIONS}
 
 
 def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
           iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3,
-          progress: bool = True) -> TaskResult:
-    """Synthesise on the emulator, replay on physics open loop and (with `replan_every`)
-    closed loop."""
-    check(SOLVE_RANGES, replan_every=replan_every, replan_iterations=replan_iterations)
+          correct: int = 0, correct_iterations: int = 5, progress: bool = True) -> TaskResult:
+    """Synthesise on the emulator, replay on physics open loop, (with `replan_every`) closed
+    loop, and (with `correct`) open loop again after correcting the synthesis with up to
+    `correct` physical replays (`TaskProblem.corrected`, `correct_iterations` a round)."""
+    check(SOLVE_RANGES, replan_every=replan_every, replan_iterations=replan_iterations, correct=correct,
+          correct_iterations=correct_iterations)
     task = problem.task
     result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
                                 progress=progress)
@@ -209,5 +279,10 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
         closed = problem.closed_loop(result.variables, replan_every, replan_iterations, result.states)
         closed.seconds += result.seconds
         closed.iterations += result.iterations
+    corrected = None
+    if correct:
+        corrected = problem.corrected(result.variables, correct, correct_iterations, result.states, first=open_loop)
+        corrected.seconds += result.seconds
+        corrected.iterations += result.iterations
     return TaskResult(task, problem.goal, problem.initial_state, result, emulator_errors, open_loop, closed,
-                      replan_every)
+                      replan_every, corrected)

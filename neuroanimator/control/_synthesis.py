@@ -94,19 +94,23 @@ def _objective_of(objective) -> Callable[[jnp.ndarray], Objective]:
     return (lambda goal: objective) if isinstance(objective, Objective) else objective
 
 
-def _emulate(emulator: AbstractEmulator, controller: Controller, variables, s0, start):
+def _emulate(emulator: AbstractEmulator, controller: Controller, variables, s0, start, offsets=None):
     """The controls from super step `start` on, shifted to the front, and the emulated
-    animation from `s0` through the full-length rollout."""
+    animation from `s0` through the full-length rollout (each step corrected by `offsets`
+    `(steps, D)`, shifted with the controls, where given)."""
     steps = controller.matrix.shape[0]
     forces = jnp.zeros((steps, emulator.layout.force.size), jnp.float32)
     controls = jnp.roll(controller.controls(variables), -start, axis=0)
+    if offsets is not None:
+        offsets = jnp.roll(offsets, -start, axis=0)
     s0 = jnp.asarray(s0, jnp.float32)
-    return controls, jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces)])
+    return controls, jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces, offsets)])
 
 
 def animation_function(emulator: AbstractEmulator, controller: Controller, objective, initial_state=None):
-    """`(variables, initial_state, start, goal) -> (J, states)`: emulate the animation of the
-    controls from super step `start` on (from `initial_state` there) and score it.
+    """`(variables, initial_state, start, goal[, offsets]) -> (J, states)`: emulate the
+    animation of the controls from super step `start` on (from `initial_state` there), each
+    step corrected by `offsets` where given (`AbstractEmulator.offsets`), and score it.
 
     `objective` is an `Objective`, or `goal -> Objective` (a task's, written in jnp), so that
     one compiled function serves every goal. The remainder is shifted to the front and run
@@ -117,8 +121,8 @@ def animation_function(emulator: AbstractEmulator, controller: Controller, objec
     steps = controller.matrix.shape[0]
     objective_of = _objective_of(objective)
 
-    def animate(variables, s0, start, goal):
-        controls, states = _emulate(emulator, controller, variables, s0, start)
+    def animate(variables, s0, start, goal, offsets=None):
+        controls, states = _emulate(emulator, controller, variables, s0, start, offsets)
         return objective_of(goal)(states, controls, steps - start), states
 
     if initial_state is None:
@@ -128,29 +132,30 @@ def animation_function(emulator: AbstractEmulator, controller: Controller, objec
 
 
 def _residual_function(emulator: AbstractEmulator, controller: Controller, objective):
-    """`(variables, initial_state, start, goal) -> ((J, states), (r, dr/dvariables))`, the
-    Jacobian flattened to `(residuals, variables)`."""
+    """`(variables, initial_state, start, goal[, offsets]) -> ((J, states), (r, dr/dvariables))`,
+    the Jacobian flattened to `(residuals, variables)`."""
     steps = controller.matrix.shape[0]
     objective_of = _objective_of(objective)
 
-    def residuals(flat, s0, start, goal):
-        controls, states = _emulate(emulator, controller, flat.reshape(controller.shape), s0, start)
+    def residuals(flat, s0, start, goal, offsets):
+        controls, states = _emulate(emulator, controller, flat.reshape(controller.shape), s0, start, offsets)
         r = objective_of(goal).residuals(states, controls, steps - start)
         return r, (r, states)
 
-    def evaluate(variables, s0, start, goal):
-        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(variables.reshape(-1), s0, start, goal)
+    def evaluate(variables, s0, start, goal, offsets=None):
+        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(variables.reshape(-1), s0, start, goal, offsets)
         return (0.5 * jnp.sum(r**2), states), (r, jac)
 
     return evaluate
 
 
 def compile_synthesis(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
-                      goal_size: int = 0):
+                      goal_size: int = 0, corrected: bool = False):
     """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
     (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
     (with the first call's one-time set-up); one function serves every start state,
-    re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`)."""
+    re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`). `corrected`:
+    the function takes the steps' `offsets` `(steps, D)` as a fifth argument."""
     probe = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
     if method == "levenberg-marquardt":
         if not probe.least_squares:
@@ -158,8 +163,10 @@ def compile_synthesis(emulator: AbstractEmulator, controller: Controller, object
         function = _residual_function(emulator, controller, objective)
     else:
         function = jax.value_and_grad(animation_function(emulator, controller, objective), has_aux=True)
-    args = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
-            jnp.int32(0), jnp.zeros(goal_size, jnp.float32))
+    args: tuple = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
+                   jnp.int32(0), jnp.zeros(goal_size, jnp.float32))
+    if corrected:
+        args += (jnp.zeros((controller.matrix.shape[0], emulator.change_size), jnp.float32),)
     t = time.perf_counter()
     compiled = jax.jit(function).lower(*args).compile()
     jax.block_until_ready(compiled(*args))  # the first call's one-time set-up counts here too
@@ -182,9 +189,9 @@ class _LevenbergMarquardt:
                 self.damping *= max(1 / 3, 1 - (2 * rho - 1) ** 3)
                 self.factor = 2.0
             self.point = (value, v, np.asarray(residual, np.float64), np.asarray(jacobian, np.float64))
-        else:
-            self.damping *= self.factor
-            self.factor *= 2
+        else:  # refused: raise the damping (bounded, so that a long run of refusals stays finite)
+            self.damping = min(self.damping * self.factor, 1e12)
+            self.factor = min(2 * self.factor, 1e6)
         value, v, r, jac = self.point
         a, g = jac.T @ jac, jac.T @ r
         a[np.diag_indices_from(a)] += self.damping * np.diag(a) + 1e-9
@@ -196,7 +203,8 @@ class _LevenbergMarquardt:
 def synthesise(emulator: AbstractEmulator, controller: Controller,
                objective: Objective | Callable[[jnp.ndarray], Objective], initial_state,
                settings: SynthesisSettings, *, success: Callable[[np.ndarray], bool] | None = None,
-               initial_variables=None, start: int = 0, goal=None, compiled=None, progress: bool = True) -> Synthesis:
+               initial_variables=None, start: int = 0, goal=None, compiled=None, offsets=None,
+               progress: bool = True) -> Synthesis:
     """Find control variables minimising `objective` over the emulated animation from
     `initial_state`, by the update rule, rates and budget of `settings`.
 
@@ -207,18 +215,21 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     so far. `initial_variables` warm-starts the run (default: zeros); `start` re-plans the
     remainder from super step `start` (`initial_state` is the state there); `compiled` reuses
     a `compile_synthesis` result. `objective` is an `Objective`, or a task's
-    `goal -> Objective` with `goal` given.
+    `goal -> Objective` with `goal` given. `offsets` `(steps, D)` correct each emulated step
+    (`AbstractEmulator.offsets`; a given `compiled` must be `corrected` then).
     """
     method, learning_rate, momentum = settings.method, settings.learning_rate, settings.momentum
     iterations, converged_below = settings.iterations, settings.converged_below
     goal = np.zeros(0, np.float32) if goal is None else np.asarray(goal, np.float32)
     if compiled is None:
-        value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method, goal.size)
+        value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method, goal.size,
+                                                            corrected=offsets is not None)
     else:
         value_and_grad, compile_seconds = compiled, 0.0
     # The loop works in numpy: eager JAX operations would each compile on first use.
     v = np.zeros(controller.shape, np.float32) if initial_variables is None else np.asarray(initial_variables, np.float32)
     s0, start_index = np.asarray(initial_state, np.float32), np.int32(start)
+    extra = () if offsets is None else (np.asarray(offsets, np.float32),)
     end = controller.matrix.shape[0] - start  # the remainder's last state
     optimizer = optax.adam(learning_rate) if method == "adam" else None
     opt_state = optimizer.init(v) if optimizer else None
@@ -230,7 +241,7 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     started = time.perf_counter()
     with tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress) as bar:
         for i in range(iterations):
-            (value, states), grad = value_and_grad(v, s0, start_index, goal)
+            (value, states), grad = value_and_grad(v, s0, start_index, goal, *extra)
             value, states = float(value), np.asarray(states)[: end + 1]
             grad = jax.tree.map(np.asarray, grad)
             if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):

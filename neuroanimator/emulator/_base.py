@@ -21,6 +21,7 @@ import numpy as np
 from equinox import AbstractVar
 
 from ..physics import AbstractFrame, Layout, check_inputs
+from ._transforms import TDelta
 
 
 class AbstractEmulator(eqx.Module):
@@ -71,22 +72,53 @@ class AbstractEmulator(eqx.Module):
         """`next_state` after the regularisation steps, where the emulator has them."""
         return next_state if self.regulariser is None else self.regulariser(next_state, control)
 
-    def rollout(self, state, controls, forces=None):
+    def rollout(self, state, controls, forces=None, offsets=None):
         """Emulate `steps` super timesteps from one state with `jax.lax.scan`.
 
         - `state`: `(S,)`; `controls`: `(steps, U)`; `forces`: `(steps, F)` (None: zeros).
           Returns `(steps, S)`.
+        - `offsets`: `(steps, D)` corrections, one added after each step (`corrected`); the
+          ones `offsets` measures on a physical animation make the rollout of its controls
+          reproduce it (None: the emulator's own steps).
         """
         if forces is None:
             forces = jnp.zeros((controls.shape[0], self.layout.force.size), controls.dtype)
 
         def body(s, inputs):
-            u, f = inputs
+            u, f = inputs[:2]
             s_next = self.step(s, u, f)
+            if offsets is not None:  # traced only where given: the plain step stays as it was
+                s_next = self.corrected(s_next, inputs[2])
             return s_next, s_next
 
-        _, states = jax.lax.scan(body, state, (controls, forces))
+        inputs = (controls, forces) if offsets is None else (controls, forces, offsets)
+        _, states = jax.lax.scan(body, state, inputs)
         return states
+
+    # -- the model-bias correction (Abbeel, Quigley and Ng 2006, "Using inaccurate models in
+    # reinforcement learning"): per step, the change that takes the emulator's prediction from a
+    # physical state to the physical next one, added to the emulated step from there on.
+    @property
+    def change_size(self) -> int:
+        """`D`, the size of a state change in `T_Delta`'s coordinates (a quaternion's is 3)."""
+        return self.layout.state.size - len(self.layout.quaternion_indices)
+
+    def corrected(self, predicted, offset):
+        """A predicted state `(S,)` moved by `offset` `(D,)`: a `T_Delta` change in the `T_0`
+        frame of `predicted`, so that it turns with the body when a plan turns it."""
+        delta = TDelta(tuple(self.layout.quaternion_indices))
+        return delta.inverse(predicted, self.frame.change_to_world(predicted, offset))
+
+    def offsets(self, states, controls, forces=None):
+        """What takes each emulated step from a state of `states` `(steps + 1, S)` (a physical
+        animation at the super steps) to the next one, under its `controls` `(steps, U)`:
+        `(steps, D)`, such that `rollout(states[0], controls, forces, offsets)` reproduces
+        `states[1:]`."""
+        if forces is None:
+            forces = jnp.zeros((controls.shape[0], self.layout.force.size), controls.dtype)
+        delta = TDelta(tuple(self.layout.quaternion_indices))
+        predicted = jax.vmap(self.step)(states[:-1], controls, forces)
+        return jax.vmap(lambda p, s: self.frame.change_to_local(p, delta(p, s)))(predicted, states[1:])
 
     def simulate(self, initial_states, controls=None, forces=None, *, steps: int | None = None) -> np.ndarray:
         """The stepper interface, batched with `vmap`: `(batch, S)` and `(batch, steps, size)`

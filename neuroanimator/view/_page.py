@@ -54,7 +54,7 @@ def _summary_rows(summary: dict) -> list[tuple[str, str]]:
     for key in ("task", "model", "n", "seconds", "goal", "mean_abs_error", "final_abs_error", "speedup"):
         if key in summary:
             rows.append((key.replace("_", " "), _short(summary[key])))
-    for replay in ("open_loop", "closed_loop"):
+    for replay in ("open_loop", "closed_loop", "corrected"):
         part = summary.get(replay)
         if isinstance(part, dict):
             met = "met" if part.get("met") else "missed"

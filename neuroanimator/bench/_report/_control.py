@@ -21,13 +21,24 @@ def _control_section(result: dict, relative) -> str:
             "(re-planned from the physical state, warm-started). Seconds exclude compilation, given beside them; "
             "the compiled function takes the goal as an argument, so later goals compile nothing. Targets: "
             f"iterations within the paper's, wall time with compilation <= {p.CONTROL_MAX_SECONDS:g} s, "
-            f"random goals met on physics >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted)."),
+            f"random goals met on physics >= {p.CONTROL_MIN_SUCCESS:.0%} (closed loop counted), and open loop "
+            "at least " + ", ".join(f"{v} of 20 ({k})" for k, v in p.CONTROL_OPEN_LOOP_TARGETS.items()) + "."),
+        "",
+        _prose(
+            "Corrected: the open-loop controller after up to R replays of it on the physical model (`control "
+            "--correct R`, the model-bias correction of Abbeel, Quigley and Ng 2006). Each replay's differences "
+            "from the emulator's steps, taken from the replay's own states, are added to the emulated steps, so "
+            "that the corrected emulator reproduces the replay; synthesis goes on through it (its gradients the "
+            "emulator's, along the real motion), and a replay that does worse than the best is refused and the "
+            "step halved. It stops once a replay meets the goal. The controller is still open loop: the physical "
+            "model is needed while synthesising, not while it runs. The first replay is the plain open-loop one; "
+            "replays counts them all, and seconds include the first synthesis."),
         "",
         _prose(
             "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
-            "from the same start, each evaluation one whole physical animation, until they reach the value "
-            "BPTT's closed-loop controller reached on physics or their budget ends; they are timed on the way "
-            "to the open-loop value too. The speed-up is the fastest baseline's seconds to BPTT's value over "
+            "from the same start, each evaluation one whole physical animation, until they reach the lowest "
+            "value one of BPTT's controllers reached on physics or their budget ends; they are timed on the way "
+            "to each of the others too. The speed-up is the fastest baseline's seconds to BPTT's value over "
             f"BPTT's seconds (closed loop: every re-plan and physical step), target >= {p.CONTROL_MIN_SPEEDUP:g}x."),
         "",
     ]
@@ -37,27 +48,35 @@ def _control_section(result: dict, relative) -> str:
         for t in group:
             name, s = t["name"], t["synthesis"]
             wall = s["seconds"] + s["compile_seconds"]
-            closed = t["closed_loop"] or {}
+            closed, corrected = t["closed_loop"] or {}, t.get("corrected") or {}
             rows.append([name, s["iterations"], p.CONTROL_PAPER_ITERATIONS.get(name),
                          s["iterations"] <= t["paper_iterations"], s["seconds"], s["compile_seconds"], wall,
                          wall <= p.CONTROL_MAX_SECONDS, s["objective"], t["open_loop"]["objective"],
-                         t["open_loop"]["met"], closed.get("objective"), closed.get("met"), closed.get("seconds")])
+                         t["open_loop"]["met"], closed.get("objective"), closed.get("met"), closed.get("seconds"),
+                         corrected.get("met"), corrected.get("replays"), corrected.get("seconds")])
             if "hard_goal" in t:
                 h = t["hard_goal"]
                 hard_rows.append([name, ", ".join(f"{k} {v:g}" for k, v in h["goal"].items()),
                                   h["synthesis"]["iterations"], h["synthesis"]["succeeded_on_emulator"],
                                   ", ".join(f"{k} {v:.3g}" for k, v in h["open_loop"]["errors"].items()),
-                                  h["open_loop"]["met"], (h["closed_loop"] or {}).get("met")])
+                                  h["open_loop"]["met"], (h["closed_loop"] or {}).get("met"),
+                                  (h.get("corrected") or {}).get("met"), (h.get("corrected") or {}).get("replays")])
             g = t["random_goals"]
-            goal_rows.append([name, g["count"], g["open_loop_met"], g["closed_loop_met"],
+            open_target = p.CONTROL_OPEN_LOOP_TARGETS.get(name)
+            open_best = max(g["open_loop_met"], g.get("corrected_met", 0))
+            goal_rows.append([name, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
+                              g.get("max_replays"), g["closed_loop_met"],
+                              None if open_target is None else
+                              ("yes" if open_best >= open_target * g["count"] / 20 else "**no**")
+                              + (" (corrected)" if g["open_loop_met"] < open_best else ""),
                               g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
                               g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
-                              g["median_closed_loop_seconds"],
+                              g["median_closed_loop_seconds"], g.get("median_corrected_seconds"),
                               ", ".join(f"{k} {v:g}" for k, v in t["tolerances"].items())])
             for loop, target in t["baseline_targets"].items():
                 sp = t["speedups"][loop]
-                base_rows.append([name, f"BPTT, {loop}", target["objective"], target["seconds"], None, None, None,
-                                  None, None, (">" if sp["lower_bound"] else "") + f"{sp['speedup']:,.0f}x "
+                base_rows.append([name, f"BPTT, {loop}", target["objective"], target["seconds"], *[None] * 7,
+                                  (">" if sp["lower_bound"] else "") + f"{sp['speedup']:,.0f}x "
                                   + ("(met)" if sp["speedup"] >= p.CONTROL_MIN_SPEEDUP else "(**missed**)")
                                   + (f" vs {sp['best_baseline']}" if sp["best_baseline"] else "")])
             for b, r in t["baselines"].items():
@@ -65,7 +84,7 @@ def _control_section(result: dict, relative) -> str:
                 for loop in t["baseline_targets"]:
                     m = r["milestones"][loop]
                     cells += [m["evaluations"], m["seconds"]]
-                cells += [None] * (4 - len(cells))
+                cells += [None] * (6 - len(cells))
                 base_rows.append([name, b, r["best"], r["seconds"], r["evaluations"], *cells, None])
         settings = group[0].get("settings") or {k: result[k] for k in ("replan_every", "replan_iterations",
                                                                         "baseline_budget")}
@@ -74,27 +93,33 @@ def _control_section(result: dict, relative) -> str:
             _run_header(command, machine),
             "",
             (f"Closed loop: re-planned every {settings['replan_every']} super step(s), "
-             f"{settings['replan_iterations']} iterations each. Baseline budget: {budget['evaluations']:,} "
-             f"evaluations or {budget['seconds']:g} s."),
+             f"{settings['replan_iterations']} iterations each."
+             + (f" Corrected: up to {settings['correct']} replays, {settings['correct_iterations']} iterations "
+                "each." if settings.get("correct") else "")
+             + f" Baseline budget: {budget['evaluations']:,} evaluations or {budget['seconds']:g} s."),
             "",
             _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s",
                     f"<= {p.CONTROL_MAX_SECONDS:g} s", "J emulator", "J physics (open)", "goal met (open)",
-                    "J physics (closed)", "goal met (closed)", "closed-loop s"], rows),
+                    "J physics (closed)", "goal met (closed)", "closed-loop s", "goal met (corrected)",
+                    "replays", "corrected s"], rows),
             "",
             *(["Hard goals (the truck behind its start and turned round, the lander far off and turned round):", "",
                _table(["task", "goal", "iterations (all starts)", "met on emulator", "errors on physics (open)",
-                       "met (open)", "met (closed)"], hard_rows), ""] if hard_rows else []),
+                       "met (open)", "met (closed)", "met (corrected)", "replays"], hard_rows), ""]
+              if hard_rows else []),
             "Random goals (seeded; goal ranges in `neuroanimator/control/tasks/`):",
             "",
-            _table(["task", "goals", "met open loop", "met closed loop", "met", "median iterations",
-                    "max iterations", "median s", "median compile s", "median closed-loop s", "tolerances"],
+            _table(["task", "goals", "met open loop", "met open loop, corrected", "median replays", "max replays",
+                    "met closed loop", "open-loop target met", "closed-loop target met", "median iterations",
+                    "max iterations", "median s", "median compile s", "median closed-loop s", "median corrected s",
+                    "tolerances"],
                    goal_rows),
             "",
             "Gradient-free baselines on physics:",
             "",
             _table(["task", "method", "J on physics (best)", "seconds", "evaluations", "evaluations to open-loop J",
                     "seconds to open-loop J", "evaluations to closed-loop J", "seconds to closed-loop J",
-                    "BPTT speed-up"], base_rows),
+                    "evaluations to corrected J", "seconds to corrected J", "BPTT speed-up"], base_rows),
             "",
         ]
         if fig and any(t["name"] == FIG14_TASK for t in group):
