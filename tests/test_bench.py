@@ -175,12 +175,18 @@ def test_bench_control_tiny(tmp_path):
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False,
                            overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
     result = run_control(options, tasks=("pendulum-reach",), goals=2, replan_every=20, replan_iterations=1,
-                         baseline_evaluations=20, baseline_seconds=20, video=False)
+                         correct=3, correct_iterations=2, baseline_evaluations=20, baseline_seconds=20, video=False)
     saved = json.loads((tmp_path / "control.json").read_text())
     t = saved["tasks"]["pendulum-reach"]
     assert t == json.loads(json.dumps(result["tasks"]["pendulum-reach"]))
     assert set(t["baselines"]) == set(BASELINES) and t["random_goals"]["count"] == 2
-    assert set(t["speedups"]) == {"open loop", "closed loop"} and all(v["speedup"] > 0 for v in t["speedups"].values())
+    assert set(t["speedups"]) == {"open loop", "closed loop", "corrected"}
+    assert all(v["speedup"] > 0 for v in t["speedups"].values())
+    goals = t["random_goals"]["goals"]
+    assert t["random_goals"]["corrected_met"] == sum(g["corrected"]["met"] for g in goals)
+    assert all(1 <= g["corrected"]["replays"] <= 3 for g in goals) and t["corrected"]["replays"] <= 3
+    # the corrected controller meets the goal, or does no worse on physics than the plain one
+    assert all(g["corrected"]["met"] or g["corrected"]["objective"] <= g["open_loop"]["objective"] for g in goals)
     assert t["synthesis"]["compile_seconds"] > 0 and t["synthesis"]["iterations"] >= 1
     for b in t["baselines"].values():
         assert b["evaluations"] >= 1 and (b["reached"] or b["evaluations"] >= 20 or b["seconds"] >= 20)
