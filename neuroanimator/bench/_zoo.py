@@ -22,6 +22,7 @@ synthesis time, with a video of the open-loop replay beside the plan.
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import sys
 import tempfile
@@ -46,6 +47,7 @@ from ._zoo_settings import (
     JOINT_LIMIT_RAD,
     ROOT_LIMIT_M,
     TRAVEL_BASELINE_FACTOR,
+    TRAVEL_CORRECT,
     ZOO_BATCH,
     ZOO_BATCH_STEPS,
     ZOO_MODELS,
@@ -164,14 +166,23 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
                                      retrain=options.retrain, progress=options.progress, map=options.map)
     goal = task.check_goal(task.default_goal)
     problem = TaskProblem(task, model, emulator, goal, task.synthesis.method)
-    result = solve(problem, replan_every=1, progress=False)
-    closed = result.closed_loop
-    assert closed is not None  # re-planned every super step
+    result = solve(problem, replan_every=1, progress=False, **TRAVEL_CORRECT)
+    closed, corrected = result.closed_loop, result.corrected
+    assert closed is not None and corrected is not None  # re-planned every super step; corrected
     synthesis = result.synthesis
+
+    def farthest(seconds, objective):
+        """The baselines on physics for `TRAVEL_BASELINE_FACTOR` x `seconds`, and the one that
+        travelled farthest."""
+        found = baselines_in_budget(problem, BASELINES, TRAVEL_BASELINE_FACTOR * seconds, objective,
+                                    seed=options.seed)
+        reached = {b: r["errors"]["distance"] for b, r in found.items() if "errors" in r}
+        best = max(reached, key=lambda b: reached[b]) if reached else None
+        return found, best, reached.get(best) if best else None
+
     budget = TRAVEL_BASELINE_FACTOR * synthesis.seconds
-    baselines = baselines_in_budget(problem, BASELINES, budget, result.open_loop.objective, seed=options.seed)
-    reached = {b: r["errors"]["distance"] for b, r in baselines.items() if "errors" in r}
-    best = max(reached, key=lambda b: reached[b]) if reached else None
+    baselines, best, best_distance = farthest(synthesis.seconds, result.open_loop.objective)
+    later, later_best, later_distance = farthest(corrected.seconds, corrected.objective)
     row = {
         "model": label(name), "source": source(name), "n": task.n, "seconds": task.seconds, "goal": list(goal),
         "emulator_seconds": record["train_seconds"] + record["data_seconds"], "cached": record["cached"],
@@ -181,11 +192,18 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
         "met": result.open_loop.met,
         "closed_loop": closed.errors["distance"], "closed_loop_seconds": closed.seconds,
         "baseline_seconds": budget, "baselines": baselines, "best_baseline": best,
-        "best_baseline_distance": reached.get(best) if best else None,
+        "best_baseline_distance": best_distance,
+        "corrected": {"distance": corrected.errors["distance"], "planned": corrected.errors["planned_distance"],
+                      "shortfall": corrected.errors["shortfall"], "met": corrected.met,
+                      "replays": corrected.replays, "seconds": corrected.seconds,
+                      "baseline_seconds": TRAVEL_BASELINE_FACTOR * corrected.seconds, "baselines": later,
+                      "best_baseline": later_best, "best_baseline_distance": later_distance},
     }
     if video is not None:
         with tempfile.TemporaryDirectory() as folder:
-            files = write_outputs(result, problem, Path(folder), fps=30.0, video=True, progress=options.progress,
+            # the plain open-loop replay beside its plan, as the report says
+            plain = dataclasses.replace(result, closed_loop=None, corrected=None)
+            files = write_outputs(plain, problem, Path(folder), fps=30.0, video=True, progress=options.progress,
                                   metadata={})["files"]
             video.parent.mkdir(parents=True, exist_ok=True)
             shutil.move(files["video"], video)

@@ -14,6 +14,9 @@ HORIZON_TARGET_SECONDS = 3.0
 # `travel`: the gradient-free baselines on physics get this many times BPTT's synthesis time,
 # and BPTT's open-loop replay is to go farther than the best of them.
 TRAVEL_BASELINE_FACTOR = 10.0
+# `travel` corrected with physical replays (`control travel --correct 10 --correct-iterations 20`):
+# Adam's steps are small, so a correction round takes more of them than Levenberg-Marquardt's 5.
+TRAVEL_CORRECT = {"correct": 10, "correct_iterations": 20}
 
 
 def kept_share(row: dict) -> float | None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from .._zoo_settings import (
     HORIZON_TARGET_SECONDS,
     JOINT_LIMIT_RAD,
@@ -9,6 +11,7 @@ from .._zoo_settings import (
     SPEEDUP_TARGET,
     TRAIN_TARGET_SECONDS,
     TRAVEL_BASELINE_FACTOR,
+    TRAVEL_CORRECT,
     ZOO_SETTINGS,
     kept_share,
 )
@@ -85,4 +88,19 @@ def _travel_section(result: dict, relative) -> list[str]:
               r["best_baseline"], r["best_baseline_distance"],
               None if r["best_baseline_distance"] is None else r["open_loop"] > r["best_baseline_distance"],
               f"[mp4]({relative(r['video'])})" if r.get("video") else None] for r in rows]), ""]
+        corrected = [r for r in rows if r.get("corrected")]
+        if corrected:
+            text += [_prose(
+                f"Corrected with physical replays (`--correct {TRAVEL_CORRECT['correct']} --correct-iterations "
+                f"{TRAVEL_CORRECT['correct_iterations']}`; `travel` has no goal state, so it spends them, keeping the "
+                "best on physics): the plan the corrected emulator promised, what physics travelled replaying it "
+                f"open loop, and the farthest baseline in {TRAVEL_BASELINE_FACTOR:g}x the corrected synthesis' time "
+                "(first synthesis and every replay)."), "", _table(
+                ["model", "replays", "seconds", "planned m", "physics open loop m", "kept", "met", "baseline s",
+                 "best baseline", "its distance m", "farther"],
+                [[r["model"], c["replays"], c["seconds"], c["planned"], c["distance"],
+                  _percent(1.0 - c["shortfall"] if math.isfinite(c["shortfall"]) else None), c["met"],
+                  c["baseline_seconds"], c["best_baseline"], c["best_baseline_distance"],
+                  None if c["best_baseline_distance"] is None else c["distance"] > c["best_baseline_distance"]]
+                 for r in corrected for c in [r["corrected"]]]), ""]
     return text
