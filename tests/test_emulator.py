@@ -224,7 +224,7 @@ def test_offsets_make_the_rollout_reproduce_a_physical_animation(lander, lander_
     physical = jnp.asarray(np.concatenate([s0[None], states]), jnp.float32)
     u = jnp.asarray(controls, jnp.float32)
     offsets = lander_emulator.offsets(physical, u)
-    assert offsets.shape == (8, lander_emulator.change_size) == (8, 12)
+    assert offsets.shape == (8, lander_emulator.layout.change_size) == (8, 12)
     corrected = lander_emulator.rollout(physical[0], u, offsets=offsets)
     plain = lander_emulator.rollout(physical[0], u)
     # float32: a rounding error of 1e-7 grows through the emulator's steps, as any error does

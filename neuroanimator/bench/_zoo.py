@@ -172,17 +172,16 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
     synthesis = result.synthesis
 
     def farthest(seconds, objective):
-        """The baselines on physics for `TRAVEL_BASELINE_FACTOR` x `seconds`, and the one that
-        travelled farthest."""
-        found = baselines_in_budget(problem, BASELINES, TRAVEL_BASELINE_FACTOR * seconds, objective,
-                                    seed=options.seed)
+        """The budget of `TRAVEL_BASELINE_FACTOR` x `seconds`, the baselines on physics for it,
+        and the one that travelled farthest, with its distance."""
+        budget = TRAVEL_BASELINE_FACTOR * seconds
+        found = baselines_in_budget(problem, BASELINES, budget, objective, seed=options.seed)
         reached = {b: r["errors"]["distance"] for b, r in found.items() if "errors" in r}
         best = max(reached, key=lambda b: reached[b]) if reached else None
-        return found, best, reached.get(best) if best else None
+        return budget, found, best, reached.get(best) if best else None
 
-    budget = TRAVEL_BASELINE_FACTOR * synthesis.seconds
-    baselines, best, best_distance = farthest(synthesis.seconds, result.open_loop.objective)
-    later, later_best, later_distance = farthest(corrected.seconds, corrected.objective)
+    budget, baselines, best, best_distance = farthest(synthesis.seconds, result.open_loop.objective)
+    later_budget, later, later_best, later_distance = farthest(corrected.seconds, corrected.objective)
     row = {
         "model": label(name), "source": source(name), "n": task.n, "seconds": task.seconds, "goal": list(goal),
         "emulator_seconds": record["train_seconds"] + record["data_seconds"], "cached": record["cached"],
@@ -196,7 +195,7 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
         "corrected": {"distance": corrected.errors["distance"], "planned": corrected.errors["planned_distance"],
                       "shortfall": corrected.errors["shortfall"], "met": corrected.met,
                       "replays": corrected.replays, "seconds": corrected.seconds,
-                      "baseline_seconds": TRAVEL_BASELINE_FACTOR * corrected.seconds, "baselines": later,
+                      "baseline_seconds": later_budget, "baselines": later,
                       "best_baseline": later_best, "best_baseline_distance": later_distance},
     }
     if video is not None:

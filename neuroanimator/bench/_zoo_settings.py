@@ -20,10 +20,10 @@ TRAVEL_CORRECT = {"correct": 10, "correct_iterations": 20}
 
 
 def kept_share(row: dict) -> float | None:
-    """A travel row's share of the plan's distance that physics travelled open loop, where the
-    plan went somewhere (the task's `shortfall` is infinite for a plan that promised under a
-    tenth of the body's size, and then this is None); rows written before the shortfall was
-    recorded give the plain ratio."""
+    """A travel row's (or its `corrected` entry's) share of the plan's distance that physics
+    travelled open loop, where the plan went somewhere (the task's `shortfall` is infinite for
+    a plan that promised under a tenth of the body's size, and then this is None); rows written
+    before the shortfall was recorded give the plain ratio."""
     shortfall = row.get("shortfall")
     if shortfall is None:
         return row["open_loop"] / row["planned"] if row["planned"] > 0 else None

@@ -166,7 +166,7 @@ def compile_synthesis(emulator: AbstractEmulator, controller: Controller, object
     args: tuple = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
                    jnp.int32(0), jnp.zeros(goal_size, jnp.float32))
     if corrected:
-        args += (jnp.zeros((controller.matrix.shape[0], emulator.change_size), jnp.float32),)
+        args += (jnp.zeros((controller.matrix.shape[0], emulator.layout.change_size), jnp.float32),)
     t = time.perf_counter()
     compiled = jax.jit(function).lower(*args).compile()
     jax.block_until_ready(compiled(*args))  # the first call's one-time set-up counts here too

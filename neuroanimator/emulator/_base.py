@@ -97,17 +97,15 @@ class AbstractEmulator(eqx.Module):
 
     # -- the model-bias correction (Abbeel, Quigley and Ng 2006, "Using inaccurate models in
     # reinforcement learning"): per step, the change that takes the emulator's prediction from a
-    # physical state to the physical next one, added to the emulated step from there on.
-    @property
-    def change_size(self) -> int:
-        """`D`, the size of a state change in `T_Delta`'s coordinates (a quaternion's is 3)."""
-        return self.layout.state.size - len(self.layout.quaternion_indices)
+    # physical state to the physical next one, added to the emulated step from there on. An
+    # offset is a state change, `(D,)` with `D = layout.change_size`.
+    def _t_delta(self) -> TDelta:
+        return TDelta(tuple(self.layout.quaternion_indices))
 
     def corrected(self, predicted, offset):
         """A predicted state `(S,)` moved by `offset` `(D,)`: a `T_Delta` change in the `T_0`
         frame of `predicted`, so that it turns with the body when a plan turns it."""
-        delta = TDelta(tuple(self.layout.quaternion_indices))
-        return delta.inverse(predicted, self.frame.change_to_world(predicted, offset))
+        return self._t_delta().inverse(predicted, self.frame.change_to_world(predicted, offset))
 
     def offsets(self, states, controls, forces=None):
         """What takes each emulated step from a state of `states` `(steps + 1, S)` (a physical
@@ -116,7 +114,7 @@ class AbstractEmulator(eqx.Module):
         `states[1:]`."""
         if forces is None:
             forces = jnp.zeros((controls.shape[0], self.layout.force.size), controls.dtype)
-        delta = TDelta(tuple(self.layout.quaternion_indices))
+        delta = self._t_delta()
         predicted = jax.vmap(self.step)(states[:-1], controls, forces)
         return jax.vmap(lambda p, s: self.frame.change_to_local(p, delta(p, s)))(predicted, states[1:])
 

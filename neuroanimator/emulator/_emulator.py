@@ -76,7 +76,7 @@ class Emulator(AbstractEmulator):
         embed = AngleEmbedding(layout.state.size, layout.angle_indices, layout.quaternion_indices,
                                centred=centred_rotations)
         delta = TDelta(tuple(layout.quaternion_indices))
-        change_size = layout.state.size - len(layout.quaternion_indices)
+        change_size = layout.change_size
         in_size = embed.size + layout.force.size + layout.control.size
         network = eqx.nn.MLP(
             in_size, change_size, width_size=hidden, depth=depth, activation=ACTIVATIONS[activation], key=key

@@ -125,6 +125,11 @@ class Layout:
         return state_index - sum(1 for q in self.quaternion_indices if q < state_index)
 
     @property
+    def change_size(self) -> int:
+        """The size of a state change: each quaternion's 4 entries are a 3-entry rotation vector."""
+        return self.state.size - len(self.quaternion_indices)
+
+    @property
     def change_names(self) -> tuple[str, ...]:
         """Names of the entries of a state change: a quaternion `j.qw..qz` becomes `j.rx..rz`."""
         names, i = [], 0

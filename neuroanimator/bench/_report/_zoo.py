@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 from .._zoo_settings import (
     HORIZON_TARGET_SECONDS,
     JOINT_LIMIT_RAD,
@@ -99,7 +97,7 @@ def _travel_section(result: dict, relative) -> list[str]:
                 ["model", "replays", "seconds", "planned m", "physics open loop m", "kept", "met", "baseline s",
                  "best baseline", "its distance m", "farther"],
                 [[r["model"], c["replays"], c["seconds"], c["planned"], c["distance"],
-                  _percent(1.0 - c["shortfall"] if math.isfinite(c["shortfall"]) else None), c["met"],
+                  _percent(kept_share(c)), c["met"],
                   c["baseline_seconds"], c["best_baseline"], c["best_baseline_distance"],
                   None if c["best_baseline_distance"] is None else c["distance"] > c["best_baseline_distance"]]
                  for r in corrected for c in [r["corrected"]]]), ""]
