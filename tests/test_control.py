@@ -506,3 +506,32 @@ def test_correction_meets_with_physical_replays_what_the_emulator_alone_misses(t
     assert solve(problem, iterations=2, progress=False).corrected is None
     with pytest.raises(NeuroAnimatorError, match="correct"):
         solve(problem, correct=-1, progress=False)
+
+
+def test_correction_turns_to_the_other_emulators_while_the_goal_is_missed(trained, active_model, tmp_path):
+    """`solve(members=)`: where the first emulator's corrected controller misses the goal (an
+    untrained one), the next synthesises and corrects its own plan; the kept controller is
+    the member's, its cost counts both, and the plan written beside it is the member's. A
+    first emulator that meets the goal leaves the members untried."""
+    from neuroanimator.emulator import Emulator
+
+    task, goal = get_task("pendulum-reach"), [0.35, 0.0, 0.0]
+    good = TaskProblem(task, active_model, trained[0], goal, "levenberg-marquardt")
+    untrained = Emulator.create(active_model.layout, trained[0].n, active_model.dt, hidden=4, key=jax.random.PRNGKey(1))
+    bad = TaskProblem(task, active_model, untrained, goal, "levenberg-marquardt")
+    alone, member = (solve(p, correct=8, correct_iterations=5, progress=False).corrected for p in (bad, good))
+    assert not alone.met and member.met and alone.members == 1
+    both = solve(bad, correct=8, correct_iterations=5, members=[good], progress=False)
+    kept = both.corrected
+    assert kept.met and kept.member == 1 and kept.members == 2
+    assert kept.replays == alone.replays + member.replays and kept.seconds > member.seconds
+    np.testing.assert_allclose(kept.controls, member.controls)
+    np.testing.assert_allclose(kept.states, bad.physics(kept.controls)[0], atol=1e-9)
+    assert both.corrected_plan is not None and not np.allclose(both.corrected_plan, both.synthesis.states)
+    write_outputs(both, bad, tmp_path, fps=10.0, video=False, progress=False, metadata={})
+    _, meta = load_controller(tmp_path / "controller.npz")
+    assert meta["emulator_member"] == 1 and meta["corrected_replays"] == kept.replays
+    first = solve(good, correct=8, correct_iterations=5, members=[bad], progress=False)
+    assert first.corrected.members == 1 and first.corrected_plan is None
+    with pytest.raises(ValueError, match="same task and goal"):
+        solve(good, correct=2, members=[TaskProblem(task, active_model, untrained, [0.3, 0.0, 0.0])], progress=False)

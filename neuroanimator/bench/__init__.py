@@ -28,6 +28,7 @@ from ._suite import EmulatorSpec as EmulatorSpec
 from ._suite import cached_dataset as cached_dataset
 from ._suite import default_spec as default_spec
 from ._suite import task_emulator as task_emulator
+from ._suite import task_emulators as task_emulators
 from ._suite import trained_emulator as trained_emulator
 from ._sweep import parse_grid as parse_grid
 from ._sweep import run_sweep as run_sweep

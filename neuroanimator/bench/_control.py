@@ -23,15 +23,15 @@ from ..physics import load_model
 from ..render import plot_convergence
 from ._machine import machine_info
 from ._options import earlier_result, write_result
-from ._suite import task_emulator
+from ._suite import task_emulators
 
 GOAL_SEED_OFFSET = 7000  # random goals use seed + this: a stream no emulator's data uses
 FIG14_TASK = "lander-land"
 
 
-def _emulator(options, task):
-    return task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides, retrain=options.retrain,
-                         progress=options.progress, map=options.map)
+def _emulators(options, task):
+    return task_emulators(task, options.cache, seed=options.seed, overrides=options.overrides,
+                          retrain=options.retrain, progress=options.progress, map=options.map)
 
 
 def _random_goals(options, task, problem_factory, count, progress, **loops):
@@ -39,8 +39,8 @@ def _random_goals(options, task, problem_factory, count, progress, **loops):
     rows = []
     for _ in tqdm(range(count), desc=f"{task.name} goals", unit="goal", disable=not progress):
         goal = task.goal_sampler(rng)
-        problem = problem_factory(goal)
-        r = solve(problem, progress=False, **loops)
+        problem, members = problem_factory(goal)
+        r = solve(problem, progress=False, members=members if loops["correct"] else (), **loops)
         rows.append({"goal": goal.tolist(), "iterations": r.synthesis.iterations,
                      "succeeded_on_emulator": r.synthesis.succeeded, "seconds": r.synthesis.seconds,
                      "compile_seconds": problem.compile_seconds,
@@ -61,6 +61,7 @@ def _random_goals(options, task, problem_factory, count, progress, **loops):
         **({"corrected_met": sum(c["met"] for c in corrected),
             "median_replays": float(np.median([c["replays"] for c in corrected])),
             "max_replays": int(max(c["replays"] for c in corrected)),
+            "emulators_tried": [sum(c["members"] == k for c in corrected) for k in range(1, task.emulator.members + 1)],
             "median_corrected_seconds": float(np.median([c["seconds"] for c in corrected]))} if corrected else {}),
         "goals": rows,
     }
@@ -111,19 +112,24 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
     results = {}
     for task in chosen:
         name = task.name
-        emulator, record = _emulator(options, task)
-        model = load_model(task.model)
+        emulators = _emulators(options, task)
+        (emulator, record), model = emulators[0], load_model(task.model)
+        # one problem per emulator, each compiled once; the others are the correction's members
+        bases = [TaskProblem(task, model, e, task.default_goal, task.synthesis.method) for e, _ in emulators]
+        problem, member_bases = bases[0], bases[1:] if correct else []
 
-        problem = TaskProblem(task, model, emulator, task.default_goal, task.synthesis.method)
+        def factory(goal, task=task, model=model, bases=bases):
+            first, *others = (TaskProblem(task, model, b.base_emulator, goal, task.synthesis.method, like=b)
+                              for b in bases)
+            return first, others
 
-        def factory(goal, task=task, model=model, emulator=emulator, problem=problem):
-            return TaskProblem(task, model, emulator, goal, task.synthesis.method, like=problem)  # compiled once per task
-
-        main = solve(problem, progress=options.progress, **loops)
+        main = solve(problem, progress=options.progress, members=member_bases, **loops)
         entry = result_summary(main)
         entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec",
                                                          "one_step_seconds", "refinement", "rollout_seconds",
                                                          "rollout_epochs") if k in record}
+        entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
+                                        for _, r in emulators]
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:
@@ -154,7 +160,8 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
             entry["speedups"][loop] = {"best_baseline": best, "baseline_seconds": seconds,
                                        "speedup": seconds / max(target["seconds"], 1e-9), "lower_bound": best is None}
         if task.hard_goal is not None:
-            hard = solve(factory(np.asarray(task.hard_goal)), progress=False, **loops)
+            hard_problem, hard_members = factory(np.asarray(task.hard_goal))
+            hard = solve(hard_problem, progress=False, members=hard_members if correct else (), **loops)
             entry["hard_goal"] = result_summary(hard)
         entry["random_goals"] = _random_goals(options, task, factory, goals, options.progress, **loops)
         results[name] = entry

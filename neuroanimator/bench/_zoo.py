@@ -166,7 +166,8 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
                                      retrain=options.retrain, progress=options.progress, map=options.map)
     goal = task.check_goal(task.default_goal)
     problem = TaskProblem(task, model, emulator, goal, task.synthesis.method)
-    result = solve(problem, replan_every=1, progress=False, **TRAVEL_CORRECT)
+    result = solve(problem, replan_every=1, progress=False, correct=TRAVEL_CORRECT["correct"],
+                   correct_iterations=TRAVEL_CORRECT["correct_iterations"])
     closed, corrected = result.closed_loop, result.corrected
     assert closed is not None and corrected is not None  # re-planned every super step; corrected
     synthesis = result.synthesis

@@ -29,6 +29,7 @@ def add_parser(sub):
     lines = "; ".join(f"{t.name}: {t.description}, goal {','.join(t.goal_names)} (e.g. "
                       f"{','.join(f'{g:g}' for g in t.default_goal)})" for t in TASKS.values())
     generic = "; ".join(f"{f.name}: {f.description}, goal {f.goal}" for f in TASK_FACTORIES.values())
+    ensembles = ", ".join(f"{t.name} {t.emulator.members} in all" for t in TASKS.values() if t.emulator.members > 1)
     p = sub.add_parser("control", help="synthesise a controller by backpropagation through the emulator (paper sec. 4, 6)",
                        description="Find the controls that meet a task's goal on the emulator, replay them on the "
                                    "physical model, and write controller.npz, convergence.png, control.mp4 "
@@ -64,6 +65,12 @@ def add_parser(sub):
     p.add_argument("--correct-iterations", type=SOLVE_RANGES["correct_iterations"].argument(), default=5,
                    help="synthesis iterations per correction (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
+    p.add_argument("--member", action="append", default=None, metavar="CHECKPOINT",
+                   help="with --correct: another emulator of the model at the task's super timestep (repeat for "
+                        "more), which correction turns to when the corrected controller misses the goal, "
+                        "synthesising and correcting its own plan; the best on physics is kept. Default: the "
+                        "task's other emulators where it has more than one (" + (ensembles or "none does") +
+                        "; each trained on first use)")
     m = p.add_argument_group(
         "tasks for any model (" + ", ".join(TASK_FACTORIES) + ")",
         "Built for the model given by --model. Without --checkpoint, an emulator of it is trained in --cache "
@@ -144,6 +151,27 @@ def _task(args):
             raise NeuroAnimatorError(f"--n {n}: {args.checkpoint} has super timestep N^{checkpoint[0].n}")
         n = checkpoint[0].n
     return task_for(args.task, model, seconds=args.seconds, n=n, joints=args.joints), checkpoint
+
+
+def _members(task, model, args) -> list:
+    """The emulators correction turns to after the first (`--member`; without it and without
+    --checkpoint, the task's other emulators from the cache): none without --correct."""
+    from ..bench import task_emulators
+    from ..emulator import check_checkpoint_matches, load_checkpoint
+
+    if not args.correct:
+        return []
+    if args.member:
+        members = []
+        for path in args.member:
+            emulator, meta, _ = load_checkpoint(path)
+            check_checkpoint_matches(meta, model.name, model.content_hash, task.n, path=path)
+            members.append(emulator)
+        return members
+    if args.checkpoint or task.emulator.members == 1:
+        return []
+    print(f"  and its {task.emulator.members - 1} other emulator(s) for correction, from {args.cache}")
+    return [e for e, _ in task_emulators(task, Path(args.cache), seed=args.seed)[1:]]
 
 
 def _control_emulator(task, args, checkpoint=None):
@@ -259,6 +287,8 @@ def run(args):
         refuse_existing(out / "summary.json")
     if args.data and not args.refine:
         raise NeuroAnimatorError("--data is the dataset that refinement adds to: add --refine R")
+    if args.member and not args.correct:
+        raise NeuroAnimatorError("--member is an emulator that correction turns to: add --correct R")
     model, emulator, source, origin = _control_emulator(task, args, checkpoint)
     method = args.method or task.synthesis.method
     if not args.no_compilation_cache:
@@ -268,10 +298,13 @@ def run(args):
         emulator, refinement = _refine(task, model, emulator, origin, goal, args, out)
         source = {"emulator": str(out / "emulator.npz"), "refined_from": source["emulator"]}
     problem = TaskProblem(task, model, emulator, goal, method)
+    members = [TaskProblem(task, model, e, goal, method) for e in _members(task, model, args)]
+    if members:
+        source["members"] = args.member or "the task's other emulators"
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, correct=args.correct,
-                   correct_iterations=args.correct_iterations, progress=True)
+                   correct_iterations=args.correct_iterations, members=members, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, gltf=args.gltf,
                             progress=True,
                             metadata={**source, "model_hash": model.content_hash, "method": method,
@@ -284,11 +317,12 @@ def run(args):
     if result.closed_loop is not None:
         rows.append((f"physics, re-planned every {args.replan_every}", result.closed_loop.errors, result.closed_loop.met))
     if result.corrected is not None:
-        rows.append((f"physics, corrected ({result.corrected.replays} replays)", result.corrected.errors,
+        tried = f", {result.corrected.members} emulators" if result.corrected.members > 1 else ""
+        rows.append((f"physics, corrected ({result.corrected.replays} replays{tried})", result.corrected.errors,
                      result.corrected.met))
     for label, errors, met in rows:
         text = ", ".join(f"{k} {v:.3g}" for k, v in errors.items())
-        print(f"  {label:<34} {text}" + ("" if met is None else ("  -> goal met" if met else "  -> goal missed")))
+        print(f"  {label:<44} {text}" + ("" if met is None else ("  -> goal met" if met else "  -> goal missed")))
     print(f"  tolerances: {', '.join(f'{k} {v:g}' for k, v in task.tolerances.items())}")
     if baselines:
         summary["baselines"] = _run_baselines(baselines, problem, result, args)

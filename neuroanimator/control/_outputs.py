@@ -19,7 +19,8 @@ from ._solve import TaskResult
 def replay_summary(replay) -> dict:
     """A replay on the physical model as summary.json records it (objective, errors, met, cost)."""
     return {"objective": replay.objective, "errors": replay.errors, "met": replay.met, "seconds": replay.seconds,
-            "iterations": replay.iterations, "replays": replay.replays}
+            "iterations": replay.iterations, "replays": replay.replays, "member": replay.member,
+            "members": replay.members}
 
 
 def result_summary(result: TaskResult) -> dict:
@@ -53,7 +54,8 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
                     initial_state=result.initial_state,
                     metadata={**metadata, "task": task.name, "goal": result.goal.tolist(), "n": task.n,
                               "closed_loop": final is result.closed_loop,
-                              "corrected_replays": final.replays if final is result.corrected else 0})
+                              "corrected_replays": final.replays if final is result.corrected else 0,
+                              "emulator_member": final.member})
     files = {"controller": str(out / "controller.npz")}
     markers = task.markers(model, result.goal)
     files["convergence"] = str(plot_convergence(
@@ -62,7 +64,10 @@ def write_outputs(result: TaskResult, problem, out: Path, *, fps: float, video: 
     if video or gltf:
         physical = np.concatenate([result.initial_state[None], final.fine])
         physical_frames = unit_quaternions(model.layout, resample(physical, model.dt, fps))
-        emulated_frames = unit_quaternions(model.layout, resample(result.synthesis.states, task.n * model.dt, fps))
+        # the plan the controller came from: another emulator's where a member's was kept
+        plan = result.corrected_plan if final is result.corrected and result.corrected_plan is not None \
+            else result.synthesis.states
+        emulated_frames = unit_quaternions(model.layout, resample(plan, task.n * model.dt, fps))
         frame_steps = np.minimum((np.arange(len(physical_frames)) / fps / (task.n * model.dt) + 1e-9).astype(int),
                                  task.steps - 1)
     if video:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -37,6 +37,8 @@ class Replay:
     iterations: int
     replays: int = 1  # physical replays the controller's synthesis used (`TaskProblem.corrected`)
     variables: np.ndarray | None = None  # the controller's variables where they are not the synthesis's
+    member: int = 0  # which of the task's emulators synthesised it (`solve(members=)`; 0: the first)
+    members: int = 1  # how many of them its synthesis tried
 
 
 @dataclasses.dataclass
@@ -50,9 +52,21 @@ class TaskResult:
     closed_loop: Replay | None
     replan_every: int
     corrected: Replay | None = None  # open loop, synthesised with physical replays (`TaskProblem.corrected`)
+    corrected_plan: np.ndarray | None = None  # the plain plan it started from, where another emulator's
 
 
 RESTART_SEED = 4242  # the fixed random starts of `SynthesisSettings.restarts`
+
+
+def _has_goal_state(task: Task) -> bool:
+    """Whether the task's synthesis stops at a goal (not `travel`, `dolphin-swim`)."""
+    return task.synthesis.converged_below is None and task.synthesis.stop_at_goal
+
+
+def _rank(task: Task, replay: Replay) -> tuple[bool, float]:
+    """How replays compare on physics, lower better: goal met first (where the task has a
+    goal state), then the objective."""
+    return _has_goal_state(task) and not replay.met, replay.objective
 
 
 class TaskProblem:
@@ -223,14 +237,13 @@ class TaskProblem:
         of its controls (the first: against `planned`). `first`: the replay of `variables`,
         where already made (it counts as one)."""
         synthesis, offsets_of = self._corrected_functions()
-        own = self.task.synthesis
-        goal_state = own.converged_below is None and own.stop_at_goal
+        goal_state = _has_goal_state(self.task)
         settings = dataclasses.replace(self.settings(iterations=iterations), converged_below=None, restarts=0)
         t = time.perf_counter()
         variables = np.asarray(variables, np.float32)
         best = first if first is not None else self.replay(self.controls(variables), 0.0, 0, planned)
         used, total, step = 1, 0, None
-        rank = lambda r: (goal_state and not r.met, r.objective)
+        rank = lambda r: _rank(self.task, r)
         s0, start = np.asarray(self.initial_state, np.float32), np.int32(0)
         goal = np.asarray(self.goal, np.float32)
         while used < replays and not (goal_state and best.met):
@@ -260,12 +273,42 @@ SOLVE_RANGES = {"replan_every": Range(0, 10**6, integer=True), "replan_iteration
                 "correct": Range(0, 10**4, integer=True), "correct_iterations": ITERATIONS}
 
 
+def _corrected_by_members(problem: TaskProblem, first: Replay, members: Sequence[TaskProblem], correct: int,
+                          correct_iterations: int, **synthesis) -> tuple[Replay, np.ndarray | None]:
+    """`first` (`problem`'s corrected controller) or, where it misses the goal, the best of it
+    and each member's own synthesis corrected in turn (met first, then the objective on
+    physics), until one meets the goal; with the seconds, iterations and replays of all tried,
+    and the plain plan the kept one started from where it is a member's (else None)."""
+    if not all(m.task is problem.task and np.array_equal(m.goal, problem.goal) for m in members):
+        raise ValueError("members must be problems of the same task and goal on other emulators")
+    goal_state, rank = _has_goal_state(problem.task), lambda r: _rank(problem.task, r)
+    best, plan = first, None
+    seconds, iterations_used, replays, tried = first.seconds, first.iterations, first.replays, 1
+    for index, member in enumerate(members, start=1):
+        if goal_state and best.met:
+            break
+        result = member.synthesise(**synthesis)
+        plain = member.replay(result.controls, 0.0, 0, result.states)
+        fixed = member.corrected(result.variables, correct, correct_iterations, result.states, first=plain)
+        seconds += result.seconds + fixed.seconds
+        iterations_used += result.iterations + fixed.iterations
+        replays, tried = replays + fixed.replays, tried + 1
+        if rank(fixed) < rank(best):
+            best, plan = dataclasses.replace(fixed, member=index), result.states
+    return dataclasses.replace(best, seconds=seconds, iterations=iterations_used, replays=replays,
+                               members=tried), plan
+
+
 def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
           iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3,
-          correct: int = 0, correct_iterations: int = 5, progress: bool = True) -> TaskResult:
+          correct: int = 0, correct_iterations: int = 5, members: Sequence[TaskProblem] = (),
+          progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop, (with `replan_every`) closed
     loop, and (with `correct`) open loop again after correcting the synthesis with up to
-    `correct` physical replays (`TaskProblem.corrected`, `correct_iterations` a round)."""
+    `correct` physical replays (`TaskProblem.corrected`, `correct_iterations` a round).
+    `members`: the same task and goal on the task's other emulators (`EmulatorSettings.members`),
+    which correction turns to in turn while the corrected controller misses the goal, each
+    synthesising and correcting its own plan; the best is kept, its cost counting all tried."""
     check(SOLVE_RANGES, replan_every=replan_every, replan_iterations=replan_iterations, correct=correct,
           correct_iterations=correct_iterations)
     task = problem.task
@@ -279,10 +322,14 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
         closed = problem.closed_loop(result.variables, replan_every, replan_iterations, result.states)
         closed.seconds += result.seconds
         closed.iterations += result.iterations
-    corrected = None
+    corrected, corrected_plan = None, None
     if correct:
         corrected = problem.corrected(result.variables, correct, correct_iterations, result.states, first=open_loop)
         corrected.seconds += result.seconds
         corrected.iterations += result.iterations
+        if members:
+            corrected, corrected_plan = _corrected_by_members(
+                problem, corrected, members, correct, correct_iterations, learning_rate=learning_rate,
+                momentum=momentum, iterations=iterations)
     return TaskResult(task, problem.goal, problem.initial_state, result, emulator_errors, open_loop, closed,
-                      replan_every, corrected)
+                      replan_every, corrected, corrected_plan)

@@ -20,6 +20,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from .._checks import Range, check_fields
 from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, Group
 from ..render import Marker
@@ -35,12 +36,19 @@ class EmulatorSettings:
     `regularise`: run it with the model's regularisation steps (deformable models, sec. 5.3);
     `refine`: refine it by data aggregation on the task (`control.refine`; None: not);
     `rollout`: then train it on through rollouts, the last stage (`RolloutConfig` fields and
-    the windows' `window_runs`, `window_seconds`, as `bench.default_spec` takes them; None: not)."""
+    the windows' `window_runs`, `window_seconds`, as `bench.default_spec` takes them; None: not);
+    `members`: how many emulators the task has, this one and `members - 1` more made the same
+    way from the seeds after its own (data and weights); correction turns to the next when one's
+    corrected controller misses the goal (`solve(members=)`)."""
 
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     regularise: bool = False
     refine: RefineSettings | None = None
     rollout: dict[str, Any] | None = None
+    members: int = dataclasses.field(default=1, metadata=Range(1, 100, integer=True).field())
+
+    def __post_init__(self):
+        check_fields(self)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -32,7 +32,10 @@ def _control_section(result: dict, relative) -> str:
             "emulator's, along the real motion), and a replay that does worse than the best is refused and the "
             "step halved. It stops once a replay meets the goal. The controller is still open loop: the physical "
             "model is needed while synthesising, not while it runs. The first replay is the plain open-loop one; "
-            "replays counts them all, and seconds include the first synthesis."),
+            "replays counts them all, and seconds include the first synthesis. A task with several emulators "
+            "(the seeds after its own) turns to the next while the corrected controller misses the goal, and "
+            "that one synthesises and corrects its own plan; the best is kept, its replays and seconds "
+            "counting every emulator tried (`emulators tried`: how many goals needed 1, 2, ... of them)."),
         "",
         _prose(
             "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
@@ -64,8 +67,10 @@ def _control_section(result: dict, relative) -> str:
             g = t["random_goals"]
             open_target = p.CONTROL_OPEN_LOOP_TARGETS.get(name)
             open_best = max(g["open_loop_met"], g.get("corrected_met", 0))
+            tried = g.get("emulators_tried")
             goal_rows.append([name, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
-                              g.get("max_replays"), g["closed_loop_met"],
+                              g.get("max_replays"),
+                              None if tried is None else " / ".join(str(k) for k in tried), g["closed_loop_met"],
                               None if open_target is None else
                               ("yes" if open_best >= open_target * g["count"] / 20 else "**no**")
                               + (" (corrected)" if g["open_loop_met"] < open_best else ""),
@@ -110,7 +115,7 @@ def _control_section(result: dict, relative) -> str:
             "Random goals (seeded; goal ranges in `neuroanimator/control/tasks/`):",
             "",
             _table(["task", "goals", "met open loop", "met open loop, corrected", "median replays", "max replays",
-                    "met closed loop", "open-loop target met", "closed-loop target met", "median iterations",
+                    "emulators tried", "met closed loop", "open-loop target met", "closed-loop target met", "median iterations",
                     "max iterations", "median s", "median compile s", "median closed-loop s", "median corrected s",
                     "tolerances"],
                    goal_rows),

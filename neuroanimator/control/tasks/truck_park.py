@@ -71,6 +71,7 @@ TRUCK_PARK = Task(
     synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
     # 128 units, refined on the task, then trained through rollouts (`TRUCK_ROLLOUT`): open
     # loop, the drift of a 20 s drive fell from 1.0-1.4 m to 0.4-0.5 m (docs/design.md, "Errors
-    # counted in metres and radians").
-    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT),
+    # counted in metres and radians"). Two of them: the goals one misses corrected, the other
+    # mostly meets (docs/design.md, "Several emulators").
+    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT, members=2),
 )
