@@ -33,27 +33,52 @@ def assert_same(a: Dataset, b: Dataset) -> None:
         assert np.array_equal(a.arrays[key], b.arrays[key]), key
 
 
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start_head(env, temp: Path, port: int) -> subprocess.Popen | None:
+    """`ray start --head` on `port` (its dashboard agent on a free port, so that a port another
+    test holds cannot stop it), or None where the head exits at once; its log in `temp`."""
+    log = (temp / f"head-{port}.log").open("w")
+    head = subprocess.Popen([RAY, "start", "--head", "--block", f"--port={port}", "--num-cpus=3",
+                             f"--dashboard-agent-listen-port={_free_port()}", "--include-dashboard=false",
+                             f"--temp-dir={temp}", "--disable-usage-stats"],
+                            env=env, stdout=log, stderr=subprocess.STDOUT)
+    log.close()  # the head writes to its own copy
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=1).close()
+            return head
+        except OSError:
+            if head.poll() is not None:
+                return None
+            assert time.monotonic() < deadline, "the Ray head did not open its port in 120 s"
+            time.sleep(0.5)
+
+
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """A Ray head started as a user would (`ray start --head`, here in the foreground with
     `--block`, so that stopping it stops this cluster alone), 3 CPUs, the test plugins
-    importable by its workers; stopped at the end."""
+    importable by its workers; stopped at the end. A head that exits at once (a port taken
+    meanwhile) is started again on another port, up to three times."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
            "RAY_USAGE_STATS_ENABLED": "0"}
     temp = tmp_path_factory.mktemp("ray")
-    head = subprocess.Popen([RAY, "start", "--head", "--block", f"--port={PORT}", "--num-cpus=3",
-                             "--include-dashboard=false", f"--temp-dir={temp}", "--disable-usage-stats"],
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    for attempt in range(3):
+        port = PORT + 1000 * attempt
+        head = _start_head(env, temp, port)
+        if head is not None:
+            break
+    else:
+        logs = "".join(p.read_text()[-2000:] for p in sorted(temp.glob("head-*.log")))
+        raise AssertionError(f"the Ray head did not start:\n{logs}")
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                socket.create_connection(("127.0.0.1", PORT), timeout=1).close()
-                break
-            except OSError:
-                assert head.poll() is None and time.monotonic() < deadline, "the Ray head did not start"
-                time.sleep(0.5)
-        yield f"127.0.0.1:{PORT}"
+        yield f"127.0.0.1:{port}"
     finally:
         head.send_signal(signal.SIGTERM)
         try:
