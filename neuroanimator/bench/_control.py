@@ -29,8 +29,8 @@ GOAL_SEED_OFFSET = 7000  # random goals use seed + this: a stream no emulator's 
 FIG14_TASK = "lander-land"
 
 
-def _emulators(options, task):
-    return task_emulators(task, options.cache, seed=options.seed, overrides=options.overrides,
+def _emulators(options, task, members: range | None):
+    return task_emulators(task, options.cache, seed=options.seed, members=members, overrides=options.overrides,
                           retrain=options.retrain, progress=options.progress, map=options.map)
 
 
@@ -40,7 +40,7 @@ def _random_goals(options, task, problem_factory, count, progress, **loops):
     for _ in tqdm(range(count), desc=f"{task.name} goals", unit="goal", disable=not progress):
         goal = task.goal_sampler(rng)
         problem, members = problem_factory(goal)
-        r = solve(problem, progress=False, members=members if loops["correct"] else (), **loops)
+        r = solve(problem, progress=False, members=members, **loops)
         rows.append({"goal": goal.tolist(), "iterations": r.synthesis.iterations,
                      "succeeded_on_emulator": r.synthesis.succeeded, "seconds": r.synthesis.seconds,
                      "compile_seconds": problem.compile_seconds,
@@ -112,11 +112,12 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
     results = {}
     for task in chosen:
         name = task.name
-        emulators = _emulators(options, task)
+        # the task's other emulators serve correction alone: without it, the first only
+        emulators = _emulators(options, task, None if correct else range(1))
         (emulator, record), model = emulators[0], load_model(task.model)
         # one problem per emulator, each compiled once; the others are the correction's members
         bases = [TaskProblem(task, model, e, task.default_goal, task.synthesis.method) for e, _ in emulators]
-        problem, member_bases = bases[0], bases[1:] if correct else []
+        problem, member_bases = bases[0], bases[1:]
 
         def factory(goal, task=task, model=model, bases=bases):
             first, *others = (TaskProblem(task, model, b.base_emulator, goal, task.synthesis.method, like=b)
@@ -161,7 +162,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
                                        "speedup": seconds / max(target["seconds"], 1e-9), "lower_bound": best is None}
         if task.hard_goal is not None:
             hard_problem, hard_members = factory(np.asarray(task.hard_goal))
-            hard = solve(hard_problem, progress=False, members=hard_members if correct else (), **loops)
+            hard = solve(hard_problem, progress=False, members=hard_members, **loops)
             entry["hard_goal"] = result_summary(hard)
         entry["random_goals"] = _random_goals(options, task, factory, goals, options.progress, **loops)
         results[name] = entry

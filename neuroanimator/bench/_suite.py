@@ -351,10 +351,13 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
     return tuned, {**tuned_record, "cached": False, "path": str(path)}
 
 
-def task_emulators(task, cache_dir: str | Path, *, seed: int = 0, **kwargs) -> list[tuple[AbstractEmulator, dict]]:
-    """The task's emulators (`task.emulator.members` of them): `task_emulator` with `seed`,
-    and with each of the seeds after it for the other members (`kwargs` go to it)."""
-    return [task_emulator(task, cache_dir, seed=seed + k, **kwargs) for k in range(task.emulator.members)]
+def task_emulators(task, cache_dir: str | Path, *, seed: int = 0, members: range | None = None,
+                   **kwargs) -> list[tuple[AbstractEmulator, dict]]:
+    """The task's emulators (`task.emulator.members` of them, or those of `members`, indices
+    into them): `task_emulator` with `seed` for the first, and with each of the seeds after it
+    for the others (`kwargs` go to it)."""
+    chosen = range(task.emulator.members) if members is None else members
+    return [task_emulator(task, cache_dir, seed=seed + k, **kwargs) for k in chosen]
 
 
 def _cached_checkpoint(path: Path, retrain: bool, remedy: str) -> tuple[AbstractEmulator, dict] | None:

@@ -171,7 +171,8 @@ def _members(task, model, args) -> list:
     if args.checkpoint or task.emulator.members == 1:
         return []
     print(f"  and its {task.emulator.members - 1} other emulator(s) for correction, from {args.cache}")
-    return [e for e, _ in task_emulators(task, Path(args.cache), seed=args.seed)[1:]]
+    return [e for e, _ in task_emulators(task, Path(args.cache), seed=args.seed,
+                                         members=range(1, task.emulator.members))]
 
 
 def _control_emulator(task, args, checkpoint=None):
