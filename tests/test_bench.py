@@ -22,7 +22,7 @@ from neuroanimator.bench import (
 from neuroanimator.bench._dolphin import swim_score, swum, targets_score, validation_fidelity
 from neuroanimator.bench._fig12 import release_trials
 from neuroanimator.cli import main
-from neuroanimator.control import BASELINES
+from neuroanimator.control import BASELINES, get_task
 from neuroanimator.data import sample_windows
 from neuroanimator.physics import NODES, every_super_step, hold, load_model
 
@@ -171,7 +171,14 @@ def test_spec_keys_record_new_settings_only_when_set():
     assert default_spec("lander", 50, loss="huber").data_key("h") == plain.data_key("h")
 
 
-def test_bench_control_tiny(tmp_path):
+def test_bench_control_tiny(tmp_path, monkeypatch):
+    """`bench control` on a task with two emulators that it plans on as their mean
+    (`EmulatorSettings.ensemble`), correction turning to each of them in turn."""
+    from neuroanimator.control import _task
+
+    task = get_task("pendulum-reach")
+    monkeypatch.setitem(_task._REGISTRY, task.name, dataclasses.replace(
+        task, emulator=dataclasses.replace(task.emulator, members=2, ensemble=True)))
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False,
                            overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
     result = run_control(options, tasks=("pendulum-reach",), goals=2, replan_every=20, replan_iterations=1,
@@ -179,12 +186,15 @@ def test_bench_control_tiny(tmp_path):
     saved = json.loads((tmp_path / "control.json").read_text())
     t = saved["tasks"]["pendulum-reach"]
     assert t == json.loads(json.dumps(result["tasks"]["pendulum-reach"]))
+    assert t["emulator"]["ensemble"] and len({m["path"] for m in t["emulator"]["members"]}) == 2
+    assert len(t["random_goals"]["emulators_tried"]) == 3  # the mean, then each emulator
     assert set(t["baselines"]) == set(BASELINES) and t["random_goals"]["count"] == 2
     assert set(t["speedups"]) == {"open loop", "closed loop", "corrected"}
     assert all(v["speedup"] > 0 for v in t["speedups"].values())
     goals = t["random_goals"]["goals"]
     assert t["random_goals"]["corrected_met"] == sum(g["corrected"]["met"] for g in goals)
-    assert all(1 <= g["corrected"]["replays"] <= 3 for g in goals) and t["corrected"]["replays"] <= 3
+    assert all(1 <= g["corrected"]["replays"] <= 3 * g["corrected"]["members"] for g in goals)
+    assert sum(t["random_goals"]["emulators_tried"]) == 2
     # the corrected controller meets the goal, or does no worse on physics than the plain one
     assert all(g["corrected"]["met"] or g["corrected"]["objective"] <= g["open_loop"]["objective"] for g in goals)
     assert t["synthesis"]["compile_seconds"] > 0 and t["synthesis"]["iterations"] >= 1

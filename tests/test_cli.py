@@ -231,6 +231,12 @@ def test_control_cli_bad_goal_writes_nothing(tmp_path):
     assert r.returncode == 2 and "comma-separated numbers" in r.stderr
     r = run_cli("control", "no-such-task", "--out", out)
     assert r.returncode == 2
+    # the ensemble's options, refused before any emulator is trained or loaded
+    for options, message in ((("--member", tmp_path / "m.npz"), "add --correct R or --ensemble"),
+                             (("--checkpoint", tmp_path / "c.npz", "--ensemble"), "add --member"),
+                             (("--refine", 1, "--ensemble"), "--no-ensemble")):
+        assert_one_line_error(run_cli("control", "lander-land", *options, "--out", out), message)
+    assert_one_line_error(run_cli("control", "pendulum-reach", "--ensemble", "--out", out), "has one of its own")
     assert not out.exists()
 
 

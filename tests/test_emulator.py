@@ -1,5 +1,7 @@
 """Emulators: the paper's operators, the monolithic emulator, checkpoints, free bodies, the hierarchy."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -231,3 +233,41 @@ def test_offsets_make_the_rollout_reproduce_a_physical_animation(lander, lander_
     off, drift = (float(jnp.max(jnp.abs(x - physical[1:]))) for x in (corrected, plain))
     np.testing.assert_allclose(corrected[:2], physical[1:3], atol=1e-5)
     assert off < 0.01 and drift > 100 * off
+
+
+def test_an_ensemble_steps_by_the_mean_of_its_members_changes(lander, lander_emulator, truck_emulator, rng):
+    """`Ensemble`: each step the members' state changes from one state, averaged (the
+    quaternion's as body-frame rotation vectors, so it stays unit); one member twice is that
+    member; emulators of other models are refused, and an ensemble has no file of its own."""
+    import equinox as eqx
+
+    from neuroanimator.control import get_task, planning_emulators
+    from neuroanimator.emulator import Ensemble
+
+    last = lambda e: e.network.layers[-1].bias
+    other = eqx.tree_at(last, lander_emulator, last(lander_emulator) + 0.5)
+    s = np.zeros(13, np.float32)
+    s[2], s[3:7] = 6.0, rotations.from_rotation_vector_numpy(np.array([0.2, -0.15, 0.6]))
+    s[7:13] = rng.normal(0, 0.5, 6)
+    u, f = jnp.asarray(rng.uniform(0.2, 0.8, 4), jnp.float32), jnp.zeros(0, jnp.float32)
+    a, b = (np.asarray(e.step(jnp.asarray(s), u, f)) for e in (lander_emulator, other))
+    assert np.max(np.abs(a - b)) > 0.05  # two members that disagree
+    mean = np.asarray(Ensemble.of([lander_emulator, other]).step(jnp.asarray(s), u, f))
+    plain = [i for i in range(13) if not 3 <= i < 7]
+    np.testing.assert_allclose(mean[plain], (a[plain] + b[plain]) / 2, atol=1e-5)
+    assert abs(np.linalg.norm(mean[3:7]) - 1) < 1e-6
+    angle = lambda p, q: 2 * np.arccos(min(1.0, abs(float(np.dot(p, q)))))
+    assert angle(mean[3:7], a[3:7]) < angle(a[3:7], b[3:7]) and angle(mean[3:7], b[3:7]) < angle(a[3:7], b[3:7])
+    np.testing.assert_allclose(Ensemble.of([lander_emulator] * 2).step(jnp.asarray(s), u, f), a, atol=1e-6)
+    # a task plans on its emulators' mean where it asks for one, correction turning to each
+    task = get_task("lander-land")
+    ensemble_task = dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, ensemble=True))
+    planner, fallbacks = planning_emulators(ensemble_task, [lander_emulator, other])
+    assert isinstance(planner, Ensemble) and fallbacks == [lander_emulator, other]
+    planner, fallbacks = planning_emulators(dataclasses.replace(task, emulator=dataclasses.replace(
+        task.emulator, ensemble=False)), [lander_emulator, other])
+    assert planner is lander_emulator and fallbacks == [other]
+    with pytest.raises(NeuroAnimatorError, match="one model at one super timestep"):
+        Ensemble.of([lander_emulator, truck_emulator])
+    with pytest.raises(NeuroAnimatorError, match="checkpoints"):
+        Ensemble.of([lander_emulator]).hyperparameters()

@@ -12,6 +12,7 @@ from ..control import (
     BASELINES,
     TaskProblem,
     get_task,
+    planning_emulators,
     replay_summary,
     result_summary,
     run_baseline,
@@ -36,10 +37,11 @@ def _emulators(options, task, members: range | None):
 
 def _random_goals(options, task, problem_factory, count, progress, **loops):
     rng = np.random.default_rng(options.seed + GOAL_SEED_OFFSET)
-    rows = []
+    rows, emulators = [], 1
     for _ in tqdm(range(count), desc=f"{task.name} goals", unit="goal", disable=not progress):
         goal = task.goal_sampler(rng)
         problem, members = problem_factory(goal)
+        emulators = 1 + len(members)
         r = solve(problem, progress=False, members=members, **loops)
         rows.append({"goal": goal.tolist(), "iterations": r.synthesis.iterations,
                      "succeeded_on_emulator": r.synthesis.succeeded, "seconds": r.synthesis.seconds,
@@ -61,7 +63,7 @@ def _random_goals(options, task, problem_factory, count, progress, **loops):
         **({"corrected_met": sum(c["met"] for c in corrected),
             "median_replays": float(np.median([c["replays"] for c in corrected])),
             "max_replays": int(max(c["replays"] for c in corrected)),
-            "emulators_tried": [sum(c["members"] == k for c in corrected) for k in range(1, task.emulator.members + 1)],
+            "emulators_tried": [sum(c["members"] == k for c in corrected) for k in range(1, emulators + 1)],
             "median_corrected_seconds": float(np.median([c["seconds"] for c in corrected]))} if corrected else {}),
         "goals": rows,
     }
@@ -112,11 +114,13 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
     results = {}
     for task in chosen:
         name = task.name
-        # the task's other emulators serve correction alone: without it, the first only
-        emulators = _emulators(options, task, None if correct else range(1))
-        (emulator, record), model = emulators[0], load_model(task.model)
+        # the task's other emulators serve correction and its ensemble: without either, the first only
+        emulators = _emulators(options, task, None if correct or task.emulator.ensemble else range(1))
+        record, model = emulators[0][1], load_model(task.model)
+        emulator, others = planning_emulators(task, [e for e, _ in emulators])
         # one problem per emulator, each compiled once; the others are the correction's members
-        bases = [TaskProblem(task, model, e, task.default_goal, task.synthesis.method) for e, _ in emulators]
+        bases = [TaskProblem(task, model, e, task.default_goal, task.synthesis.method)
+                 for e in [emulator, *(others if correct else [])]]
         problem, member_bases = bases[0], bases[1:]
 
         def factory(goal, task=task, model=model, bases=bases):
@@ -131,6 +135,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
                                                          "rollout_epochs") if k in record}
         entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
                                         for _, r in emulators]
+        entry["emulator"]["ensemble"] = len(emulators) > 1 and task.emulator.ensemble
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

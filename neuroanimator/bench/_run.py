@@ -12,13 +12,13 @@ from tqdm.auto import tqdm
 from .._checks import COUNT, check, check_memory
 from ..control import get_task, task_names
 from ..emulate import state_error
-from ..emulator import AbstractEmulator
+from ..emulator import AbstractEmulator, Ensemble
 from ..physics import DolphinModel, LocalFrame, load_model
 from ..render import save_figure
 from . import _fig12, _table2
 from ._machine import machine_info, matmul_gflops
 from ._options import BenchOptions, earlier_result, variants, write_result
-from ._suite import MODELS, task_emulator
+from ._suite import MODELS, task_emulator, task_emulators
 
 
 def _bar(options: BenchOptions, total: int, desc: str):
@@ -211,6 +211,25 @@ def fidelity_emulators(options: BenchOptions, model_name: str, n: int) -> dict[s
     return emulators
 
 
+def ensemble_emulators(options: BenchOptions, model_name: str, n: int) -> dict[str, tuple[AbstractEmulator, dict]]:
+    """The mean of each control task's emulators on this model and `n`, where the task plans on
+    it (`EmulatorSettings.ensemble`), by label ("task (NAME), mean of K"), with the first
+    member's record and every member's file (`members`)."""
+    found: dict[str, tuple[AbstractEmulator, dict]] = {}
+    for name in task_names():
+        task = get_task(name)
+        if task.model != model_name or task.n != n or not task.emulator.ensemble or task.emulator.members < 2:
+            continue
+        assert options.cache is not None  # BenchOptions.__post_init__ sets it
+        emulators = task_emulators(task, options.cache, seed=options.seed, overrides=options.overrides,
+                                   retrain=options.retrain, progress=options.progress, map=options.map)
+        members = [e.with_regulariser(load_model(model_name).regulariser()) if task.emulator.regularise else e
+                   for e, _ in emulators]
+        record = {**emulators[0][1], "members": [r["path"] for _, r in emulators]}
+        found[f"task ({name}), mean of {len(members)}"] = (Ensemble.of(members), record)
+    return found
+
+
 def _nearest_50(keys) -> str:
     return min(keys, key=lambda n: (abs(int(n) - 50), int(n)))
 
@@ -320,7 +339,7 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
             steps = options.steps_for(model_name)
             for n in steps:
                 bar.set_postfix_str(f"{model_name} N^{n}")
-                emulators = fidelity_emulators(options, model_name, n)
+                emulators = {**fidelity_emulators(options, model_name, n), **ensemble_emulators(options, model_name, n)}
                 first = next(iter(emulators))
                 emulator, _ = emulators[first]
                 result, error, physical = _first_variant(options, model, model_name, n, emulator, s0, u, f, bar)

@@ -5,6 +5,7 @@ gradient-free baselines on physics beside it."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 from pathlib import Path
@@ -30,6 +31,7 @@ def add_parser(sub):
                       f"{','.join(f'{g:g}' for g in t.default_goal)})" for t in TASKS.values())
     generic = "; ".join(f"{f.name}: {f.description}, goal {f.goal}" for f in TASK_FACTORIES.values())
     ensembles = ", ".join(f"{t.name} {t.emulator.members} in all" for t in TASKS.values() if t.emulator.members > 1)
+    averaged = ", ".join(t.name for t in TASKS.values() if t.emulator.members > 1 and t.emulator.ensemble)
     p = sub.add_parser("control", help="synthesise a controller by backpropagation through the emulator (paper sec. 4, 6)",
                        description="Find the controls that meet a task's goal on the emulator, replay them on the "
                                    "physical model, and write controller.npz, convergence.png, control.mp4 "
@@ -66,11 +68,18 @@ def add_parser(sub):
                    help="synthesis iterations per correction (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
     p.add_argument("--member", action="append", default=None, metavar="CHECKPOINT",
-                   help="with --correct: another emulator of the model at the task's super timestep (repeat for "
-                        "more), which correction turns to when the corrected controller misses the goal, "
+                   help="with --correct or --ensemble: another emulator of the model at the task's super timestep "
+                        "(repeat for more), which the ensemble averages and correction turns to when the corrected "
+                        "controller misses the goal, "
                         "synthesising and correcting its own plan; the best on physics is kept. Default: the "
                         "task's other emulators where it has more than one (" + (ensembles or "none does") +
                         "; each trained on first use)")
+    p.add_argument("--ensemble", action=argparse.BooleanOptionalAction, default=None,
+                   help="plan on the mean of the emulators (each step the mean of their steps): the first and "
+                        "the --member ones, or the task's own where it has several; with --correct, correction "
+                        "turns to each of them in turn where the mean's corrected controller misses. Default: "
+                        "the task's (" + (averaged or "none averages") + ") for its own emulators, not for "
+                        "--checkpoint's or a refined one")
     m = p.add_argument_group(
         "tasks for any model (" + ", ".join(TASK_FACTORIES) + ")",
         "Built for the model given by --model. Without --checkpoint, an emulator of it is trained in --cache "
@@ -153,13 +162,27 @@ def _task(args):
     return task_for(args.task, model, seconds=args.seconds, n=n, joints=args.joints), checkpoint
 
 
-def _members(task, model, args) -> list:
-    """The emulators correction turns to after the first (`--member`; without it and without
-    --checkpoint, the task's other emulators from the cache): none without --correct."""
+def _ensemble(task, args) -> bool:
+    """Whether to plan on the mean of the emulators (`--ensemble`; by default the task's
+    setting for its own emulators, not for --checkpoint's or a refined one)."""
+    if args.ensemble is not None:
+        if args.ensemble and args.refine:
+            raise NeuroAnimatorError("--ensemble with --refine: refinement fine-tunes one emulator; "
+                                     "add --no-ensemble or leave out --refine")
+        if args.ensemble and not args.member and (args.checkpoint or task.emulator.members == 1):
+            raise NeuroAnimatorError("--ensemble is the mean of several emulators: add --member CHECKPOINT"
+                                     + ("" if args.checkpoint else f" ({task.name} has one of its own)"))
+        return args.ensemble
+    return task.emulator.ensemble and task.emulator.members > 1 and not args.checkpoint and not args.refine
+
+
+def _members(task, model, args, ensemble: bool) -> list:
+    """The emulators beside the first (`--member`; without it and without --checkpoint, the
+    task's other emulators from the cache), for correction or the ensemble: none for neither."""
     from ..bench import task_emulators
     from ..emulator import check_checkpoint_matches, load_checkpoint
 
-    if not args.correct:
+    if not (args.correct or ensemble):
         return []
     if args.member:
         members = []
@@ -170,7 +193,8 @@ def _members(task, model, args) -> list:
         return members
     if args.checkpoint or task.emulator.members == 1:
         return []
-    print(f"  and its {task.emulator.members - 1} other emulator(s) for correction, from {args.cache}")
+    use = "planning on their mean" if ensemble else "for correction"
+    print(f"  and its {task.emulator.members - 1} other emulator(s), {use}, from {args.cache}")
     return [e for e, _ in task_emulators(task, Path(args.cache), seed=args.seed,
                                          members=range(1, task.emulator.members))]
 
@@ -277,7 +301,7 @@ def _run_baselines(names, problem, result, args) -> dict:
 
 def run(args):
     from .. import _io
-    from ..control import TaskProblem, solve, write_outputs
+    from ..control import TaskProblem, planning_emulators, solve, write_outputs
 
     baselines = _baseline_names(args.baselines)
     task, checkpoint = _task(args)
@@ -288,8 +312,10 @@ def run(args):
         refuse_existing(out / "summary.json")
     if args.data and not args.refine:
         raise NeuroAnimatorError("--data is the dataset that refinement adds to: add --refine R")
-    if args.member and not args.correct:
-        raise NeuroAnimatorError("--member is an emulator that correction turns to: add --correct R")
+    if args.member and not (args.correct or args.ensemble):
+        raise NeuroAnimatorError("--member is an emulator that correction turns to or the ensemble averages: "
+                                 "add --correct R or --ensemble")
+    ensemble = _ensemble(task, args)
     model, emulator, source, origin = _control_emulator(task, args, checkpoint)
     method = args.method or task.synthesis.method
     if not args.no_compilation_cache:
@@ -298,10 +324,13 @@ def run(args):
     if args.refine:
         emulator, refinement = _refine(task, model, emulator, origin, goal, args, out)
         source = {"emulator": str(out / "emulator.npz"), "refined_from": source["emulator"]}
-    problem = TaskProblem(task, model, emulator, goal, method)
-    members = [TaskProblem(task, model, e, goal, method) for e in _members(task, model, args)]
-    if members:
+    others = _members(task, model, args, ensemble)
+    planner, fallbacks = planning_emulators(task, [emulator, *others], ensemble)
+    problem = TaskProblem(task, model, planner, goal, method)
+    members = [TaskProblem(task, model, e, goal, method) for e in fallbacks] if args.correct else []
+    if others:
         source["members"] = args.member or "the task's other emulators"
+        source["ensemble"] = ensemble
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, correct=args.correct,

@@ -25,6 +25,7 @@ from ._replay import save_controller as save_controller
 from ._solve import SOLVE_RANGES as SOLVE_RANGES
 from ._solve import TaskProblem as TaskProblem
 from ._solve import TaskResult as TaskResult
+from ._solve import planning_emulators as planning_emulators
 from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
 from ._synthesis import Synthesis as Synthesis

@@ -15,7 +15,7 @@ import numpy as np
 from .._checks import Range, check
 from .._errors import NeuroAnimatorError
 from ..data import Map, super_step_runs
-from ..emulator import AbstractEmulator
+from ..emulator import AbstractEmulator, Ensemble
 from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
 from ._synthesis import ITERATIONS, Synthesis, SynthesisSettings, compile_synthesis, synthesise
@@ -67,6 +67,18 @@ def _rank(task: Task, replay: Replay) -> tuple[bool, float]:
     """How replays compare on physics, lower better: goal met first (where the task has a
     goal state), then the objective."""
     return _has_goal_state(task) and not replay.met, replay.objective
+
+
+def planning_emulators(task: Task, emulators: Sequence[AbstractEmulator], ensemble: bool | None = None,
+                       ) -> tuple[AbstractEmulator, list[AbstractEmulator]]:
+    """The emulator a task plans on, and those its correction turns to after it
+    (`solve(members=)`), from the task's `emulators` (its own first): with `ensemble` (None:
+    the task's `EmulatorSettings.ensemble`) and more than one, their mean (`Ensemble`) and then
+    each of them; otherwise the first and then the others."""
+    emulators = list(emulators)
+    if (task.emulator.ensemble if ensemble is None else ensemble) and len(emulators) > 1:
+        return Ensemble.of(emulators), emulators
+    return emulators[0], emulators[1:]
 
 
 class TaskProblem:

@@ -39,13 +39,16 @@ class EmulatorSettings:
     the windows' `window_runs`, `window_seconds`, as `bench.default_spec` takes them; None: not);
     `members`: how many emulators the task has, this one and `members - 1` more made the same
     way from the seeds after its own (data and weights); correction turns to the next when one's
-    corrected controller misses the goal (`solve(members=)`)."""
+    corrected controller misses the goal (`solve(members=)`); `ensemble`: plan on the mean of
+    the `members` emulators (`emulator.Ensemble`), correction turning to each of them in turn
+    where the mean's corrected controller misses."""
 
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     regularise: bool = False
     refine: RefineSettings | None = None
     rollout: dict[str, Any] | None = None
     members: int = dataclasses.field(default=1, metadata=Range(1, 100, integer=True).field())
+    ensemble: bool = False
 
     def __post_init__(self):
         check_fields(self)

@@ -19,6 +19,7 @@ from ._checkpoint import tree_from_arrays as tree_from_arrays
 from ._checkpoint import tree_to_arrays as tree_to_arrays
 from ._emulator import ACTIVATIONS as ACTIVATIONS
 from ._emulator import Emulator as Emulator
+from ._ensemble import Ensemble as Ensemble
 from ._hierarchical import HierarchicalEmulator as HierarchicalEmulator
 from ._transforms import ROUNDING_SPAN as ROUNDING_SPAN
 from ._transforms import AngleEmbedding as AngleEmbedding

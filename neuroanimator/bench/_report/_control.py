@@ -35,7 +35,9 @@ def _control_section(result: dict, relative) -> str:
             "replays counts them all, and seconds include the first synthesis. A task with several emulators "
             "(the seeds after its own) turns to the next while the corrected controller misses the goal, and "
             "that one synthesises and corrects its own plan; the best is kept, its replays and seconds "
-            "counting every emulator tried (`emulators tried`: how many goals needed 1, 2, ... of them)."),
+            "counting every emulator tried (`emulators tried`: how many goals needed 1, 2, ... of them). A task "
+            "that plans on the mean of its emulators (`emulator.Ensemble`, each step the mean of their steps; "
+            "`emulator` below) plans, re-plans and corrects on the mean first, then turns to each emulator."),
         "",
         _prose(
             "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
@@ -68,7 +70,10 @@ def _control_section(result: dict, relative) -> str:
             open_target = p.CONTROL_OPEN_LOOP_TARGETS.get(name)
             open_best = max(g["open_loop_met"], g.get("corrected_met", 0))
             tried = g.get("emulators_tried")
-            goal_rows.append([name, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
+            members = len(t.get("emulator", {}).get("members") or [None])
+            planner = (f"mean of {members}" if t.get("emulator", {}).get("ensemble") else
+                       "one" if members == 1 else f"one ({members - 1} more for correction)")
+            goal_rows.append([name, planner, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
                               g.get("max_replays"),
                               None if tried is None else " / ".join(str(k) for k in tried), g["closed_loop_met"],
                               None if open_target is None else
@@ -114,7 +119,7 @@ def _control_section(result: dict, relative) -> str:
               if hard_rows else []),
             "Random goals (seeded; goal ranges in `neuroanimator/control/tasks/`):",
             "",
-            _table(["task", "goals", "met open loop", "met open loop, corrected", "median replays", "max replays",
+            _table(["task", "emulator", "goals", "met open loop", "met open loop, corrected", "median replays", "max replays",
                     "emulators tried", "met closed loop", "open-loop target met", "closed-loop target met", "median iterations",
                     "max iterations", "median s", "median compile s", "median closed-loop s", "median corrected s",
                     "tolerances"],

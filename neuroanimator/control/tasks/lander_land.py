@@ -162,9 +162,10 @@ LANDER_LAND = Task(
     emulator=EmulatorSettings(training={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3,
                                         "control_amplitude": (0.05, 1.0), "starts": "landing",
                                         "normalisation": "robust", "loss": "huber"},
-                              # three, from seeds 0-2: corrected, each alone meets 10-15 of the 20
-                              # random goals, the three in turn 19 (docs/design.md, "Several emulators")
-                              members=3),
+                              # three, from seeds 0-2, planned on as their mean: closed loop, each alone
+                              # meets 7-12 of the 20 random goals and their mean 16; corrected, each alone
+                              # 10-15 and the three in turn 19 (docs/design.md, "Several emulators")
+                              members=3, ensemble=True),
     # Not refined by data aggregation: three rounds on landings raised its in-flight error
     # from 0.61 to 0.99, and it met 2 of 20 random goals closed loop (docs/design.md).
     # Far off, turned round.

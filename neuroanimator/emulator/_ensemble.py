@@ -1,0 +1,65 @@
+"""`Ensemble`: several emulators of one model as one, each step the mean of their steps.
+
+Emulators trained from other seeds err differently where a controller takes them (their
+errors are partly their own, not the data's), so a plan made on their mean drifts less from
+the physics than a plan made on any one of them (docs/design.md, "Several emulators").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import equinox as eqx
+
+from .._errors import NeuroAnimatorError
+from ..physics import AbstractFrame, Layout
+from ._base import AbstractEmulator
+
+
+class Ensemble(AbstractEmulator):
+    """The mean of `members`' steps: from one state, each member's state change (`T_Delta`,
+    its quaternion part a body-frame rotation vector) is averaged, and the mean change
+    applied, then the regularisation steps where set (once, not once per member).
+
+    Built from trained emulators (`Ensemble.of`) and kept as their checkpoints: it has no
+    file of its own."""
+
+    kind: ClassVar[str] = "ensemble"
+    members: tuple[AbstractEmulator, ...]
+    frame: AbstractFrame
+    layout: Layout = eqx.field(static=True)
+    n: int = eqx.field(static=True)
+    simulator_dt: float = eqx.field(static=True)
+    regulariser: Any = eqx.field(default=None, kw_only=True)
+
+    @classmethod
+    def of(cls, members: Sequence[AbstractEmulator]) -> Ensemble:
+        """The ensemble of emulators of one model (layout, `N` and simulator timestep); the
+        first member's regularisation steps, where it has them, follow each mean step."""
+        members = tuple(members)
+        if not members:
+            raise NeuroAnimatorError("an ensemble needs at least one emulator")
+        first = members[0]
+        for m in members[1:]:
+            if m.layout.to_json() != first.layout.to_json() or m.n != first.n or abs(m.simulator_dt - first.simulator_dt) > 1e-12:
+                raise NeuroAnimatorError(
+                    f"an ensemble's emulators must emulate one model at one super timestep: got N^{first.n} "
+                    f"(dt {first.simulator_dt:g}) and N^{m.n} (dt {m.simulator_dt:g}), or other state layouts")
+        return cls(members=tuple(m.with_regulariser(None) for m in members), frame=first.frame,
+                   layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser)
+
+    def step(self, state, control, force):
+        delta = self._t_delta()
+        changes = [delta(state, m.step(state, control, force)) for m in self.members]
+        return self.regularised(delta.inverse(state, sum(changes) / len(changes)), control)
+
+    def trainable(self):
+        return tuple(m.trainable() for m in self.members)
+
+    def hyperparameters(self) -> dict:
+        raise NeuroAnimatorError("an ensemble is kept as its emulators' checkpoints, not as one file")
+
+    @classmethod
+    def skeleton(cls, layout: Layout, n: int, simulator_dt: float, **hyperparameters) -> Ensemble:
+        raise NeuroAnimatorError("an ensemble is kept as its emulators' checkpoints, not as one file")
