@@ -231,13 +231,23 @@ def test_control_cli_bad_goal_writes_nothing(tmp_path):
     assert r.returncode == 2 and "comma-separated numbers" in r.stderr
     r = run_cli("control", "no-such-task", "--out", out)
     assert r.returncode == 2
-    # the ensemble's options, refused before any emulator is trained or loaded
-    for options, message in ((("--member", tmp_path / "m.npz"), "add --correct R or --ensemble"),
-                             (("--checkpoint", tmp_path / "c.npz", "--ensemble"), "add --member"),
-                             (("--refine", 1, "--ensemble"), "--no-ensemble")):
-        assert_one_line_error(run_cli("control", "lander-land", *options, "--out", out), message)
-    assert_one_line_error(run_cli("control", "pendulum-reach", "--ensemble", "--out", out), "has one of its own")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("task, options, message", [
+    ("lander-land", ("--member", "m.npz"), "add --correct R or --ensemble"),
+    ("lander-land", ("--checkpoint", "c.npz", "--ensemble"), "add --member"),
+    ("lander-land", ("--refine", "1", "--ensemble"), "--no-ensemble"),
+    ("pendulum-reach", ("--ensemble",), "has one of its own"),
+])
+def test_control_ensemble_options_are_refused_before_any_work(tmp_path, task, options, message, capsys):
+    from neuroanimator.cli import main
+
+    out = tmp_path / "c"
+    assert main(["control", task, *options, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 2
+    err = capsys.readouterr().err.strip()  # no emulator trained or loaded: no progress bar
+    assert err.startswith("neuroanimator: error:") and len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists() and not (tmp_path / "cache").exists()
 
 
 def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
