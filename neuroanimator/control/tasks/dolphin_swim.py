@@ -87,5 +87,8 @@ DOLPHIN_SWIM = Task(
     # default goal; the paper's 20 iterations are the budget.
     synthesis=SynthesisSettings(method="momentum", learning_rate=10.0, momentum=0.3, iterations=20,
                                 converged_below=0.01),
-    emulator=EmulatorSettings(regularise=True),
+    # two, from seeds 0-1, planned on as their mean: open loop, the first alone promised 40% more
+    # than it swam and met none of the 20 random goals, their mean all 20
+    # (docs/design.md, "Several emulators")
+    emulator=EmulatorSettings(regularise=True, members=2, ensemble=True),
 )
