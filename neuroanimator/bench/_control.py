@@ -20,6 +20,7 @@ from ..control import (
     task_names,
     write_outputs,
 )
+from ..emulator import Ensemble
 from ..physics import load_model
 from ..render import plot_convergence
 from ._machine import machine_info
@@ -135,7 +136,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
                                                          "rollout_epochs") if k in record}
         entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
                                         for _, r in emulators]
-        entry["emulator"]["ensemble"] = len(emulators) > 1 and task.emulator.ensemble
+        entry["emulator"]["ensemble"] = isinstance(emulator, Ensemble)
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

@@ -10,9 +10,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._checks import COUNT, check, check_memory
-from ..control import get_task, task_names
+from ..control import get_task, planning_emulators, task_names
 from ..emulate import state_error
-from ..emulator import AbstractEmulator, Ensemble
+from ..emulator import AbstractEmulator
 from ..physics import DolphinModel, LocalFrame, load_model
 from ..render import save_figure
 from . import _fig12, _table2
@@ -223,10 +223,11 @@ def ensemble_emulators(options: BenchOptions, model_name: str, n: int) -> dict[s
         assert options.cache is not None  # BenchOptions.__post_init__ sets it
         emulators = task_emulators(task, options.cache, seed=options.seed, overrides=options.overrides,
                                    retrain=options.retrain, progress=options.progress, map=options.map)
-        members = [e.with_regulariser(load_model(model_name).regulariser()) if task.emulator.regularise else e
-                   for e, _ in emulators]
+        ensemble, _ = planning_emulators(task, [e for e, _ in emulators])
+        if task.emulator.regularise:  # as the task runs it: once after each mean step
+            ensemble = ensemble.with_regulariser(load_model(model_name).regulariser())
         record = {**emulators[0][1], "members": [r["path"] for _, r in emulators]}
-        found[f"task ({name}), mean of {len(members)}"] = (Ensemble.of(members), record)
+        found[f"task ({name}), mean of {len(emulators)}"] = (ensemble, record)
     return found
 
 
