@@ -222,16 +222,19 @@ def test_a_plugin_registers_a_model_that_every_command_knows(tmp_path):
                                      "NEUROANIMATOR_PLUGINS): ModuleNotFoundError: No module named 'no_such_module'")
 
 
-def test_control_cli_bad_goal_writes_nothing(tmp_path):
+@pytest.mark.parametrize("task, goal, message", [
+    ("pendulum-reach", "0.1,0.2", "has 3 values"), ("pendulum-reach", "0.1,nan,0", "must be finite"),
+    ("pendulum-reach", "3,0,0", "outside"), ("pendulum-reach", "x,y,z", "comma-separated numbers"),
+    ("no-such-task", "0", "unknown task"),
+])
+def test_control_cli_bad_goal_writes_nothing(tmp_path, task, goal, message, capsys):
+    from neuroanimator.cli import main
+
     out = tmp_path / "c"
-    for goal, message in (("0.1,0.2", "has 3 values"), ("0.1,nan,0", "must be finite"), ("3,0,0", "outside")):
-        r = run_cli("control", "pendulum-reach", "--goal", goal, "--out", out)
-        assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
-    r = run_cli("control", "pendulum-reach", "--goal", "x,y,z", "--out", out)
-    assert r.returncode == 2 and "comma-separated numbers" in r.stderr
-    r = run_cli("control", "no-such-task", "--out", out)
-    assert r.returncode == 2
-    assert not out.exists()
+    assert main(["control", task, "--goal", goal, "--out", str(out), "--cache", str(tmp_path / "cache")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("neuroanimator: error:") and len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists() and not (tmp_path / "cache").exists()
 
 
 @pytest.mark.parametrize("task, options, message", [
@@ -239,8 +242,9 @@ def test_control_cli_bad_goal_writes_nothing(tmp_path):
     ("lander-land", ("--checkpoint", "c.npz", "--ensemble"), "add --member"),
     ("lander-land", ("--refine", "1", "--ensemble"), "--no-ensemble"),
     ("pendulum-reach", ("--ensemble",), "has one of its own"),
+    ("pendulum-reach", ("--replan", "on-miss"), "add --replan-every K"),
 ])
-def test_control_ensemble_options_are_refused_before_any_work(tmp_path, task, options, message, capsys):
+def test_control_option_combinations_are_refused_before_any_work(tmp_path, task, options, message, capsys):
     from neuroanimator.cli import main
 
     out = tmp_path / "c"

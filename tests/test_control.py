@@ -204,7 +204,7 @@ def test_task_settings_are_the_shipped_values():
     """Each task's synthesis and emulator settings, as the benchmark's figures were made with."""
     default = SynthesisSettings("levenberg-marquardt", 1.0, 0.5, 30, 0.5, None)
     assert task_names() == ("pendulum-reach", "truck-park", "lander-land", "dolphin-swim")
-    assert get_task("pendulum-reach").synthesis == default
+    assert get_task("pendulum-reach").synthesis == dataclasses.replace(default, replan="on-miss")
     for name in ("truck-park", "lander-land"):
         assert get_task(name).synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0)
     for name in ("pendulum-reach", "truck-park", "lander-land"):
@@ -275,7 +275,7 @@ def test_task_errors_measure_the_goal(active_model):
 def test_closed_loop_replays_its_own_controls(trained, active_model):
     task = get_task("pendulum-reach")
     problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
-    result = solve(problem, iterations=5, replan_every=10, replan_iterations=2, progress=False)
+    result = solve(problem, iterations=5, replan_every=10, replan_iterations=2, replan="always", progress=False)
     closed = result.closed_loop
     assert closed.controls.shape == (40, 3) and np.all(np.abs(closed.controls) <= 1.0)
     # the first 10 super steps are the open-loop plan's, the rest re-planned
@@ -284,6 +284,28 @@ def test_closed_loop_replays_its_own_controls(trained, active_model):
     np.testing.assert_allclose(closed.states, states, atol=1e-9)
     assert closed.errors == task.errors(active_model, problem.goal, states, fine)
     assert result.synthesis.compile_seconds > 0 and closed.iterations == result.synthesis.iterations + 3 * 2
+
+
+@pytest.mark.parametrize("tolerance", [1e6, 0.0])
+def test_on_miss_closed_loop_keeps_a_plan_that_meets_and_re_plans_one_that_misses(trained, active_model, tolerance):
+    """`replan="on-miss"`: where every remainder meets the goal on the emulator (tolerances
+    that any animation meets), each re-plan stops at its first iteration and the controls stay
+    the open-loop plan's; where none can (zero tolerances), each spends its budget, as
+    "always" does."""
+    task = get_task("pendulum-reach")
+    assert task.synthesis.replan == "on-miss"  # the task's own rule
+    task = dataclasses.replace(task, tolerances={k: tolerance for k in task.tolerances})
+    problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
+    result = solve(problem, iterations=5, replan_every=10, replan_iterations=2, progress=False)
+    closed, plain = result.closed_loop, result.open_loop
+    if tolerance:
+        np.testing.assert_array_equal(closed.controls, plain.controls)
+        assert closed.iterations == result.synthesis.iterations + 3
+    else:
+        assert closed.iterations == result.synthesis.iterations + 3 * 2
+        assert not np.allclose(closed.controls[10:], plain.controls[10:])
+    with pytest.raises(NeuroAnimatorError, match="unknown re-planning rule 'sometimes'"):
+        SynthesisSettings(replan="sometimes")
 
 
 def test_baselines_run_on_physics_and_stop_at_the_target(trained, active_model):

@@ -5,6 +5,8 @@ same objective value, success over random goals, and the Fig. 14 convergence plo
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -104,13 +106,13 @@ def fig14(options, emulator, model, *, iterations: int = 60,
 
 
 def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
-                correct: int = 10, correct_iterations: int = 5, baseline_evaluations: int = 20_000,
+                replan: str | None = None, correct: int = 10, correct_iterations: int = 5, baseline_evaluations: int = 20_000,
                 baseline_seconds: float = 120.0, baselines=BASELINES, video: bool = True) -> dict:
     """`bench control` over `tasks` (default: every registered task): each goal open loop,
-    closed loop (`replan_every`; 0: not) and open loop corrected with up to `correct` physical
+    closed loop (`replan_every`; 0: not; re-planned by the rule `replan`, None: each task's) and open loop corrected with up to `correct` physical
     replays (0: not)."""
-    loops = {"replan_every": replan_every, "replan_iterations": replan_iterations, "correct": correct,
-             "correct_iterations": correct_iterations}
+    loops: dict[str, Any] = {"replan_every": replan_every, "replan_iterations": replan_iterations, "replan": replan,
+             "correct": correct, "correct_iterations": correct_iterations}
     chosen = [get_task(name) for name in (task_names() if tasks is None else tasks)]  # all known, or stop now
     results = {}
     for task in chosen:
@@ -137,6 +139,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
                                         for _, r in emulators]
         entry["emulator"]["ensemble"] = isinstance(emulator, Ensemble)
+        entry["replan"] = problem.settings(replan=replan).replan  # the closed loop's rule
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

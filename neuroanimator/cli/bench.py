@@ -29,7 +29,7 @@ def add_parser(sub):
         ZOO_MODELS,
         DolphinSettings,
     )
-    from ..control import SOLVE_RANGES
+    from ..control import REPLAN, SOLVE_RANGES
     from ..data import SUPER_STEP_SECONDS
     from ..train import TrainConfig
 
@@ -111,6 +111,10 @@ def add_parser(sub):
             b.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=1,
                            help="closed loop: re-plan every this many super steps (default 1; 0: open loop only)")
             b.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
+            b.add_argument("--replan", choices=REPLAN, default=None,
+                           help="closed loop: always spend each re-plan's iterations, or re-plan only on-miss, where "
+                                "the plan's emulated rest from the measured state misses the goal (default: each "
+                                "task's, on-miss for pendulum-reach, always for the others)")
             b.add_argument("--correct", type=SOLVE_RANGES["correct"].argument(), default=10, metavar="R",
                            help="also replay each goal open loop after correcting its synthesis with up to R "
                                 "physical replays (model-bias correction, as `control --correct`; default 10; 0: not)")
@@ -247,8 +251,8 @@ def _run(args, stack: contextlib.ExitStack):
         for t in args.tasks:
             get_task(t)
         result = bench.run_control(options, tasks=args.tasks, goals=args.goals, replan_every=args.replan_every,
-                                   replan_iterations=args.replan_iterations, correct=args.correct,
-                                   correct_iterations=args.correct_iterations,
+                                   replan_iterations=args.replan_iterations, replan=args.replan,
+                                   correct=args.correct, correct_iterations=args.correct_iterations,
                                    baseline_evaluations=args.baseline_evaluations,
                                    baseline_seconds=args.baseline_seconds, video=not args.no_video)
         table = bench.control_summary(result)

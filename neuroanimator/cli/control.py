@@ -19,7 +19,15 @@ BASELINE_BUDGET = 10.0
 
 
 def add_parser(sub):
-    from ..control import METHODS, SOLVE_RANGES, TASK_FACTORIES, TASKS, RefineSettings, SynthesisSettings
+    from ..control import (
+        METHODS,
+        REPLAN,
+        SOLVE_RANGES,
+        TASK_FACTORIES,
+        TASKS,
+        RefineSettings,
+        SynthesisSettings,
+    )
 
     def synthesis(name):  # the range that SynthesisSettings declares, as the option's type (None: the task's)
         return field_argument(SynthesisSettings, name, optional=True)
@@ -58,6 +66,10 @@ def add_parser(sub):
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper)")
     p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
+    p.add_argument("--replan", choices=REPLAN, default=None,
+                   help="with --replan-every: always spend each re-plan's iterations, or re-plan only on-miss, where "
+                        "the plan's emulated rest from the measured state misses the goal, and stop once it meets it "
+                        "(default: the task's, on-miss for pendulum-reach, always for the others)")
     p.add_argument("--correct", type=SOLVE_RANGES["correct"].argument(), default=0, metavar="R",
                    help="correct the open-loop controller with up to R replays of it on the physical model (the "
                         "model-bias correction of Abbeel et al. 2006): each replay's differences from the emulator's "
@@ -312,6 +324,8 @@ def run(args):
         refuse_existing(out / "summary.json")
     if args.data and not args.refine:
         raise NeuroAnimatorError("--data is the dataset that refinement adds to: add --refine R")
+    if args.replan and not args.replan_every:
+        raise NeuroAnimatorError("--replan is how the closed loop re-plans: add --replan-every K")
     if args.member and not (args.correct or args.ensemble):
         raise NeuroAnimatorError("--member is an emulator that correction turns to or the ensemble averages: "
                                  "add --correct R or --ensemble")
@@ -333,7 +347,7 @@ def run(args):
         source["ensemble"] = ensemble
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
-                   replan_iterations=args.replan_iterations, correct=args.correct,
+                   replan_iterations=args.replan_iterations, replan=args.replan, correct=args.correct,
                    correct_iterations=args.correct_iterations, members=members, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, gltf=args.gltf,
                             progress=True,

@@ -28,6 +28,7 @@ from ._solve import TaskResult as TaskResult
 from ._solve import planning_emulators as planning_emulators
 from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
+from ._synthesis import REPLAN as REPLAN
 from ._synthesis import Synthesis as Synthesis
 from ._synthesis import SynthesisSettings as SynthesisSettings
 from ._synthesis import animation_function as animation_function

@@ -193,13 +193,19 @@ class TaskProblem:
         return dataclasses.replace(best, seconds=spent, iterations=iterations,
                                    message=best.message + f" ({iterations} iterations over the starts)")
 
-    def closed_loop(self, variables, every: int, iterations: int, planned=None) -> Replay:
+    def closed_loop(self, variables, every: int, iterations: int, planned=None, replan: str | None = None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
-        re-synthesise the rest from the physical state (warm-started, `iterations` at most).
-        `planned` is the first plan's emulated animation, for the errors measured against it."""
+        re-synthesise the rest from the physical state (warm-started, `iterations` at most),
+        by the rule `replan` (`SynthesisSettings.replan`; None: the task's). `planned` is the
+        first plan's emulated animation, for the errors measured against it."""
         steps = self.task.steps
-        # Each re-plan spends its whole budget: no goal test, no convergence test.
-        settings = dataclasses.replace(self.settings(iterations=iterations), converged_below=None)
+        settings = dataclasses.replace(self.settings(iterations=iterations, replan=replan), converged_below=None)
+        # "always": each re-plan spends its whole budget (no goal test, no convergence test);
+        # "on-miss": a re-plan stops as soon as the remainder meets the goal on the emulator,
+        # at once (its first iteration) where the plan it starts from does.
+        on_miss = settings.replan == "on-miss" and _has_goal_state(self.task)
+        success = (lambda states: self.task.met(self.emulated_errors(self.goal, states), settings.emulator_margin)) \
+            if on_miss else None
         controls = self.controls(variables)
         # One-time compilation is not timed: a simulator that compiles per shape (the
         # dolphin's) compiles its `every`-step rollout here, before the clock starts.
@@ -211,7 +217,7 @@ class TaskProblem:
             state = fine[-1]
             plan = synthesise(self.emulator, self.controller, self.objective_of, state, settings,
                               initial_variables=variables, start=start, goal=self.goal, compiled=self.compiled,
-                              progress=False)
+                              success=success, progress=False)
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controls(variables)[start:]
@@ -312,11 +318,11 @@ def _corrected_by_members(problem: TaskProblem, first: Replay, members: Sequence
 
 
 def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
-          iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3,
+          iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3, replan: str | None = None,
           correct: int = 0, correct_iterations: int = 5, members: Sequence[TaskProblem] = (),
           progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop, (with `replan_every`) closed
-    loop, and (with `correct`) open loop again after correcting the synthesis with up to
+    loop (re-planned by the rule `replan`, None: the task's), and (with `correct`) open loop again after correcting the synthesis with up to
     `correct` physical replays (`TaskProblem.corrected`, `correct_iterations` a round).
     `members`: the same task and goal on the task's other emulators (`EmulatorSettings.members`),
     which correction turns to in turn while the corrected controller misses the goal, each
@@ -331,7 +337,7 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
     open_loop = problem.replay(result.controls, result.seconds, result.iterations, result.states)
     closed = None
     if replan_every:
-        closed = problem.closed_loop(result.variables, replan_every, replan_iterations, result.states)
+        closed = problem.closed_loop(result.variables, replan_every, replan_iterations, result.states, replan)
         closed.seconds += result.seconds
         closed.iterations += result.iterations
     corrected, corrected_plan = None, None

@@ -33,6 +33,7 @@ from ._controller import Controller
 from ._objective import Objective
 
 METHODS = ("gradient-descent", "momentum", "adam", "levenberg-marquardt")
+REPLAN = ("always", "on-miss")  # closed loop: when a re-plan changes the plan (`SynthesisSettings.replan`)
 
 
 ITERATIONS = Range(1, 10**6, integer=True)  # an iteration budget
@@ -51,6 +52,12 @@ class SynthesisSettings:
     improved by less than that fraction of its magnitude over the last 3 iterations, or sets
     `stop_at_goal` False and spends the whole budget, keeping the best iterate (`travel`,
     whose objective may rise for a while before Adam finds its way down).
+
+    `replan`, closed loop (`TaskProblem.closed_loop`): "always" spends each re-plan's budget;
+    "on-miss" keeps the plan while its emulated remainder from the measured state meets the
+    goal within `emulator_margin`, and re-plans (stopping once it meets again) only where it
+    misses. For an emulator without a bias that the re-plans must fight, descending further
+    than the goal asks moves the plan where the emulator is less right (the pendulum).
     """
 
     method: str = "levenberg-marquardt"
@@ -66,11 +73,14 @@ class SynthesisSettings:
     restarts: int = dataclasses.field(default=0, metadata=Range(0, 1000, integer=True).field())
     restart_scale: float = dataclasses.field(default=1.5, metadata=POSITIVE.field())
     stop_at_goal: bool = True
+    replan: str = "always"
 
     def __post_init__(self):
         check_fields(self)
         if self.method not in METHODS:
             raise NeuroAnimatorError(f"unknown synthesis method {self.method!r}: use one of {', '.join(METHODS)}")
+        if self.replan not in REPLAN:
+            raise NeuroAnimatorError(f"unknown re-planning rule {self.replan!r}: use one of {', '.join(REPLAN)}")
 
 
 @dataclasses.dataclass

@@ -99,11 +99,14 @@ def _control_section(result: dict, relative) -> str:
         settings = group[0].get("settings") or {k: result[k] for k in ("replan_every", "replan_iterations",
                                                                         "baseline_budget")}
         budget = settings["baseline_budget"]
+        on_miss = [t["name"] for t in group if t.get("replan") == "on-miss"]
         text += [
             _run_header(command, machine),
             "",
             (f"Closed loop: re-planned every {settings['replan_every']} super step(s), "
-             f"{settings['replan_iterations']} iterations each."
+             f"{settings['replan_iterations']} iterations each"
+             + (" (" + ", ".join(on_miss) + ": only where the plan's emulated rest from the measured state misses "
+                "the goal, stopping once it meets it)" if on_miss else "") + "."
              + (f" Corrected: up to {settings['correct']} replays, {settings['correct_iterations']} iterations "
                 "each." if settings.get("correct") else "")
              + f" Baseline budget: {budget['evaluations']:,} evaluations or {budget['seconds']:g} s."),

@@ -12,6 +12,7 @@ import numpy as np
 from ...render import Marker
 from .._objective import Objective, effort, final_state
 from .._refine_settings import RefineSettings
+from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
 
 
@@ -51,4 +52,8 @@ PENDULUM_REACH = Task(
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
     tolerances={"angle": 0.1, "speed": 0.2}, paper_iterations=20, goal_markers=_markers,
     emulator=EmulatorSettings(refine=RefineSettings()),
+    # Closed loop, a plan that still meets the goal from the measured state is kept: re-plans
+    # that spend their whole budget descend past the goal to where the emulator is less right
+    # (16 of the 20 random goals met, against 20 open loop).
+    synthesis=SynthesisSettings(replan="on-miss"),
 )
