@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
@@ -22,7 +23,7 @@ from neuroanimator.bench import (
 from neuroanimator.bench._dolphin import swim_score, swum, targets_score, validation_fidelity
 from neuroanimator.bench._fig12 import release_trials
 from neuroanimator.cli import main
-from neuroanimator.control import BASELINES, get_task
+from neuroanimator.control import BASELINES, CalibrateSettings, get_task
 from neuroanimator.data import sample_windows
 from neuroanimator.physics import NODES, every_super_step, hold, load_model
 
@@ -178,7 +179,8 @@ def test_bench_control_tiny(tmp_path, monkeypatch):
 
     task = get_task("pendulum-reach")
     monkeypatch.setitem(_task._REGISTRY, task.name, dataclasses.replace(
-        task, emulator=dataclasses.replace(task.emulator, members=2, ensemble=True)))
+        task, emulator=dataclasses.replace(task.emulator, members=2, ensemble=True,
+                                           calibrate=CalibrateSettings(goals=2))))
     options = BenchOptions(out=tmp_path, report=tmp_path / "B.md", command="test", progress=False,
                            overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
     result = run_control(options, tasks=("pendulum-reach",), goals=2, replan_every=20, replan_iterations=1,
@@ -187,6 +189,8 @@ def test_bench_control_tiny(tmp_path, monkeypatch):
     t = saved["tasks"]["pendulum-reach"]
     assert t == json.loads(json.dumps(result["tasks"]["pendulum-reach"]))
     assert t["emulator"]["ensemble"] and len({m["path"] for m in t["emulator"]["members"]}) == 2
+    calibration = t["emulator"]["calibration"]  # of the mean, from 2 replays, in the cache
+    assert calibration["replays"] == 2 and Path(calibration["path"]).is_file() and 0 <= calibration["goals_met"] <= 2
     assert len(t["random_goals"]["emulators_tried"]) == 3  # the mean, then each emulator
     assert set(t["baselines"]) == set(BASELINES) and t["random_goals"]["count"] == 2
     assert set(t["speedups"]) == {"open loop", "closed loop", "corrected"}

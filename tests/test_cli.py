@@ -258,9 +258,13 @@ def test_control_cli_writes_a_replayable_controller(trained, tmp_path):
     out = tmp_path / "c"
     cache = tmp_path / "cache"
     r = run_cli("control", "pendulum-reach", "--goal", "0.3,0,0", "--checkpoint", trained[2], "--iterations", 8,
-                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache, "--gltf")
+                "--replan-every", 20, "--replan-iterations", 2, "--out", out, "--no-video", "--cache", cache, "--gltf",
+                "--calibrate")
     assert r.returncode == 0, r.stderr
     assert any((cache / "xla").iterdir())  # the compiled synthesis is kept for the next run
+    # --calibrate on a checkpoint of the user's: made now from 10 replays, not cached
+    assert "calibration: " in r.stdout and json.loads((out / "summary.json").read_text())["calibration"] == \
+        "made from 10 replays" and not list(cache.glob("*calibration*"))
     from neuroanimator.gltf import read_glb_metadata
 
     assert json.loads((out / "summary.json").read_text())["files"]["gltf"] == str(out / "control.glb")

@@ -12,7 +12,9 @@ from neuroanimator import NeuroAnimatorError
 from neuroanimator.cli import main
 from neuroanimator.control import (
     BASELINES,
+    CALIBRATE_STREAM,
     TASKS,
+    CalibrateSettings,
     Controller,
     Objective,
     RefineSettings,
@@ -20,6 +22,7 @@ from neuroanimator.control import (
     TaskProblem,
     actuator_work,
     animation_function,
+    calibrate,
     effort,
     final_state,
     get_task,
@@ -211,6 +214,8 @@ def test_task_settings_are_the_shipped_values():
         assert not get_task(name).emulator.regularise
     assert get_task("pendulum-reach").emulator.refine == get_task("truck-park").emulator.refine == RefineSettings()
     assert get_task("lander-land").emulator.refine is None
+    assert get_task("lander-land").emulator.calibrate == CalibrateSettings()
+    assert all(get_task(n).emulator.calibrate is None for n in ("pendulum-reach", "truck-park", "dolphin-swim"))
     assert get_task("truck-park").hard_goal == (-6.0, 3.0, 3.1) and get_task("lander-land").hard_goal == (-7.0, 6.0, -2.8)
     dolphin = get_task("dolphin-swim")
     assert dolphin.synthesis == SynthesisSettings("momentum", 10.0, 0.3, 20, 0.5, 0.01)
@@ -306,6 +311,40 @@ def test_on_miss_closed_loop_keeps_a_plan_that_meets_and_re_plans_one_that_misse
         assert not np.allclose(closed.controls[10:], plain.controls[10:])
     with pytest.raises(NeuroAnimatorError, match="unknown re-planning rule 'sometimes'"):
         SynthesisSettings(replan="sometimes")
+
+
+def test_calibration_is_the_mean_error_along_replays_of_goals_of_its_own(trained, active_model):
+    """`calibrate`: the emulator's error at each super step along physical replays of plans for
+    goals of its own stream; calibrated by one replay, the emulator reproduces that replay."""
+    task = dataclasses.replace(get_task("pendulum-reach"), synthesis=SynthesisSettings(iterations=3))
+    problem = TaskProblem(task, active_model, trained[0], task.default_goal)
+    one, _ = calibrate(problem, CalibrateSettings(goals=1, seed=5), progress=False)
+    two, record2 = calibrate(problem, CalibrateSettings(goals=2, seed=5), progress=False)
+    rng = np.random.default_rng([5, CALIBRATE_STREAM])
+    goals = [task.goal_sampler(rng) for _ in range(2)]
+    assert [g["goal"] for g in record2["goals"]] == [g.tolist() for g in goals] and record2["replays"] == 2
+    offsets = []
+    for goal in goals:
+        p = TaskProblem(task, active_model, trained[0], goal, like=problem)
+        plan = p.synthesise(progress=False)
+        replay = p.replay(plan.controls, 0.0, 0)
+        offsets.append(p.replay_offsets(replay))
+        if not offsets[1:]:  # the first: calibrated by its own replay, the emulator animates it as physics did
+            calibrated = TaskProblem(task, active_model, trained[0], goal, calibration=one)
+            f32 = lambda x: np.asarray(x, np.float32)
+            states = np.asarray(calibrated.compiled(f32(plan.variables), f32(calibrated.initial_state), np.int32(0),
+                                                    f32(goal), one)[0][1])
+            np.testing.assert_allclose(states, replay.states, atol=1e-3)
+            assert np.abs(plan.states - replay.states).max() > 1e-2  # which uncalibrated it did not
+            # and plans on it: its syntheses, re-plans and corrections go through the calibration
+            again = calibrated.synthesise(iterations=1, initial_variables=plan.variables, progress=False)
+            np.testing.assert_allclose(again.states, states, atol=1e-5)
+    np.testing.assert_allclose(two, np.mean(offsets, axis=0), atol=1e-6)
+    assert one.shape == (task.steps, trained[0].layout.change_size)
+    with pytest.raises(NeuroAnimatorError, match="uncalibrated"):
+        calibrate(TaskProblem(task, active_model, trained[0], goals[0], calibration=one), progress=False)
+    with pytest.raises(NeuroAnimatorError, match="calibration of shape"):
+        TaskProblem(task, active_model, trained[0], goals[0], calibration=one[1:])
 
 
 def test_baselines_run_on_physics_and_stop_at_the_target(trained, active_model):

@@ -27,6 +27,7 @@ from ._suite import MODELS as MODELS
 from ._suite import EmulatorSpec as EmulatorSpec
 from ._suite import cached_dataset as cached_dataset
 from ._suite import default_spec as default_spec
+from ._suite import task_calibration as task_calibration
 from ._suite import task_emulator as task_emulator
 from ._suite import task_emulators as task_emulators
 from ._suite import trained_emulator as trained_emulator

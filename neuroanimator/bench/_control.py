@@ -27,7 +27,7 @@ from ..physics import load_model
 from ..render import plot_convergence
 from ._machine import machine_info
 from ._options import earlier_result, write_result
-from ._suite import task_emulators
+from ._suite import task_calibration, task_emulators
 
 GOAL_SEED_OFFSET = 7000  # random goals use seed + this: a stream no emulator's data uses
 FIG14_TASK = "lander-land"
@@ -121,8 +121,12 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         emulators = _emulators(options, task, None if correct or task.emulator.ensemble else range(1))
         record, model = emulators[0][1], load_model(task.model)
         emulator, others = planning_emulators(task, [e for e, _ in emulators])
+        calibration, calibrated = task_calibration(task, model, emulator, [r["path"] for _, r in emulators],
+                                                   options.cache, seed=options.seed, retrain=options.retrain,
+                                                   progress=options.progress)
         # one problem per emulator, each compiled once; the others are the correction's members
-        bases = [TaskProblem(task, model, e, task.default_goal, task.synthesis.method)
+        bases = [TaskProblem(task, model, e, task.default_goal, task.synthesis.method,
+                             calibration=calibration if e is emulator else None)
                  for e in [emulator, *(others if correct else [])]]
         problem, member_bases = bases[0], bases[1:]
 
@@ -139,6 +143,9 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
                                         for _, r in emulators]
         entry["emulator"]["ensemble"] = isinstance(emulator, Ensemble)
+        if calibrated is not None:
+            entry["emulator"]["calibration"] = {k: calibrated[k] for k in ("path", "replays", "seconds", "rms")}
+            entry["emulator"]["calibration"]["goals_met"] = sum(g["met"] for g in calibrated["goals"])
         entry["replan"] = problem.settings(replan=replan).replan  # the closed loop's rule
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds

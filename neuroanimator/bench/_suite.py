@@ -11,13 +11,15 @@ import hashlib
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from tqdm.auto import tqdm
 
+from .. import _io
 from .._errors import NeuroAnimatorError
-from ..control import refine
+from ..control import TaskProblem, calibrate, refine
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
@@ -358,6 +360,34 @@ def task_emulators(task, cache_dir: str | Path, *, seed: int = 0, members: range
     for the others (`kwargs` go to it)."""
     chosen = range(task.emulator.members) if members is None else members
     return [task_emulator(task, cache_dir, seed=seed + k, **kwargs) for k in chosen]
+
+
+def task_calibration(task, model, emulator: AbstractEmulator, paths: Sequence[str], cache_dir: str | Path, *,
+                     seed: int = 0, retrain: bool = False, progress: bool = True) -> tuple[Any, dict] | tuple[None, None]:
+    """The calibration of `task`'s plans on `emulator`, the emulator it plans on, made of the
+    checkpoints `paths` (`control.calibrate` with `task.emulator.calibrate`, its goals from
+    `seed`'s stream), from the cache
+    (`<model>-N<n>-<task>-calibration-<key>.npz`) or made now; and its record. (None, None)
+    where the task is not calibrated."""
+    if task.emulator.calibrate is None:
+        return None, None
+    settings = dataclasses.replace(task.emulator.calibrate, seed=seed)
+    key = _key({"task": task.name, "emulators": [Path(p).name for p in paths], "method": task.synthesis.method,
+                "calibrate": settings.to_json()})
+    path = Path(cache_dir) / f"{cache_stem(model.name)}-N{task.n}-{task.name}-calibration-{key}.npz"
+    if path.exists() and not retrain:
+        try:
+            arrays, meta = _io.load(path, "calibration")
+            return arrays["offsets"], {**meta["calibration"], "cached": True, "path": str(path)}
+        except (NeuroAnimatorError, KeyError) as e:
+            _warn_unreadable(path, e, "calibrating again")
+    offsets, record = calibrate(TaskProblem(task, model, emulator, task.default_goal), settings, progress=progress)
+    record = {**record, "trained_on": _trained_on()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _io.save(path, "calibration", {"offsets": offsets},
+             {"model": model.name, "model_hash": model.content_hash, "task": task.name, "emulators": list(paths),
+              "seed": settings.seed, "calibration": record})
+    return offsets, {**record, "cached": False, "path": str(path)}
 
 
 def _cached_checkpoint(path: Path, retrain: bool, remedy: str) -> tuple[AbstractEmulator, dict] | None:

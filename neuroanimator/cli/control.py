@@ -92,6 +92,14 @@ def add_parser(sub):
                         "turns to each of them in turn where the mean's corrected controller misses. Default: "
                         "the task's (" + (averaged or "none averages") + ") for its own emulators, not for "
                         "--checkpoint's or a refined one")
+    calibrated = ", ".join(t.name for t in TASKS.values() if t.emulator.calibrate is not None)
+    p.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
+                   help="plan on a calibrated emulator: before synthesis, plans for random goals of their own seed "
+                        "stream are replayed on the physical model, and the emulator's error at each super step, "
+                        "averaged over the replays, corrects that step of every plan (cached in --cache for the "
+                        "task's own emulators, made anew for others). Default: the task's (" +
+                        (calibrated or "none calibrates") + ") for its own emulators, not for --checkpoint's, "
+                        "--member's or a refined one")
     m = p.add_argument_group(
         "tasks for any model (" + ", ".join(TASK_FACTORIES) + ")",
         "Built for the model given by --model. Without --checkpoint, an emulator of it is trained in --cache "
@@ -188,27 +196,44 @@ def _ensemble(task, args) -> bool:
     return task.emulator.ensemble and task.emulator.members > 1 and not args.checkpoint and not args.refine
 
 
-def _members(task, model, args, ensemble: bool) -> list:
-    """The emulators beside the first (`--member`; without it and without --checkpoint, the
-    task's other emulators from the cache), for correction or the ensemble: none for neither."""
+def _members(task, model, args, ensemble: bool) -> tuple[list, list[str]]:
+    """The emulators beside the first, and their files (`--member`; without it and without
+    --checkpoint, the task's other emulators from the cache), for correction or the ensemble:
+    none for neither."""
     from ..bench import task_emulators
     from ..emulator import check_checkpoint_matches, load_checkpoint
 
     if not (args.correct or ensemble):
-        return []
+        return [], []
     if args.member:
         members = []
         for path in args.member:
             emulator, meta, _ = load_checkpoint(path)
             check_checkpoint_matches(meta, model.name, model.content_hash, task.n, path=path)
             members.append(emulator)
-        return members
+        return members, list(args.member)
     if args.checkpoint or task.emulator.members == 1:
-        return []
+        return [], []
     use = "planning on their mean" if ensemble else "for correction"
     print(f"  and its {task.emulator.members - 1} other emulator(s), {use}, from {args.cache}")
-    return [e for e, _ in task_emulators(task, Path(args.cache), seed=args.seed,
-                                         members=range(1, task.emulator.members))]
+    found = task_emulators(task, Path(args.cache), seed=args.seed, members=range(1, task.emulator.members))
+    return [e for e, _ in found], [r["path"] for _, r in found]
+
+
+def _calibration(task, model, planner, method: str, args, own: bool, paths: list[str]):
+    """`--calibrate`: the calibration to plan on and its record (None, None: none). The
+    task's own emulators use the task's settings and the cache; others are calibrated now."""
+    from ..bench import task_calibration
+    from ..control import CalibrateSettings, TaskProblem, calibrate
+
+    if not (args.calibrate if args.calibrate is not None else own and task.emulator.calibrate is not None):
+        return None, None
+    if own and task.emulator.calibrate is not None and method == task.synthesis.method:
+        print(f"  calibrated on {task.emulator.calibrate.goals} replays of its own goals, from {args.cache}")
+        return task_calibration(task, model, planner, paths, Path(args.cache), seed=args.seed)
+    settings = dataclasses.replace(task.emulator.calibrate or CalibrateSettings(), seed=args.seed)
+    offsets, record = calibrate(TaskProblem(task, model, planner, task.default_goal, method), settings)
+    return offsets, {**record, "path": None}
 
 
 def _control_emulator(task, args, checkpoint=None):
@@ -338,9 +363,17 @@ def run(args):
     if args.refine:
         emulator, refinement = _refine(task, model, emulator, origin, goal, args, out)
         source = {"emulator": str(out / "emulator.npz"), "refined_from": source["emulator"]}
-    others = _members(task, model, args, ensemble)
+    others, other_paths = _members(task, model, args, ensemble)
     planner, fallbacks = planning_emulators(task, [emulator, *others], ensemble)
-    problem = TaskProblem(task, model, planner, goal, method)
+    # the task's own emulators, planned on as the task plans (the calibration is of that planner)
+    own = not (args.checkpoint or args.member or args.refine) and args.ensemble in (None, task.emulator.ensemble)
+    calibration, calibrated = _calibration(task, model, planner, method, args, own, [source["emulator"], *other_paths])
+    if calibrated is not None:
+        met = sum(g["met"] for g in calibrated["goals"])
+        print(f"  calibration: {met}/{len(calibrated['goals'])} of its goals met before it, "
+              f"{calibrated['seconds']:.1f} s{' (cached)' if calibrated.get('cached') else ''}")
+        source["calibration"] = calibrated["path"] or f"made from {calibrated['replays']} replays"
+    problem = TaskProblem(task, model, planner, goal, method, calibration=calibration)
     members = [TaskProblem(task, model, e, goal, method) for e in fallbacks] if args.correct else []
     if others:
         source["members"] = args.member or "the task's other emulators"

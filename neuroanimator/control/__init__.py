@@ -4,6 +4,7 @@ from . import tasks as tasks  # registers the shipped tasks
 from ._baselines import BASELINES as BASELINES
 from ._baselines import baselines_in_budget as baselines_in_budget
 from ._baselines import run_baseline as run_baseline
+from ._calibrate import calibrate as calibrate
 from ._controller import Controller as Controller
 from ._objective import Objective as Objective
 from ._objective import Squares as Squares
@@ -17,7 +18,9 @@ from ._outputs import replay_summary as replay_summary
 from ._outputs import result_summary as result_summary
 from ._outputs import write_outputs as write_outputs
 from ._refine import refine as refine
+from ._refine_settings import CALIBRATE_STREAM as CALIBRATE_STREAM
 from ._refine_settings import REFINE_STREAM as REFINE_STREAM
+from ._refine_settings import CalibrateSettings as CalibrateSettings
 from ._refine_settings import RefineSettings as RefineSettings
 from ._replay import load_controller as load_controller
 from ._replay import replay as replay

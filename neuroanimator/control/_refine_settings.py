@@ -1,4 +1,5 @@
-"""How a task's emulator is refined by data aggregation (`control.refine`)."""
+"""How a task's emulator is refined by data aggregation (`control.refine`), and how its plans
+are calibrated on physical replays (`control.calibrate`)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import dataclasses
 from .._checks import COUNT, NON_NEGATIVE, POSITIVE, SEED, Range, check_fields
 
 REFINE_STREAM = 31  # refinement goals and perturbations: `default_rng([seed, REFINE_STREAM])`
+CALIBRATE_STREAM = 37  # calibration goals: `default_rng([seed, CALIBRATE_STREAM])`
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,6 +27,23 @@ class RefineSettings:
     share: float = dataclasses.field(default=0.3, metadata=Range(0, 1, above=True, below=True).field())
     epochs: int = dataclasses.field(default=30, metadata=COUNT.field())
     learning_rate: float = dataclasses.field(default=1e-3, metadata=POSITIVE.field())
+    seed: int = dataclasses.field(default=0, metadata=SEED.field())
+
+    def __post_init__(self):
+        check_fields(self)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class CalibrateSettings:
+    """`goals` random goals (from their own seed stream, never the benchmark's), a controller
+    synthesised on the emulator for each and replayed on the physical model; the emulator's
+    error at each super step of the horizon, averaged over the replays, corrects that step of
+    every plan after it (`control.calibrate`)."""
+
+    goals: int = dataclasses.field(default=10, metadata=COUNT.field())
     seed: int = dataclasses.field(default=0, metadata=SEED.field())
 
     def __post_init__(self):

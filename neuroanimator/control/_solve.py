@@ -87,8 +87,11 @@ class TaskProblem:
 
     The synthesis function takes the goal as an argument, so it is compiled once per task,
     emulator and method (`method`: the update rule; default the task's): `like`, a problem of
-    the same task, emulator and method, lends its compiled functions (this problem's
-    `compile_seconds` is then 0)."""
+    the same task, emulator and method, lends its compiled functions and calibration (this
+    problem's `compile_seconds` is then 0).
+
+    `calibration` `(steps, D)` (`calibrate`'s): each emulated super step of every synthesis,
+    re-plan and correction is corrected by it (`AbstractEmulator.offsets`' units)."""
 
     base_emulator: AbstractEmulator  # as given; `emulator` adds the task's regularisation steps
     controller: Controller
@@ -96,9 +99,10 @@ class TaskProblem:
     _score: Callable
     emulated_errors: Callable[[np.ndarray, np.ndarray], dict[str, float]]  # `(goal, states) -> errors`
     _lazy: dict  # compiled on first use, shared with the problems made `like` this one
+    calibration: np.ndarray | None
 
     def __init__(self, task: Task, model: AbstractModel, emulator: AbstractEmulator, goal,
-                 method: str | None = None, like: TaskProblem | None = None):
+                 method: str | None = None, like: TaskProblem | None = None, calibration=None):
         method = task.synthesis.method if method is None else method
         self.task, self.model, self.emulator = task, model, emulator
         if abs(model.dt - task.dt) > 1e-12 or emulator.n != task.n:
@@ -112,6 +116,9 @@ class TaskProblem:
         if like is not None:
             if (like.task, like.model, like.method) != (task, model, method) or like.base_emulator is not emulator:
                 raise ValueError("`like` must be a problem of the same task, model, emulator and method")
+            if calibration is not None:
+                raise ValueError("a problem made `like` another has its calibration")
+            self.calibration = like.calibration
             self.base_emulator, self.emulator, self.controller = like.base_emulator, like.emulator, like.controller
             self.compiled, self._score, self.compile_seconds = like.compiled, like._score, 0.0
             self.emulated_errors, self._lazy = like.emulated_errors, like._lazy
@@ -120,8 +127,15 @@ class TaskProblem:
         if task.emulator.regularise and emulator.regulariser is None:
             self.emulator = emulator.with_regulariser(model.regulariser())
         self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
+        self.calibration = None
+        if calibration is not None:
+            self.calibration = np.asarray(calibration, np.float32)
+            if self.calibration.shape != (task.steps, emulator.layout.change_size):
+                raise NeuroAnimatorError(f"{task.name}: a calibration of shape {self.calibration.shape} for "
+                                         f"{task.steps} steps of {emulator.layout.change_size} changes")
         self.compiled, self.compile_seconds = compile_synthesis(self.emulator, self.controller, self.objective_of,
-                                                                method, len(task.goal_names))
+                                                                method, len(task.goal_names),
+                                                                corrected=calibration is not None)
         self._score = jax.jit(lambda states, controls, goal: self.objective_of(goal)(states, controls))
         self.emulated_errors = task.emulated_check(model, self.emulator)
         self._lazy = {}
@@ -176,7 +190,7 @@ class TaskProblem:
         success = kwargs.pop("success", goal_met if stops else None)
         run = lambda **more: synthesise(self.emulator, self.controller, self.objective_of, self.initial_state,
                                         settings, success=success, goal=self.goal, compiled=self.compiled,
-                                        progress=progress, **kwargs, **more)
+                                        offsets=self.calibration, progress=progress, **kwargs, **more)
         result = run()
         if result.succeeded or not settings.restarts or "initial_variables" in kwargs:
             return result
@@ -217,7 +231,7 @@ class TaskProblem:
             state = fine[-1]
             plan = synthesise(self.emulator, self.controller, self.objective_of, state, settings,
                               initial_variables=variables, start=start, goal=self.goal, compiled=self.compiled,
-                              success=success, progress=False)
+                              offsets=self.calibration, success=success, progress=False)
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controls(variables)[start:]
@@ -227,8 +241,9 @@ class TaskProblem:
         """The synthesis function that takes per-step offsets, and the offsets of a physical
         animation, compiled on first use (the compile time in `correction_compile_seconds`)."""
         if "synthesis" not in self._lazy:
-            compiled, seconds = compile_synthesis(self.emulator, self.controller, self.objective_of, self.method,
-                                                  len(self.task.goal_names), corrected=True)
+            compiled, seconds = (self.compiled, 0.0) if self.calibration is not None else compile_synthesis(
+                self.emulator, self.controller, self.objective_of, self.method, len(self.task.goal_names),
+                corrected=True)
             t = time.perf_counter()
             offsets = jax.jit(lambda states, controls: self.emulator.offsets(states, controls))
             steps = self.controller.matrix.shape[0]
@@ -236,6 +251,12 @@ class TaskProblem:
                                           np.zeros((steps, self.model.layout.control.size), np.float32)))
             self._lazy.update(synthesis=compiled, seconds=seconds + time.perf_counter() - t, offsets=offsets)
         return self._lazy["synthesis"], self._lazy["offsets"]
+
+    def replay_offsets(self, replay: Replay) -> np.ndarray:
+        """`(steps, D)`: what took the emulator's prediction from each state of a physical
+        replay to the next (`AbstractEmulator.offsets`), uncalibrated."""
+        return np.asarray(self._corrected_functions()[1](np.asarray(replay.states, np.float32),
+                                                         np.asarray(replay.controls, np.float32)))
 
     @property
     def correction_compile_seconds(self) -> float:

@@ -25,7 +25,7 @@ from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, Group
 from ..render import Marker
 from ._objective import Objective
-from ._refine_settings import RefineSettings
+from ._refine_settings import CalibrateSettings, RefineSettings
 from ._synthesis import SynthesisSettings
 
 
@@ -41,7 +41,9 @@ class EmulatorSettings:
     way from the seeds after its own (data and weights); correction turns to the next when one's
     corrected controller misses the goal (`solve(members=)`); `ensemble`: plan on the mean of
     the `members` emulators (`emulator.Ensemble`), correction turning to each of them in turn
-    where the mean's corrected controller misses."""
+    where the mean's corrected controller misses; `calibrate`: correct each super step of the
+    plans by the planning emulator's mean error there along replays of plans for goals of its
+    own (`control.calibrate`; None: not)."""
 
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     regularise: bool = False
@@ -49,6 +51,7 @@ class EmulatorSettings:
     rollout: dict[str, Any] | None = None
     members: int = dataclasses.field(default=1, metadata=Range(1, 100, integer=True).field())
     ensemble: bool = False
+    calibrate: CalibrateSettings | None = None
 
     def __post_init__(self):
         check_fields(self)

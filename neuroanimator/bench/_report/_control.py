@@ -73,6 +73,9 @@ def _control_section(result: dict, relative) -> str:
             members = len(t.get("emulator", {}).get("members") or [None])
             planner = (f"mean of {members}" if t.get("emulator", {}).get("ensemble") else
                        "one" if members == 1 else f"one ({members - 1} more for correction)")
+            calibration = t.get("emulator", {}).get("calibration")
+            if calibration:
+                planner += f", calibrated on {calibration['replays']} replays"
             goal_rows.append([name, planner, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
                               g.get("max_replays"),
                               None if tried is None else " / ".join(str(k) for k in tried), g["closed_loop_met"],
@@ -109,7 +112,12 @@ def _control_section(result: dict, relative) -> str:
                 "the goal, stopping once it meets it)" if on_miss else "") + "."
              + (f" Corrected: up to {settings['correct']} replays, {settings['correct_iterations']} iterations "
                 "each." if settings.get("correct") else "")
-             + f" Baseline budget: {budget['evaluations']:,} evaluations or {budget['seconds']:g} s."),
+             + f" Baseline budget: {budget['evaluations']:,} evaluations or {budget['seconds']:g} s."
+             + "".join(f" {t['name']}'s calibration, made once for the task and its emulators before any goal "
+                       f"({c['replays']} replays of plans for goals of its own, {c['seconds']:.1f} s"
+                       + (", none of them met" if c["goals_met"] == 0 else f", {c['goals_met']} met")
+                       + "), is not counted in the seconds, as training is not."
+                       for t in group for c in [t.get("emulator", {}).get("calibration")] if c)),
             "",
             _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s",
                     f"<= {p.CONTROL_MAX_SECONDS:g} s", "J emulator", "J physics (open)", "goal met (open)",

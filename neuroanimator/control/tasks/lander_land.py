@@ -11,6 +11,7 @@ import numpy as np
 from ...render import Marker
 from ...rotations import yaw_numpy
 from .._objective import Objective, Squares, _active, effort
+from .._refine_settings import CalibrateSettings
 from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
 from ._rigid import angle_error, heading_term, tilt_angle, up_tilt
@@ -165,7 +166,11 @@ LANDER_LAND = Task(
                               # three, from seeds 0-2, planned on as their mean: closed loop, each alone
                               # meets 7-12 of the 20 random goals and their mean 16; corrected, each alone
                               # 10-15 and the three in turn 19 (docs/design.md, "Several emulators")
-                              members=3, ensemble=True),
+                              members=3, ensemble=True,
+                              # plans corrected step by step by the mean's errors along 10 replays of
+                              # plans for goals of their own: the lift it lacks through a descent
+                              # (docs/design.md, "Calibration")
+                              calibrate=CalibrateSettings()),
     # Not refined by data aggregation: three rounds on landings raised its in-flight error
     # from 0.61 to 0.99, and it met 2 of 20 random goals closed loop (docs/design.md).
     # Far off, turned round.
