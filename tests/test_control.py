@@ -208,8 +208,9 @@ def test_task_settings_are_the_shipped_values():
     default = SynthesisSettings("levenberg-marquardt", 1.0, 0.5, 30, 0.5, None)
     assert task_names() == ("pendulum-reach", "truck-park", "lander-land", "dolphin-swim")
     assert get_task("pendulum-reach").synthesis == dataclasses.replace(default, replan="on-miss")
-    for name in ("truck-park", "lander-land"):
-        assert get_task(name).synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0)
+    assert get_task("truck-park").synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0)
+    assert get_task("lander-land").synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0,
+                                                                    replan_iterations=10)
     for name in ("pendulum-reach", "truck-park", "lander-land"):
         assert not get_task(name).emulator.regularise
     assert get_task("pendulum-reach").emulator.refine == get_task("truck-park").emulator.refine == RefineSettings()
@@ -299,9 +300,11 @@ def test_on_miss_closed_loop_keeps_a_plan_that_meets_and_re_plans_one_that_misse
     "always" does."""
     task = get_task("pendulum-reach")
     assert task.synthesis.replan == "on-miss"  # the task's own rule
-    task = dataclasses.replace(task, tolerances={k: tolerance for k in task.tolerances})
+    # the task's own budget a re-plan (`replan_iterations`), 2 here
+    task = dataclasses.replace(task, tolerances={k: tolerance for k in task.tolerances},
+                               synthesis=dataclasses.replace(task.synthesis, replan_iterations=2))
     problem = TaskProblem(task, active_model, trained[0], [0.35, 0.0, 0.0], "levenberg-marquardt")
-    result = solve(problem, iterations=5, replan_every=10, replan_iterations=2, progress=False)
+    result = solve(problem, iterations=5, replan_every=10, progress=False)
     closed, plain = result.closed_loop, result.open_loop
     if tolerance:
         np.testing.assert_array_equal(closed.controls, plain.controls)

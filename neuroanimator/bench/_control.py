@@ -105,11 +105,12 @@ def fig14(options, emulator, model, *, iterations: int = 60,
             "best_momentum_rate": best_momentum, "runs": runs, "plot": str(path)}
 
 
-def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, replan_iterations: int = 5,
+def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, replan_iterations: int | None = None,
                 replan: str | None = None, correct: int = 10, correct_iterations: int = 5, baseline_evaluations: int = 20_000,
                 baseline_seconds: float = 120.0, baselines=BASELINES, video: bool = True) -> dict:
     """`bench control` over `tasks` (default: every registered task): each goal open loop,
-    closed loop (`replan_every`; 0: not; re-planned by the rule `replan`, None: each task's) and open loop corrected with up to `correct` physical
+    closed loop (`replan_every`; 0: not; re-planned by the rule `replan` with `replan_iterations`
+    a re-plan, None: each task's) and open loop corrected with up to `correct` physical
     replays (0: not)."""
     loops: dict[str, Any] = {"replan_every": replan_every, "replan_iterations": replan_iterations, "replan": replan,
              "correct": correct, "correct_iterations": correct_iterations}
@@ -146,7 +147,8 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         if calibrated is not None:
             entry["emulator"]["calibration"] = {k: calibrated[k] for k in ("path", "replays", "seconds", "rms")}
             entry["emulator"]["calibration"]["goals_met"] = sum(g["met"] for g in calibrated["goals"])
-        entry["replan"] = problem.settings(replan=replan).replan  # the closed loop's rule
+        closing = problem.settings(replan=replan, replan_iterations=replan_iterations)
+        entry["replan"], entry["replan_iterations"] = closing.replan, closing.replan_iterations  # the closed loop's
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

@@ -110,7 +110,10 @@ def add_parser(sub):
             b.add_argument("--goals", type=COUNT.argument(), default=20, help="random goals per task (default 20)")
             b.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=1,
                            help="closed loop: re-plan every this many super steps (default 1; 0: open loop only)")
-            b.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
+            b.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=None,
+                           help="iterations per re-plan (default: each task's, 5 except "
+                                + (", ".join(f"{t.name}'s {t.synthesis.replan_iterations}" for t in TASKS.values()
+                                             if t.synthesis.replan_iterations != 5) or "none") + ")")
             b.add_argument("--replan", choices=REPLAN, default=None,
                            help="closed loop: always spend each re-plan's iterations, or re-plan only on-miss, where "
                                 "the plan's emulated rest from the measured state misses the goal (default: each "

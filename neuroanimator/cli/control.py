@@ -18,6 +18,12 @@ from ._arguments import check_gltf, csv, refuse_existing
 BASELINE_BUDGET = 10.0
 
 
+def _replan_iterations(tasks) -> str:
+    """The tasks' re-plan budgets for --help: "5; lander-land 10"."""
+    others = [f"{t.name} {t.synthesis.replan_iterations}" for t in tasks.values() if t.synthesis.replan_iterations != 5]
+    return "; ".join(["5", *others])
+
+
 def add_parser(sub):
     from ..control import (
         METHODS,
@@ -65,7 +71,8 @@ def add_parser(sub):
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper)")
-    p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=5, help="iterations per re-plan (default 5)")
+    p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=None,
+                   help="iterations per re-plan (default: the task's, " + _replan_iterations(TASKS) + ")")
     p.add_argument("--replan", choices=REPLAN, default=None,
                    help="with --replan-every: always spend each re-plan's iterations, or re-plan only on-miss, where "
                         "the plan's emulated rest from the measured state misses the goal, and stop once it meets it "

@@ -207,13 +207,16 @@ class TaskProblem:
         return dataclasses.replace(best, seconds=spent, iterations=iterations,
                                    message=best.message + f" ({iterations} iterations over the starts)")
 
-    def closed_loop(self, variables, every: int, iterations: int, planned=None, replan: str | None = None) -> Replay:
+    def closed_loop(self, variables, every: int, iterations: int | None = None, planned=None,
+                    replan: str | None = None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
-        re-synthesise the rest from the physical state (warm-started, `iterations` at most),
-        by the rule `replan` (`SynthesisSettings.replan`; None: the task's). `planned` is the
-        first plan's emulated animation, for the errors measured against it."""
+        re-synthesise the rest from the physical state (warm-started, `iterations` at most;
+        None: the task's `replan_iterations`), by the rule `replan` (`SynthesisSettings.replan`;
+        None: the task's). `planned` is the first plan's emulated animation, for the errors
+        measured against it."""
         steps = self.task.steps
-        settings = dataclasses.replace(self.settings(iterations=iterations, replan=replan), converged_below=None)
+        task_settings = self.settings(replan=replan, replan_iterations=iterations)
+        settings = dataclasses.replace(task_settings, iterations=task_settings.replan_iterations, converged_below=None)
         # "always": each re-plan spends its whole budget (no goal test, no convergence test);
         # "on-miss": a re-plan stops as soon as the remainder meets the goal on the emulator,
         # at once (its first iteration) where the plan it starts from does.
@@ -339,17 +342,18 @@ def _corrected_by_members(problem: TaskProblem, first: Replay, members: Sequence
 
 
 def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
-          iterations: int | None = None, replan_every: int = 0, replan_iterations: int = 3, replan: str | None = None,
+          iterations: int | None = None, replan_every: int = 0, replan_iterations: int | None = None,
+          replan: str | None = None,
           correct: int = 0, correct_iterations: int = 5, members: Sequence[TaskProblem] = (),
           progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop, (with `replan_every`) closed
-    loop (re-planned by the rule `replan`, None: the task's), and (with `correct`) open loop again after correcting the synthesis with up to
+    loop (re-planned by the rule `replan` with `replan_iterations` a re-plan, None: the task's), and (with `correct`) open loop again after correcting the synthesis with up to
     `correct` physical replays (`TaskProblem.corrected`, `correct_iterations` a round).
     `members`: the same task and goal on the task's other emulators (`EmulatorSettings.members`),
     which correction turns to in turn while the corrected controller misses the goal, each
     synthesising and correcting its own plan; the best is kept, its cost counting all tried."""
-    check(SOLVE_RANGES, replan_every=replan_every, replan_iterations=replan_iterations, correct=correct,
-          correct_iterations=correct_iterations)
+    check(SOLVE_RANGES, replan_every=replan_every, correct=correct, correct_iterations=correct_iterations,
+          **({} if replan_iterations is None else {"replan_iterations": replan_iterations}))
     task = problem.task
     result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
                                 progress=progress)

@@ -53,7 +53,8 @@ class SynthesisSettings:
     `stop_at_goal` False and spends the whole budget, keeping the best iterate (`travel`,
     whose objective may rise for a while before Adam finds its way down).
 
-    `replan`, closed loop (`TaskProblem.closed_loop`): "always" spends each re-plan's budget;
+    `replan`, closed loop (`TaskProblem.closed_loop`), with `replan_iterations` a re-plan:
+    "always" spends each re-plan's budget;
     "on-miss" keeps the plan while its emulated remainder from the measured state meets the
     goal within `emulator_margin`, and re-plans (stopping once it meets again) only where it
     misses. For an emulator without a bias that the re-plans must fight, descending further
@@ -74,6 +75,7 @@ class SynthesisSettings:
     restart_scale: float = dataclasses.field(default=1.5, metadata=POSITIVE.field())
     stop_at_goal: bool = True
     replan: str = "always"
+    replan_iterations: int = dataclasses.field(default=5, metadata=ITERATIONS.field())
 
     def __post_init__(self):
         check_fields(self)

@@ -103,11 +103,15 @@ def _control_section(result: dict, relative) -> str:
                                                                         "baseline_budget")}
         budget = settings["baseline_budget"]
         on_miss = [t["name"] for t in group if t.get("replan") == "on-miss"]
+        budgets: dict[int, str] = {}  # iterations a re-plan -> the tasks (each records its own)
+        for t in group:
+            k = t.get("replan_iterations", settings["replan_iterations"])
+            budgets[k] = f"{budgets[k]}, {t['name']}" if k in budgets else t["name"]
         text += [
             _run_header(command, machine),
             "",
             (f"Closed loop: re-planned every {settings['replan_every']} super step(s), "
-             f"{settings['replan_iterations']} iterations each"
+             + ", ".join(f"{k} iterations each" + (f" ({n})" if len(budgets) > 1 else "") for k, n in budgets.items())
              + (" (" + ", ".join(on_miss) + ": only where the plan's emulated rest from the measured state misses "
                 "the goal, stopping once it meets it)" if on_miss else "") + "."
              + (f" Corrected: up to {settings['correct']} replays, {settings['correct_iterations']} iterations "

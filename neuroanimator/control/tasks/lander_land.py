@@ -175,5 +175,7 @@ LANDER_LAND = Task(
     # from 0.61 to 0.99, and it met 2 of 20 random goals closed loop (docs/design.md).
     # Far off, turned round.
     hard_goal=(-7.0, 6.0, -2.8),
-    synthesis=SynthesisSettings(restarts=8, restart_scale=2.0),
+    # Closed loop, 10 iterations a re-plan: on the calibrated mean, 18 of the 20 random goals
+    # met against 14 with 5 (on 20 goals of another seed, 19 and 19; docs/design.md, Calibration).
+    synthesis=SynthesisSettings(restarts=8, restart_scale=2.0, replan_iterations=10),
 )
