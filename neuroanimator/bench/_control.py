@@ -147,8 +147,8 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         if calibrated is not None:
             entry["emulator"]["calibration"] = {k: calibrated[k] for k in ("path", "replays", "seconds", "rms")}
             entry["emulator"]["calibration"]["goals_met"] = sum(g["met"] for g in calibrated["goals"])
-        closing = problem.settings(replan=replan, replan_iterations=replan_iterations)
-        entry["replan"], entry["replan_iterations"] = closing.replan, closing.replan_iterations  # the closed loop's
+        closing = problem.replan_settings(replan, replan_iterations)  # the closed loop's
+        entry["replan"], entry["replan_iterations"] = closing.replan, closing.iterations
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

@@ -366,9 +366,8 @@ def task_calibration(task, model, emulator: AbstractEmulator, paths: Sequence[st
                      seed: int = 0, retrain: bool = False, progress: bool = True) -> tuple[Any, dict] | tuple[None, None]:
     """The calibration of `task`'s plans on `emulator`, the emulator it plans on, made of the
     checkpoints `paths` (`control.calibrate` with `task.emulator.calibrate`, its goals from
-    `seed`'s stream), from the cache
-    (`<model>-N<n>-<task>-calibration-<key>.npz`) or made now; and its record. (None, None)
-    where the task is not calibrated."""
+    `seed`'s stream), from the cache (`<model>-N<n>-<task>-calibration-<key>.npz`) or made
+    now; and its record. (None, None) where the task is not calibrated."""
     if task.emulator.calibrate is None:
         return None, None
     settings = dataclasses.replace(task.emulator.calibrate, seed=seed)
@@ -383,7 +382,6 @@ def task_calibration(task, model, emulator: AbstractEmulator, paths: Sequence[st
             _warn_unreadable(path, e, "calibrating again")
     offsets, record = calibrate(TaskProblem(task, model, emulator, task.default_goal), settings, progress=progress)
     record = {**record, "trained_on": _trained_on()}
-    path.parent.mkdir(parents=True, exist_ok=True)
     _io.save(path, "calibration", {"offsets": offsets},
              {"model": model.name, "model_hash": model.content_hash, "task": task.name, "emulators": list(paths),
               "seed": settings.seed, "calibration": record})

@@ -110,6 +110,21 @@ def check_gltf(requested: bool) -> None:
         check_available()
 
 
+def replan_defaults(tasks) -> tuple[str, str]:
+    """For --help: the registered tasks' re-plan budgets ("5; lander-land 10") and re-planning
+    rules ("always; pendulum-reach on-miss"), each the common value first, then the others."""
+    from ..control import SynthesisSettings
+
+    default = SynthesisSettings()
+
+    def describe(name):
+        common = getattr(default, name)
+        others = [f"{t.name} {getattr(t.synthesis, name)}" for t in tasks.values() if getattr(t.synthesis, name) != common]
+        return "; ".join([str(common), *others])
+
+    return describe("replan_iterations"), describe("replan")
+
+
 def csv(kind, cast=str):
     """An argparse type: comma-separated `kind`, each converted by `cast`."""
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .._checks import COUNT, SECONDS, SEED, Range, field_argument
 from .._errors import NeuroAnimatorError
-from ._arguments import csv, ray_arguments, ray_map
+from ._arguments import csv, ray_arguments, ray_map, replan_defaults
 
 # The benchmarks whose independent physical runs can go to Ray, and what goes there.
 RAY_BENCHES = {
@@ -110,14 +110,13 @@ def add_parser(sub):
             b.add_argument("--goals", type=COUNT.argument(), default=20, help="random goals per task (default 20)")
             b.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=1,
                            help="closed loop: re-plan every this many super steps (default 1; 0: open loop only)")
+            budgets, rules = replan_defaults(TASKS)
             b.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=None,
-                           help="iterations per re-plan (default: each task's, 5 except "
-                                + (", ".join(f"{t.name}'s {t.synthesis.replan_iterations}" for t in TASKS.values()
-                                             if t.synthesis.replan_iterations != 5) or "none") + ")")
+                           help=f"iterations per re-plan (default: each task's, {budgets})")
             b.add_argument("--replan", choices=REPLAN, default=None,
                            help="closed loop: always spend each re-plan's iterations, or re-plan only on-miss, where "
-                                "the plan's emulated rest from the measured state misses the goal (default: each "
-                                "task's, on-miss for pendulum-reach, always for the others)")
+                                f"the plan's emulated rest from the measured state misses the goal (default: each "
+                                f"task's, {rules})")
             b.add_argument("--correct", type=SOLVE_RANGES["correct"].argument(), default=10, metavar="R",
                            help="also replay each goal open loop after correcting its synthesis with up to R "
                                 "physical replays (model-bias correction, as `control --correct`; default 10; 0: not)")

@@ -12,16 +12,10 @@ from pathlib import Path
 
 from .._checks import COUNT, FPS, POSITIVE, SECONDS, SEED, Range, field_argument
 from .._errors import NeuroAnimatorError
-from ._arguments import check_gltf, csv, refuse_existing
+from ._arguments import check_gltf, csv, refuse_existing, replan_defaults
 
 # `--baseline-budget`'s default: each baseline gets this many times BPTT's synthesis time.
 BASELINE_BUDGET = 10.0
-
-
-def _replan_iterations(tasks) -> str:
-    """The tasks' re-plan budgets for --help: "5; lander-land 10"."""
-    others = [f"{t.name} {t.synthesis.replan_iterations}" for t in tasks.values() if t.synthesis.replan_iterations != 5]
-    return "; ".join(["5", *others])
 
 
 def add_parser(sub):
@@ -71,12 +65,13 @@ def add_parser(sub):
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper)")
+    budgets, rules = replan_defaults(TASKS)
     p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=None,
-                   help="iterations per re-plan (default: the task's, " + _replan_iterations(TASKS) + ")")
+                   help=f"iterations per re-plan (default: the task's, {budgets})")
     p.add_argument("--replan", choices=REPLAN, default=None,
                    help="with --replan-every: always spend each re-plan's iterations, or re-plan only on-miss, where "
                         "the plan's emulated rest from the measured state misses the goal, and stop once it meets it "
-                        "(default: the task's, on-miss for pendulum-reach, always for the others)")
+                        f"(default: the task's, {rules})")
     p.add_argument("--correct", type=SOLVE_RANGES["correct"].argument(), default=0, metavar="R",
                    help="correct the open-loop controller with up to R replays of it on the physical model (the "
                         "model-bias correction of Abbeel et al. 2006): each replay's differences from the emulator's "

@@ -22,8 +22,9 @@ from ._solve import TaskProblem
 def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *,
               progress: bool = True) -> tuple[np.ndarray, dict]:
     """The calibration `(steps, D)` of `problem`'s task and emulator (the problem uncalibrated;
-    its goal is not used; `settings` default `CalibrateSettings()`), and its record: the goals, each replay's errors and whether it met
-    the goal, the seconds, and the calibration's root mean square per change."""
+    its goal is not used; `settings` default `CalibrateSettings()`), and its record: the goals,
+    each replay's errors and whether it met the goal, the seconds, and the calibration's root
+    mean square per change."""
     if problem.calibration is not None:
         raise NeuroAnimatorError("calibrate an uncalibrated problem: its calibration is the replays' errors")
     settings = CalibrateSettings() if settings is None else settings

@@ -207,6 +207,13 @@ class TaskProblem:
         return dataclasses.replace(best, seconds=spent, iterations=iterations,
                                    message=best.message + f" ({iterations} iterations over the starts)")
 
+    def replan_settings(self, replan: str | None = None, iterations: int | None = None) -> SynthesisSettings:
+        """A closed-loop re-plan's settings: the task's, with the rule `replan` and a budget of
+        `iterations` (None: the task's `replan` and `replan_iterations`), and no convergence
+        test."""
+        task_settings = self.settings(replan=replan, replan_iterations=iterations)
+        return dataclasses.replace(task_settings, iterations=task_settings.replan_iterations, converged_below=None)
+
     def closed_loop(self, variables, every: int, iterations: int | None = None, planned=None,
                     replan: str | None = None) -> Replay:
         """Replay with re-planning: run `every` super steps on the physical model, then
@@ -215,8 +222,7 @@ class TaskProblem:
         None: the task's). `planned` is the first plan's emulated animation, for the errors
         measured against it."""
         steps = self.task.steps
-        task_settings = self.settings(replan=replan, replan_iterations=iterations)
-        settings = dataclasses.replace(task_settings, iterations=task_settings.replan_iterations, converged_below=None)
+        settings = self.replan_settings(replan, iterations)
         # "always": each re-plan spends its whole budget (no goal test, no convergence test);
         # "on-miss": a re-plan stops as soon as the remainder meets the goal on the emulator,
         # at once (its first iteration) where the plan it starts from does.
@@ -347,8 +353,9 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
           correct: int = 0, correct_iterations: int = 5, members: Sequence[TaskProblem] = (),
           progress: bool = True) -> TaskResult:
     """Synthesise on the emulator, replay on physics open loop, (with `replan_every`) closed
-    loop (re-planned by the rule `replan` with `replan_iterations` a re-plan, None: the task's), and (with `correct`) open loop again after correcting the synthesis with up to
-    `correct` physical replays (`TaskProblem.corrected`, `correct_iterations` a round).
+    loop (re-planned by the rule `replan` with `replan_iterations` a re-plan, None: the task's),
+    and (with `correct`) open loop again after correcting the synthesis with up to `correct`
+    physical replays (`TaskProblem.corrected`, `correct_iterations` a round).
     `members`: the same task and goal on the task's other emulators (`EmulatorSettings.members`),
     which correction turns to in turn while the corrected controller misses the goal, each
     synthesising and correcting its own plan; the best is kept, its cost counting all tried."""
