@@ -339,7 +339,7 @@ def test_calibration_is_the_mean_error_along_replays_of_goals_of_its_own(trained
                                                     f32(goal), one)[0][1])
             np.testing.assert_allclose(states, replay.states, atol=1e-3)
             assert np.abs(plan.states - replay.states).max() > 1e-2  # which uncalibrated it did not
-            # and plans on it: its syntheses, re-plans and corrections go through the calibration
+            # and its syntheses go through the calibration
             again = calibrated.synthesise(iterations=1, initial_variables=plan.variables, progress=False)
             np.testing.assert_allclose(again.states, states, atol=1e-5)
     np.testing.assert_allclose(two, np.mean(offsets, axis=0), atol=1e-6)
