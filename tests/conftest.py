@@ -1,5 +1,10 @@
 """Shared fixtures: the models and the small trained emulators that several test files use."""
 
+import os
+import shutil
+import tempfile
+
+import jax
 import numpy as np
 import pytest
 from helpers import train_small_emulator
@@ -7,6 +12,29 @@ from helpers import train_small_emulator
 from neuroanimator.data import generate
 from neuroanimator.physics import load_model
 from neuroanimator.train import TrainConfig, train
+
+_CACHE = "JAX_COMPILATION_CACHE_DIR"
+_owned = pytest.StashKey[str]()  # the cache this process made, to remove
+
+
+def pytest_configure(config):
+    """One JAX compilation cache for the whole run: many tests compile the same functions
+    for the same shapes (each training run, each command run in-process or in a process of
+    its own); a program compiled once is loaded after. The first process of the run (the
+    one that starts the xdist workers) makes it, in the environment every later process
+    inherits, and removes it at the end; a cache a user set is left alone."""
+    if os.environ.get(_CACHE):
+        return
+    os.environ[_CACHE] = tempfile.mkdtemp(prefix="neuroanimator-tests-jax-")
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.2"
+    config.stash[_owned] = os.environ[_CACHE]
+    jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+
+
+def pytest_unconfigure(config):
+    if (path := config.stash.get(_owned, None)) is not None:
+        shutil.rmtree(path, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -1,5 +1,7 @@
 """The command line: the jobs work, and every bad input gets a one-line error and no damage."""
 
+import contextlib
+import io
 import json
 import os
 import signal
@@ -17,10 +19,27 @@ from neuroanimator.emulator import load_checkpoint
 from neuroanimator.physics import load_model
 
 
-def run_cli(*args, timeout=600):
-    """Run the command line in a subprocess; returns the CompletedProcess."""
-    return subprocess.run([sys.executable, "-m", "neuroanimator", *map(str, args)], check=False,
-                          capture_output=True, text=True, timeout=timeout)
+def run_cli(*args):
+    """Run the command line in this process (`cli.main`, what `python -m neuroanimator` calls),
+    its stdout and stderr captured; returns them as a CompletedProcess. The tests that need a
+    process of its own (a kill, the entry point, an environment) start one."""
+    from neuroanimator.cli import main
+
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
+
+
+def test_the_entry_point_runs_the_command_line_in_a_process_of_its_own(tmp_path):
+    ok = subprocess.run([sys.executable, "-m", "neuroanimator", "train", "--help"], check=False,
+                        capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0 and "--rollout" in ok.stdout and not ok.stderr
+    bad = subprocess.run([sys.executable, "-m", "neuroanimator", "generate", "--model", "nonesuch",
+                          "--out", str(tmp_path / "d.npz")], check=False, capture_output=True, text=True, timeout=300)
+    assert_one_line_error(bad, "unknown model")
+    assert not (tmp_path / "d.npz").exists()
 
 
 def assert_one_line_error(result, *fragments):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 from tqdm.auto import tqdm
 
@@ -14,7 +13,7 @@ from ..control import get_task, planning_emulators, task_names
 from ..emulate import state_error
 from ..emulator import AbstractEmulator
 from ..physics import DolphinModel, LocalFrame, load_model
-from ..render import save_figure
+from ..render import pyplot, save_figure
 from . import _fig12, _table2
 from ._machine import machine_info, matmul_gflops
 from ._options import BenchOptions, earlier_result, variants, write_result
@@ -127,7 +126,7 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
 def plot_fig12(models: dict, path: Path) -> Path:
     columns = min(2, len(models))
     rows = -(-len(models) // columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(6.0 * columns, 3.6 * rows), squeeze=False)
+    figure, axes = pyplot().subplots(rows, columns, figsize=(6.0 * columns, 3.6 * rows), squeeze=False)
     for ax, (model, by_n) in zip(axes.flat, models.items()):
         for n, v in sorted(by_n.items(), key=lambda kv: int(kv[0])):
             ax.plot(v["times"], v["curve"], lw=1.4, label=f"N^{n}: mean {v['mean_abs_error']:.3f}")
@@ -252,7 +251,7 @@ def plot_fig12_groups(models: dict, floors: dict, flight: dict | None, path: Pat
         rows.append(("no per-group results yet", [], {}, None))
     columns = max(len(next(iter(measured.values()))["group_curves"]) if measured else 1
                   for _, _, measured, _ in rows)
-    figure, axes = plt.subplots(len(rows), columns, figsize=(3.3 * columns, 2.7 * len(rows)), squeeze=False)
+    figure, axes = pyplot().subplots(len(rows), columns, figsize=(3.3 * columns, 2.7 * len(rows)), squeeze=False)
     for row, (title, times, measured, floor) in zip(axes, rows):
         groups = list(next(iter(measured.values()))["group_curves"]) if measured else []
         for ax, group in zip(row, groups):

@@ -277,13 +277,16 @@ def _control_emulator(task, args, checkpoint=None):
 def compilation_cache(folder: Path) -> None:
     """Keep compiled functions in `folder` (JAX's persistent compilation cache): a later
     process compiling the same function (same emulator, task and update rule; the goal is an
-    argument) loads it from there."""
+    argument) loads it from there. In a process that has compiled before (the command line
+    run from Python), the cache JAX opened then is closed, so that this one is used."""
     import jax
+    from jax.experimental.compilation_cache import compilation_cache as cache
 
     folder.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+    cache.reset_cache()
 
 
 def _refine(task, model, emulator, origin, goal, args, out: Path):

@@ -12,9 +12,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
-import cma
 import numpy as np
-import scipy.optimize
 
 from .._errors import NeuroAnimatorError
 from ..data import Map
@@ -102,6 +100,8 @@ def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 50
         tracker.record(values, np.asarray(population))
         return values
 
+    import scipy.optimize  # imported here, not by every command's start (with cma, about 1 s)
+
     iterations = 0
     try:
         if name == "nelder-mead":
@@ -115,6 +115,8 @@ def run_baseline(name: str, problem, target: float, *, max_evaluations: int = 50
             scipy.optimize.dual_annealing(objective, [(-_BOX, _BOX)] * size, maxfun=max_evaluations, seed=seed,
                                           no_local_search=True, x0=np.zeros(size))
         else:
+            import cma
+
             es = cma.CMAEvolutionStrategy(np.zeros(size), 1.0, {"seed": seed + 1, "verbose": -9,
                                                                 "maxfevals": max_evaluations})
             while not es.stop():

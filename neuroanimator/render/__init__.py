@@ -7,6 +7,7 @@ from ._markers import GOAL_RGBA as GOAL_RGBA
 from ._markers import Marker as Marker
 from ._markers import markers_extent as markers_extent
 from ._markers import markers_from_json as markers_from_json
+from ._mpl import pyplot as pyplot
 from ._plot import plot_convergence as plot_convergence
 from ._plot import plot_state_error as plot_state_error
 from ._plot import save_figure as save_figure

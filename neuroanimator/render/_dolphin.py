@@ -6,19 +6,17 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from tqdm.auto import tqdm
 
 from ._markers import Marker
+from ._mpl import pyplot
 from ._video import write_mp4
+
+if TYPE_CHECKING:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 _LIGHT = np.array([0.3, -0.4, 0.87]) / np.linalg.norm([0.3, -0.4, 0.87])
 _COLOURS = {"physical": np.array([0.45, 0.5, 0.58]), "emulated": np.array([0.25, 0.55, 1.0])}
@@ -57,6 +55,9 @@ def dolphin_frames(structure, physical: np.ndarray, emulated: np.ndarray | None,
     arrows = [m for m in markers if m.kind == "arrow"]
     width, height = size
     dpi = 100
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    plt = pyplot()
     figure = plt.figure(figsize=(width * len(views) / dpi, height / dpi), dpi=dpi)
     axes = [figure.add_subplot(1, len(views), i + 1, projection="3d") for i in range(len(views))]
     figure.subplots_adjust(0, 0, 1, 1, 0, 0)
@@ -85,8 +86,8 @@ def dolphin_frames(structure, physical: np.ndarray, emulated: np.ndarray | None,
             ax.set_axis_off()
             ax.set_title(kind, fontsize=8, y=0.92)
         figure.canvas.draw()
-        # The Agg backend (chosen above) draws on a `FigureCanvasAgg`, which holds the pixels.
-        return np.array(cast(FigureCanvasAgg, figure.canvas).buffer_rgba())[..., :3]
+        # The Agg backend (`pyplot`'s) draws on a `FigureCanvasAgg`, which holds the pixels.
+        return np.array(cast("FigureCanvasAgg", figure.canvas).buffer_rgba())[..., :3]
 
     try:
         yield frame
