@@ -62,13 +62,16 @@ def _start_head(env, temp: Path, port: int) -> subprocess.Popen | None:
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    """A Ray head started as a user would (`ray start --head`, here in the foreground with
-    `--block`, so that stopping it stops this cluster alone), 3 CPUs, the test plugins
-    importable by its workers; stopped at the end. A head that exits at once (a port taken
-    meanwhile) is started again on another port, up to three times."""
+    """A Ray head started as a user would (`ray get-auth-token --generate`, then `ray start
+    --head`, here in the foreground with `--block`, so that stopping it stops this cluster
+    alone), 3 CPUs, the test plugins importable by its workers; stopped at the end. A head that
+    exits at once (a port taken meanwhile) is started again on another port, up to three times."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]),
            "RAY_USAGE_STATS_ENABLED": "0"}
     temp = tmp_path_factory.mktemp("ray")
+    # Ray authenticates by token by default, and `ray start` makes none: a user makes one first
+    # (kept in ~/.ray/auth_token, made only where missing), which joining here then reads.
+    subprocess.run([RAY, "get-auth-token", "--generate"], env=env, capture_output=True, check=True)
     for attempt in range(3):
         port = PORT + 1000 * attempt
         head = _start_head(env, temp, port)

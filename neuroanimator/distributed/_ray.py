@@ -42,7 +42,7 @@ def _check_reachable(address: str, timeout: float = 5.0) -> None:
         socket.create_connection((host, int(port)), timeout=timeout).close()
     except OSError as e:
         raise NeuroAnimatorError(f"cannot join the Ray cluster at {address}: nothing answers there "
-                                 f"({e.strerror or e}); start one with `ray start --head`") from None
+                                 f"({e.strerror or e}); start one with `ray get-auth-token --generate && ray start --head`") from None
 
 
 def _first_line(error: BaseException) -> str:
