@@ -19,20 +19,32 @@ import numpy as np
 _SMALL_ANGLE = 1e-4
 
 
+# `multiply` and `to_matrix_centred` gather their terms from constant index tables: a few
+# operations to trace and compile in place of dozens of scalar ones, for every rotation a step
+# takes, and as fast to run. The indices are unsigned, so that JAX adds no wrap-around of
+# negative ones. w x y z = 0 1 2 3.
+#
+# `multiply(a, b)` is `L(a) @ b`, entry (k, j) of the left-multiplication matrix `L(a)` being
+# `_PRODUCT_SIGN[k, j] * a[_PRODUCT_INDEX[k, j]]`.
+_PRODUCT_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]], np.uint32)
+_PRODUCT_SIGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], np.float32)
+# `to_matrix_centred(q)`, row by row: each entry two products `q_i q_j` (at `4 i + j` of the
+# outer product) times -2 or 2, which scale exactly, so each is the same float32 number as the
+# formula written out.
+_MATRIX_INDEX = np.array([[10, 15], [6, 3], [7, 2], [6, 3], [5, 15], [11, 1], [7, 2], [11, 1], [5, 10]], np.uint32)
+_MATRIX_SCALE = np.array([[-2, -2], [2, -2], [2, 2], [2, 2], [-2, -2], [2, -2], [2, -2], [2, 2], [-2, -2]],
+                         np.float32)
+_CONJUGATE = np.array([1, -1, -1, -1], np.float32)
+_PERPENDICULAR = np.array([-1, 1], np.float32)  # `rotate_z`: (x, y) turned a quarter, (-y, x)
+
+
 def multiply(a, b):
     """The Hamilton product `a * b` (rotate by `b`, then by `a`, in world terms)."""
-    aw, ax, ay, az = a[0], a[1], a[2], a[3]
-    bw, bx, by, bz = b[0], b[1], b[2], b[3]
-    return jnp.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
+    return jnp.sum(_PRODUCT_SIGN * a[_PRODUCT_INDEX] * b, axis=1)
 
 
 def conjugate(q):
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
+    return q * _CONJUGATE
 
 
 def normalise(q):
@@ -80,12 +92,8 @@ def to_matrix_centred(q):
     """`to_matrix(q)` minus the identity, each entry computed without subtracting from 1: near
     the identity a diagonal entry of `to_matrix` rounds to a float32 step of 1 (6e-8), which
     may be all that a slightly tilted body's entry varies by; here it keeps its own precision."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return jnp.stack([
-        jnp.stack([-2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)]),
-        jnp.stack([2 * (x * y + w * z), -2 * (x * x + z * z), 2 * (y * z - w * x)]),
-        jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), -2 * (x * x + y * y)]),
-    ])
+    products = (q[:, None] * q[None, :]).reshape(16)
+    return jnp.sum(_MATRIX_SCALE * products[_MATRIX_INDEX], axis=1).reshape(3, 3)
 
 
 def from_matrix(m):
@@ -99,8 +107,8 @@ def from_matrix(m):
 
 def yaw(q):
     """Heading about the world z axis: the angle of the body x axis projected on the ground."""
-    m = to_matrix(q)
-    return jnp.arctan2(m[1, 0], m[0, 0])
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return jnp.arctan2(2 * (x * y + w * z), -2 * (y * y + z * z) + 1)  # to_matrix(q)[1, 0] and [0, 0]
 
 
 def yaw_numpy(q):
@@ -117,8 +125,9 @@ def about_z(angle):
 
 def rotate_z(angle, v):
     """Vector `v` `(3,)` rotated by `angle` about the z axis."""
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    return jnp.stack([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
+    xy = v[:2]
+    turned = jnp.cos(angle) * xy + jnp.sin(angle) * (_PERPENDICULAR * xy[::-1])  # c x - s y, s x + c y
+    return jnp.concatenate([turned, v[2:]])
 
 
 def matrix_exp(r):

@@ -220,3 +220,42 @@ def test_task_emulator_ends_with_its_multistep_stage(tmp_path):
     again, record_again = task_emulator(task, tmp_path, progress=False)
     assert record_again["cached"] and record_again["path"] == record["path"]
     assert jnp.array_equal(again.network.layers[0].weight, tuned.network.layers[0].weight)
+
+
+def test_bench_compile_times_both_emitters_of_the_same_function(tmp_path):
+    """`bench compile`: per task, on untrained emulators of its task emulators' shapes, the
+    synthesis function's compile and iteration times with the elemental emitters (synthesis's)
+    and the fusion emitters; the two compile the same function."""
+    from neuroanimator.bench._compile import task_skeleton
+    from neuroanimator.control import TaskProblem, compile_synthesis
+    from neuroanimator.emulator import Ensemble
+
+    assert main(["bench", "compile", "--tasks", "pendulum-reach", "--repeats", "1", "--calls", "2",
+                 "--out", str(tmp_path), "--report", str(tmp_path / "B.md")]) == 0
+    row, = json.loads((tmp_path / "compile.json").read_text())["rows"]
+    assert row["task"] == "pendulum-reach" and row["method"] == "levenberg-marquardt" and row["operations"] > 50
+    for emitter in ("elemental", "fusion"):
+        assert row["emitters"][emitter]["compile_seconds"] > 0 and row["emitters"][emitter]["iteration_seconds"] > 0
+    elemental = row["emitters"]["elemental"]
+    assert row["with_budget_seconds"] == pytest.approx(
+        elemental["compile_seconds"] + row["budget_iterations"] * elemental["iteration_seconds"])
+    report = (tmp_path / "B.md").read_text()
+    assert "## Compiling a plan" in report and "| pendulum-reach | 1 | 96 |" in report
+    # the lander plans on the mean of three, one frame for all, with calibration offsets
+    lander_task = get_task("lander-land")
+    planner, calibration, hidden = task_skeleton(lander_task, load_model("lander"))
+    assert isinstance(planner, Ensemble) and len(planner.members) == 3 and planner.shared_frame and hidden == 96
+    assert calibration.shape == (lander_task.steps, planner.layout.change_size) and not calibration.any()
+    # either emitter, the same values and derivatives
+    task = get_task("pendulum-reach")
+    model = load_model(task.model)
+    problem = TaskProblem(task, model, task_skeleton(task, model)[0], task.default_goal)
+    args = (np.full(problem.controller.shape, 0.1, np.float32), np.asarray(problem.initial_state, np.float32),
+            np.int32(0), np.asarray(problem.goal, np.float32))
+    fusion, _ = compile_synthesis(problem.emulator, problem.controller, problem.objective_of, problem.method,
+                                  len(task.goal_names), compiler_options={})
+    (value, states), (_, jacobian) = problem.compiled(*args)
+    (value_f, states_f), (_, jacobian_f) = fusion(*args)
+    np.testing.assert_allclose(states, states_f, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(jacobian, jacobian_f, rtol=1e-4, atol=1e-5)
+    assert float(value) == pytest.approx(float(value_f), rel=1e-5)

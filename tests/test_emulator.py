@@ -158,6 +158,24 @@ def test_one_trajectory_rollout_is_one_kernel(trained):
     assert 'xla_cpu_small_call="true"' in text
 
 
+def test_the_one_trajectory_form_pads_the_input_and_emulates_the_same(trained, rng):
+    """`for_one_trajectory` pads the active pendulum's 12 network inputs to 16 and gives the
+    same rollout to float32 rounding; the emulator itself, and what a checkpoint keeps, is
+    unchanged."""
+    emulator = trained[0]
+    assert emulator.network.in_size % 8 != 0  # the case the padding is for
+    one = emulator.for_one_trajectory()
+    s0 = jnp.asarray(rng.normal(size=6), jnp.float32)
+    u = jnp.asarray(rng.uniform(-1, 1, size=(40, 3)), jnp.float32)
+    lowered = [jax.jit(lambda s, u, e=e: e.rollout(s, u)).lower(s0, u) for e in (emulator, one)]
+    plain, padded = (np.asarray(c.compile()(s0, u)) for c in lowered)
+    np.testing.assert_allclose(padded, plain, rtol=1e-5, atol=1e-5)
+    first_layer = f"tensor<{emulator.network.width_size}x16xf32>"
+    assert first_layer not in lowered[0].as_text() and first_layer in lowered[1].as_text()
+    assert not emulator.aligned_input
+    assert one.network.layers[0].weight.shape == emulator.network.layers[0].weight.shape
+
+
 def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):
     s0 = lander.sample_initial_states(np.random.default_rng(4), 1)
     u = np.random.default_rng(5).uniform(0, 1, (1, 1000, 4))
@@ -252,7 +270,12 @@ def test_an_ensemble_steps_by_the_mean_of_its_members_changes(lander, lander_emu
     u, f = jnp.asarray(rng.uniform(0.2, 0.8, 4), jnp.float32), jnp.zeros(0, jnp.float32)
     a, b = (np.asarray(e.step(jnp.asarray(s), u, f)) for e in (lander_emulator, other))
     assert np.max(np.abs(a - b)) > 0.05  # two members that disagree
-    mean = np.asarray(Ensemble.of([lander_emulator, other]).step(jnp.asarray(s), u, f))
+    ensemble = Ensemble.of([lander_emulator, other])
+    mean = np.asarray(ensemble.step(jnp.asarray(s), u, f))
+    # one frame for both (their networks' local changes averaged): the members' steps' mean
+    assert ensemble.shared_frame
+    each = np.asarray(dataclasses.replace(ensemble, shared_frame=False).step(jnp.asarray(s), u, f))
+    np.testing.assert_allclose(mean, each, atol=1e-6)
     plain = [i for i in range(13) if not 3 <= i < 7]
     np.testing.assert_allclose(mean[plain], (a[plain] + b[plain]) / 2, atol=1e-5)
     assert abs(np.linalg.norm(mean[3:7]) - 1) < 1e-6

@@ -29,3 +29,26 @@ def test_centred_matrix_is_the_matrix_minus_identity_and_keeps_small_entries():
     assert abs(centred[0, 0] - exact) < 1e-6 * abs(exact)  # float32 keeps the entry's own digits
     plain = float(np.asarray(rotations.to_matrix(small))[0, 0]) - 1.0  # one float32 step below 1
     assert abs(plain - exact) > 0.2 * abs(exact)
+
+
+def test_the_gathered_product_matrix_and_heading_are_the_written_out_formulas():
+    """`multiply`, `to_matrix_centred`, `yaw` and `rotate_z` gather their terms (a few
+    operations to compile in place of dozens); the numbers are the formulas written out."""
+    rng = np.random.default_rng(5)
+    for a, b in rng.normal(size=(20, 2, 4)):
+        aw, ax, ay, az = a
+        bw, bx, by, bz = b
+        product = [aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                   aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw]
+        np.testing.assert_allclose(rotations.multiply(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32)),
+                                   product, rtol=1e-5, atol=1e-5)
+        w, x, y, z = a = a / np.linalg.norm(a)
+        matrix = [[-2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), -2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), -2 * (x * x + y * y)]]
+        np.testing.assert_allclose(rotations.to_matrix_centred(jnp.asarray(a, jnp.float32)), matrix, atol=1e-6)
+        assert abs(float(rotations.yaw(jnp.asarray(a, jnp.float32))) - rotations.yaw_numpy(a)) < 1e-5
+        angle, v = b[0], b[1:]
+        turned = [np.cos(angle) * v[0] - np.sin(angle) * v[1], np.sin(angle) * v[0] + np.cos(angle) * v[1], v[2]]
+        np.testing.assert_allclose(rotations.rotate_z(jnp.float32(angle), jnp.asarray(v, jnp.float32)), turned,
+                                   rtol=1e-5, atol=1e-5)

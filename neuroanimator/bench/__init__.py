@@ -1,5 +1,8 @@
 """Benchmarks that reproduce the paper's Table 2 (speed) and Fig. 12 (fidelity) beside MuJoCo."""
 
+from ._compile import COMPILE_RANGES as COMPILE_RANGES
+from ._compile import compile_summary as compile_summary
+from ._compile import run_compile as run_compile
 from ._control import control_summary as control_summary
 from ._control import run_control as run_control
 from ._distributed import DISTRIBUTED_MODELS as DISTRIBUTED_MODELS

@@ -63,6 +63,10 @@ def add_parser(sub):
                "physics' own, speed-up, a video; needs the gym extra for the default models",
         "distributed": "sampling each model's benchmark data in one process and on a local Ray cluster of 1 and "
                        "more workers (seconds, speed-up, the same arrays); needs the distributed extra",
+        "compile": "what a plan costs before its first iteration: per control task, on untrained emulators of "
+                   "its task emulators' shapes, the seconds to trace, compile and first call the synthesis "
+                   "function with XLA:CPU's elemental emitters (synthesis's) and its fusion emitters (XLA's "
+                   "default), an iteration's time with each, and the operations traced",
         "gradients": "one objective value and gradient per task by BPTT through the emulator, through MJX (the "
                      "physics itself, in an environment of its own, made when missing) and by finite differences "
                      "on mujoco.rollout: seconds, compile time, the BPTT/MJX ratio, and the synthesis each reaches "
@@ -179,6 +183,16 @@ def add_parser(sub):
                            help="central finite-difference step on the control variables (default 1e-4)")
             b.add_argument("--mjx-venv", default=".venv-mjx",
                            help="the MJX environment, made there when missing (default .venv-mjx, as `make mjx`)")
+        if name == "compile":
+            from ..bench import COMPILE_RANGES
+            from ..control import TASKS
+
+            b.add_argument("--tasks", type=csv("task names"), default=tuple(TASKS),
+                           help=f"comma-separated tasks (default {','.join(TASKS)})")
+            b.add_argument("--repeats", type=COMPILE_RANGES["repeats"].argument(), default=3,
+                           help="compilations with each emitter, alternating, median reported (default 3)")
+            b.add_argument("--calls", type=COMPILE_RANGES["calls"].argument(), default=21,
+                           help="timed iterations after each compilation, median reported (default 21)")
         if name == "ecosystem":
             b.add_argument("--envs", type=COUNT.argument(), default=1024,
                            help="environments in the vector environment (default 1024)")
@@ -280,6 +294,13 @@ def _run(args, stack: contextlib.ExitStack):
         result = bench.run_gradients(options, tasks=args.tasks, seconds=args.seconds, repeats=args.repeats,
                                      learning_rate=args.learning_rate, fd_step=args.fd_step, mjx_venv=args.mjx_venv)
         table = bench.gradients_summary(result)
+    elif args.benchmark == "compile":
+        from ..control import get_task
+
+        for t in args.tasks:
+            get_task(t)
+        result = bench.run_compile(options, tasks=args.tasks, repeats=args.repeats, calls=args.calls)
+        table = bench.compile_summary(result)
     elif args.benchmark == "ecosystem":
         result = bench.run_ecosystem(options, num_envs=args.envs, onnx_inputs=args.onnx_inputs)
         table = bench.ecosystem_summary(result)

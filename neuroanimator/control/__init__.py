@@ -32,10 +32,12 @@ from ._solve import planning_emulators as planning_emulators
 from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
 from ._synthesis import REPLAN as REPLAN
+from ._synthesis import SYNTHESIS_COMPILER_OPTIONS as SYNTHESIS_COMPILER_OPTIONS
 from ._synthesis import Synthesis as Synthesis
 from ._synthesis import SynthesisSettings as SynthesisSettings
 from ._synthesis import animation_function as animation_function
 from ._synthesis import compile_synthesis as compile_synthesis
+from ._synthesis import synthesis_function as synthesis_function
 from ._synthesis import synthesise as synthesise
 from ._task import TASK_FACTORIES as TASK_FACTORIES
 from ._task import TASKS as TASKS

@@ -38,6 +38,13 @@ REPLAN = ("always", "on-miss")  # closed loop: when a re-plan changes the plan (
 
 ITERATIONS = Range(1, 10**6, integer=True)  # an iteration budget
 
+# XLA:CPU's options for the synthesis function. Its fusion emitters (the default) take each
+# kernel through MLIR before LLVM; the elemental emitters before them compile the same kernels
+# in 30-40% less time, iterations within about 10% either way (`bench compile`), and a synthesis
+# is one function compiled for a few dozen calls. Batched rollouts run 3x slower with them, so
+# nothing else uses them (docs/design.md, "Compiling a plan").
+SYNTHESIS_COMPILER_OPTIONS: dict[str, str | bool] = {"xla_cpu_use_fusion_emitters": False}
+
 
 @dataclasses.dataclass(frozen=True)
 class SynthesisSettings:
@@ -161,13 +168,10 @@ def _residual_function(emulator: AbstractEmulator, controller: Controller, objec
     return evaluate
 
 
-def compile_synthesis(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
-                      goal_size: int = 0, corrected: bool = False):
-    """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
-    (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
-    (with the first call's one-time set-up); one function serves every start state,
-    re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`). `corrected`:
-    the function takes the steps' `offsets` `(steps, D)` as a fifth argument."""
+def synthesis_function(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
+                       goal_size: int = 0, corrected: bool = False) -> tuple[Callable, tuple]:
+    """The synthesis function that `compile_synthesis` compiles, uncompiled, and example
+    arguments of its shapes (zeros)."""
     probe = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
     if method == "levenberg-marquardt":
         if not probe.least_squares:
@@ -179,8 +183,23 @@ def compile_synthesis(emulator: AbstractEmulator, controller: Controller, object
                    jnp.int32(0), jnp.zeros(goal_size, jnp.float32))
     if corrected:
         args += (jnp.zeros((controller.matrix.shape[0], emulator.layout.change_size), jnp.float32),)
+    return function, args
+
+
+def compile_synthesis(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
+                      goal_size: int = 0, corrected: bool = False,
+                      compiler_options: dict[str, str | bool] | None = None):
+    """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
+    (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
+    (tracing, compilation and the first call's one-time set-up); one function serves every
+    start state, re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`).
+    `corrected`: the function takes the steps' `offsets` `(steps, D)` as a fifth argument.
+    `compiler_options`: XLA's (None: `SYNTHESIS_COMPILER_OPTIONS` on the CPU; `{}`: XLA's own)."""
     t = time.perf_counter()
-    compiled = jax.jit(function).lower(*args).compile()
+    function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected)
+    if compiler_options is None:
+        compiler_options = SYNTHESIS_COMPILER_OPTIONS if jax.default_backend() == "cpu" else {}
+    compiled = jax.jit(function).lower(*args).compile(compiler_options=compiler_options or None)
     jax.block_until_ready(compiled(*args))  # the first call's one-time set-up counts here too
     return compiled, time.perf_counter() - t
 

@@ -117,12 +117,13 @@ def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[f
 def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, forces) -> tuple[Callable[[], Any], float]:
     """The emulator's rollout of these inputs (`(batch, S)`, `(batch, steps, size)`),
     compiled, as a call without arguments that waits for its result, and its compile seconds.
-    One trajectory is `rollout` under `jax.jit`, a batch its `vmap`; the weights are closed
-    over, so a call passes only the input arrays (the least dispatch work, as a user who wants
-    speed would call it)."""
+    One trajectory is `rollout` of `for_one_trajectory()` under `jax.jit`, a batch the `vmap`
+    of `rollout`; the weights are closed over, so a call passes only the input arrays (the
+    least dispatch work, as a user who wants speed would call it)."""
     args = tuple(jnp.asarray(a, jnp.float32) for a in (initial_states, controls, forces))
     if args[0].shape[0] == 1:
-        rollout = lambda *a: emulator.rollout(*a)  # a plain function: the weights become constants
+        one = emulator.for_one_trajectory()
+        rollout = lambda *a: one.rollout(*a)  # a plain function: the weights become constants
         args = tuple(a[0] for a in args)
     else:
         rollout = jax.vmap(emulator.rollout)

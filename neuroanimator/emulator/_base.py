@@ -59,6 +59,12 @@ class AbstractEmulator(eqx.Module):
     def skeleton(cls, layout: Layout, n: int, simulator_dt: float, **hyperparameters) -> "AbstractEmulator":
         """An untrained emulator of the same shapes, whose array leaves a checkpoint fills."""
 
+    def for_one_trajectory(self) -> "AbstractEmulator":
+        """The same emulator, computed the fastest way for one trajectory at a time (a
+        `rollout` under `jax.jit`, not `vmap`ped): the monolithic emulator pads its network's
+        input to whole vector registers. The same function to float32 rounding."""
+        return self
+
     @property
     def dt(self) -> float:
         """The super timestep `DT = n * dt`."""

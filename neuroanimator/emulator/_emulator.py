@@ -12,6 +12,7 @@ operators (`training_pair`), so only the network is trained.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import equinox as eqx
@@ -29,6 +30,24 @@ ACTIVATIONS = {
     "relu": jax.nn.relu,
     "silu": jax.nn.silu,
 }
+
+
+# `for_one_trajectory` pads the network's input with zeros to a multiple of this many entries,
+# and its first layer's weights with zero columns: the same function, but XLA's CPU
+# matrix-vector product then runs whole 8-float vectors. A one-trajectory step took 35% less
+# time with the active pendulum's 12 inputs (412 to 267 ns) and 19% with the lander's 22;
+# value and gradient of a rollout 21% and 12%. Batched, the product is a matrix product whose
+# cost grows with the padded width (12 to 16: 18% slower), so batches keep the plain input.
+INPUT_ALIGNMENT = 8
+
+
+def _aligned(network: eqx.nn.MLP, x):
+    """`network` and its input `x` `(in_size,)`, padded to a multiple of `INPUT_ALIGNMENT`."""
+    pad = -x.shape[-1] % INPUT_ALIGNMENT
+    if pad == 0:
+        return network, x
+    weight = jnp.pad(network.layers[0].weight, ((0, 0), (0, pad)))
+    return eqx.tree_at(lambda m: m.layers[0].weight, network, weight), jnp.pad(x, (0, pad))
 
 
 class Emulator(AbstractEmulator):
@@ -50,6 +69,8 @@ class Emulator(AbstractEmulator):
     # Keyword-only: a field with a default among `AbstractEmulator`'s, which type checkers
     # order first; its place among the pytree's leaves is unchanged.
     regulariser: SpringRegulariser | None = eqx.field(default=None, kw_only=True)
+    # `for_one_trajectory`: the network's input padded to whole vectors (`INPUT_ALIGNMENT`).
+    aligned_input: bool = eqx.field(default=False, static=True, kw_only=True)
     @classmethod
     def create(
         cls,
@@ -117,18 +138,29 @@ class Emulator(AbstractEmulator):
 
     def network_input(self, state, control, force):
         """Normalised network input, `(in_size,)`."""
-        return jnp.concatenate(
-            [self.sigma_state(self._embedded_state(state)), self.sigma_force(force), self.sigma_control(control)]
-        )
+        return self._normalised_input(self._embedded_state(state), control, force)
 
-    def step(self, state, control, force):
-        """`s[t+DT] = N(s[t], u[t], f[t])`: shapes `(state_size,)`, `(control_size,)`, `(force_size,)`."""
+    def _normalised_input(self, embedded, control, force):
+        return jnp.concatenate([self.sigma_state(embedded), self.sigma_force(force), self.sigma_control(control)])
+
+    def local_change(self, embedded, control, force):
+        """The network's state change (`T_Delta`) in the `T_0` frame, from the embedded state
+        `embed(frame(state))`: the step before `T_0` turns it back and `T_Delta` applies it."""
         # One product for the whole first layer: XLA otherwise splits a product of a
         # concatenation into one per part, and a batch's thin control part (3 wide for the
         # active pendulum) then costs as much as the rest (half the batched rate, measured).
-        y = self.network(jax.lax.optimization_barrier(self.network_input(state, control, force)))
-        change = self.frame.change_to_world(state, self.sigma_output.inverse(y))
+        network, x = self.network, self._normalised_input(embedded, control, force)
+        if self.aligned_input:
+            network, x = _aligned(network, x)
+        return self.sigma_output.inverse(network(jax.lax.optimization_barrier(x)))
+
+    def step(self, state, control, force):
+        """`s[t+DT] = N(s[t], u[t], f[t])`: shapes `(state_size,)`, `(control_size,)`, `(force_size,)`."""
+        change = self.frame.change_to_world(state, self.local_change(self._embedded_state(state), control, force))
         return self.regularised(self.delta.inverse(state, change), control)
+
+    def for_one_trajectory(self) -> Emulator:
+        return dataclasses.replace(self, aligned_input=True)
 
     def training_target(self, state, next_state):
         """The network's target for one transition: the normalised local state change."""

@@ -11,16 +11,27 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import equinox as eqx
+import jax
 
 from .._errors import NeuroAnimatorError
 from ..physics import AbstractFrame, Layout
 from ._base import AbstractEmulator
+from ._emulator import Emulator
+
+
+def _same_static(a, b) -> bool:
+    """Two modules of static fields only (frames, embeddings, `T_Delta`), equal."""
+    return not jax.tree.leaves(a) and eqx.tree_equal(a, b) is True
 
 
 class Ensemble(AbstractEmulator):
     """The mean of `members`' steps: from one state, each member's state change (`T_Delta`,
     its quaternion part a body-frame rotation vector) is averaged, and the mean change
-    applied, then the regularisation steps where set (once, not once per member).
+    applied, then the regularisation steps where set (once, not once per member). Members that
+    share `T_0`, the embedding and `T_Delta` (monolithic emulators of one model) average their
+    networks' local changes instead, the same mean to float32 rounding: one frame, embedding
+    and `T_Delta` a step in place of one per member, half the operations to trace and compile
+    in a plan on three lander emulators.
 
     Built from trained emulators (`Ensemble.of`) and kept as their checkpoints: it has no
     file of its own."""
@@ -32,6 +43,9 @@ class Ensemble(AbstractEmulator):
     n: int = eqx.field(static=True)
     simulator_dt: float = eqx.field(static=True)
     regulariser: Any = eqx.field(default=None, kw_only=True)
+    # Set by `of` where every member is an `Emulator` with the same `T_0`, embedding and
+    # `T_Delta`: a step then computes those once and averages the networks' local changes.
+    shared_frame: bool = eqx.field(default=False, static=True, kw_only=True)
 
     @classmethod
     def of(cls, members: Sequence[AbstractEmulator]) -> Ensemble:
@@ -46,13 +60,24 @@ class Ensemble(AbstractEmulator):
                 raise NeuroAnimatorError(
                     f"an ensemble's emulators must emulate one model at one super timestep: got N^{first.n} "
                     f"(dt {first.simulator_dt:g}) and N^{m.n} (dt {m.simulator_dt:g}), or other state layouts")
+        shared = all(isinstance(m, Emulator) and all(_same_static(getattr(m, k), getattr(first, k))
+                                                     for k in ("frame", "embed", "delta")) for m in members)
         return cls(members=tuple(m.with_regulariser(None) for m in members), frame=first.frame,
-                   layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser)
+                   layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser,
+                   shared_frame=shared)
 
     def step(self, state, control, force):
+        if self.shared_frame:  # the same function, `T_0` and `T_Delta` being linear in the change
+            first = self.members[0]
+            embedded = first._embedded_state(state)
+            local = sum(m.local_change(embedded, control, force) for m in self.members) / len(self.members)
+            return self.regularised(first.delta.inverse(state, first.frame.change_to_world(state, local)), control)
         delta = self._t_delta()
         changes = [delta(state, m.step(state, control, force)) for m in self.members]
         return self.regularised(delta.inverse(state, sum(changes) / len(changes)), control)
+
+    def for_one_trajectory(self) -> Ensemble:
+        return eqx.tree_at(lambda e: e.members, self, tuple(m.for_one_trajectory() for m in self.members))
 
     def trainable(self):
         return tuple(m.trainable() for m in self.members)

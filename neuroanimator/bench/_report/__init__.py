@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 
 from ..._io import atomic_write_bytes
+from ._compile import _compile_section
 from ._control import _control_section
 from ._distributed import _distributed_section
 from ._dolphin import _dolphin_section
@@ -27,14 +28,14 @@ from ._kill import _kill_training_section
 from ._speed import _table2_section, _train_section
 from ._zoo import _zoo_section
 
-RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "gradients", "zoo", "ecosystem", "distributed", "kill_training")
+RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "compile", "gradients", "zoo", "ecosystem", "distributed", "kill_training")
 
 # Where the reasoning behind the benchmarks lives, linked from the report.
 DESIGN_DOC = Path(__file__).resolve().parents[3] / "docs" / "design.md"
 
 
 _SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section,
-             "control": _control_section, "dolphin": _dolphin_section, "ecosystem": _ecosystem_section,
+             "control": _control_section, "compile": _compile_section, "dolphin": _dolphin_section, "ecosystem": _ecosystem_section,
              "distributed": _distributed_section, "zoo": _zoo_section,
              "gradients": _gradients_section,
              "kill_training": _kill_training_section}
