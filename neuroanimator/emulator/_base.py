@@ -59,6 +59,12 @@ class AbstractEmulator(eqx.Module):
     def skeleton(cls, layout: Layout, n: int, simulator_dt: float, **hyperparameters) -> "AbstractEmulator":
         """An untrained emulator of the same shapes, whose array leaves a checkpoint fills."""
 
+    def frame_parts(self) -> tuple | None:
+        """`(T_0, embedding, T_Delta)` where the emulator is one network between them, which an
+        `Ensemble` of emulators with equal parts computes once a step, averaging the networks'
+        `local_change`s; None (the default) where it is not."""
+        return None
+
     def for_one_trajectory(self) -> "AbstractEmulator":
         """The same emulator, computed the fastest way for one trajectory at a time (a
         `rollout` under `jax.jit`, not `vmap`ped): the monolithic emulator pads its network's

@@ -159,6 +159,9 @@ class Emulator(AbstractEmulator):
         change = self.frame.change_to_world(state, self.local_change(self._embedded_state(state), control, force))
         return self.regularised(self.delta.inverse(state, change), control)
 
+    def frame_parts(self) -> tuple:
+        return self.frame, self.embed, self.delta
+
     def for_one_trajectory(self) -> Emulator:
         return dataclasses.replace(self, aligned_input=True)
 

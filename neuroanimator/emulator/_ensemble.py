@@ -8,7 +8,7 @@ the physics than a plan made on any one of them (docs/design.md, "Several emulat
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import equinox as eqx
 import jax
@@ -43,8 +43,8 @@ class Ensemble(AbstractEmulator):
     n: int = eqx.field(static=True)
     simulator_dt: float = eqx.field(static=True)
     regulariser: Any = eqx.field(default=None, kw_only=True)
-    # Set by `of` where every member is an `Emulator` with the same `T_0`, embedding and
-    # `T_Delta`: a step then computes those once and averages the networks' local changes.
+    # Set by `of` where every member has the same `frame_parts` (monolithic emulators of one
+    # model): a step then computes them once and averages the networks' local changes.
     shared_frame: bool = eqx.field(default=False, static=True, kw_only=True)
 
     @classmethod
@@ -60,18 +60,19 @@ class Ensemble(AbstractEmulator):
                 raise NeuroAnimatorError(
                     f"an ensemble's emulators must emulate one model at one super timestep: got N^{first.n} "
                     f"(dt {first.simulator_dt:g}) and N^{m.n} (dt {m.simulator_dt:g}), or other state layouts")
-        shared = all(isinstance(m, Emulator) and all(_same_static(getattr(m, k), getattr(first, k))
-                                                     for k in ("frame", "embed", "delta")) for m in members)
+        parts = [m.frame_parts() for m in members]
+        shared = all(p is not None and _same_static(p, parts[0]) for p in parts)
         return cls(members=tuple(m.with_regulariser(None) for m in members), frame=first.frame,
                    layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser,
                    shared_frame=shared)
 
     def step(self, state, control, force):
         if self.shared_frame:  # the same function, `T_0` and `T_Delta` being linear in the change
-            first = self.members[0]
-            embedded = first._embedded_state(state)
-            local = sum(m.local_change(embedded, control, force) for m in self.members) / len(self.members)
-            return self.regularised(first.delta.inverse(state, first.frame.change_to_world(state, local)), control)
+            frame, embed, delta = cast(tuple, self.members[0].frame_parts())
+            embedded = embed(frame(state))
+            members = cast(tuple[Emulator, ...], self.members)  # `of` shares frames among `Emulator`s only
+            local = sum(m.local_change(embedded, control, force) for m in members) / len(members)
+            return self.regularised(delta.inverse(state, frame.change_to_world(state, local)), control)
         delta = self._t_delta()
         changes = [delta(state, m.step(state, control, force)) for m in self.members]
         return self.regularised(delta.inverse(state, sum(changes) / len(changes)), control)
