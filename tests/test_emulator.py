@@ -272,9 +272,12 @@ def test_an_ensemble_steps_by_the_mean_of_its_members_changes(lander, lander_emu
     assert np.max(np.abs(a - b)) > 0.05  # two members that disagree
     ensemble = Ensemble.of([lander_emulator, other])
     mean = np.asarray(ensemble.step(jnp.asarray(s), u, f))
-    # one frame for both (their networks' local changes averaged): the members' steps' mean
+    # one frame for both (their networks' local changes averaged): the mean of the members' steps
+    # as `T_Delta` changes
     assert ensemble.shared_frame
-    each = np.asarray(dataclasses.replace(ensemble, shared_frame=False).step(jnp.asarray(s), u, f))
+    delta = ensemble._t_delta()
+    changes = [delta(jnp.asarray(s), jnp.asarray(x)) for x in (a, b)]
+    each = np.asarray(delta.inverse(jnp.asarray(s), sum(changes) / 2))
     np.testing.assert_allclose(mean, each, atol=1e-6)
     plain = [i for i in range(13) if not 3 <= i < 7]
     np.testing.assert_allclose(mean[plain], (a[plain] + b[plain]) / 2, atol=1e-5)

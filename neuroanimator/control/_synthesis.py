@@ -197,8 +197,8 @@ def compile_synthesis(emulator: AbstractEmulator, controller: Controller, object
     `compiler_options`: XLA's (None: `SYNTHESIS_COMPILER_OPTIONS` on the CPU; `{}`: XLA's own)."""
     t = time.perf_counter()
     function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected)
-    if compiler_options is None:
-        compiler_options = SYNTHESIS_COMPILER_OPTIONS if jax.default_backend() == "cpu" else {}
+    if compiler_options is None and jax.default_backend() == "cpu":
+        compiler_options = SYNTHESIS_COMPILER_OPTIONS
     compiled = jax.jit(function).lower(*args).compile(compiler_options=compiler_options or None)
     jax.block_until_ready(compiled(*args))  # the first call's one-time set-up counts here too
     return compiled, time.perf_counter() - t

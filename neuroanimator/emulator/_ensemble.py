@@ -43,9 +43,6 @@ class Ensemble(AbstractEmulator):
     n: int = eqx.field(static=True)
     simulator_dt: float = eqx.field(static=True)
     regulariser: Any = eqx.field(default=None, kw_only=True)
-    # Set by `of` where every member has the same `frame_parts` (monolithic emulators of one
-    # model): a step then computes them once and averages the networks' local changes.
-    shared_frame: bool = eqx.field(default=False, static=True, kw_only=True)
 
     @classmethod
     def of(cls, members: Sequence[AbstractEmulator]) -> Ensemble:
@@ -60,11 +57,15 @@ class Ensemble(AbstractEmulator):
                 raise NeuroAnimatorError(
                     f"an ensemble's emulators must emulate one model at one super timestep: got N^{first.n} "
                     f"(dt {first.simulator_dt:g}) and N^{m.n} (dt {m.simulator_dt:g}), or other state layouts")
-        parts = [m.frame_parts() for m in members]
-        shared = all(p is not None and _same_static(p, parts[0]) for p in parts)
         return cls(members=tuple(m.with_regulariser(None) for m in members), frame=first.frame,
-                   layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser,
-                   shared_frame=shared)
+                   layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser)
+
+    @property
+    def shared_frame(self) -> bool:
+        """Whether every member has the same `frame_parts` (monolithic emulators of one model):
+        a step then computes them once and averages the networks' local changes."""
+        parts = [m.frame_parts() for m in self.members]
+        return all(p is not None and _same_static(p, parts[0]) for p in parts)
 
     def step(self, state, control, force):
         if self.shared_frame:  # the same function, `T_0` and `T_Delta` being linear in the change
