@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,6 +11,7 @@ from helpers import train_small_emulator, travelling_wave
 
 from neuroanimator import NeuroAnimatorError, rotations
 from neuroanimator.emulator import (
+    HIDDEN_ALIGNMENT,
     AngleEmbedding,
     Emulator,
     HierarchicalEmulator,
@@ -158,22 +160,32 @@ def test_one_trajectory_rollout_is_one_kernel(trained):
     assert 'xla_cpu_small_call="true"' in text
 
 
-def test_the_one_trajectory_form_pads_the_input_and_emulates_the_same(trained, rng):
-    """`for_one_trajectory` pads the active pendulum's 12 network inputs to 16 and gives the
-    same rollout to float32 rounding; the emulator itself, and what a checkpoint keeps, is
-    unchanged."""
+@pytest.mark.parametrize("hidden", [64, 20])
+def test_the_one_trajectory_form_is_input_major_and_emulates_the_same(trained, rng, hidden):
+    """`for_one_trajectory` stores the first layer transposed, `(in, hidden)`, with the hidden
+    layer padded to whole vectors (20 units to 24), and gives the same rollout to float32
+    rounding; the emulator itself, and what a checkpoint keeps, is unchanged. The 20-unit
+    emulator is the trained one's first 20 units."""
     emulator = trained[0]
-    assert emulator.network.in_size % 8 != 0  # the case the padding is for
+    if hidden != emulator.network.width_size:
+        first, second = emulator.network.layers
+        emulator = eqx.tree_at(
+            lambda e: (e.network.layers[0].weight, e.network.layers[0].bias, e.network.layers[1].weight), emulator,
+            (first.weight[:hidden], first.bias[:hidden], second.weight[:, :hidden]))
+    inputs = emulator.network.in_size
+    padded = -(-hidden // HIDDEN_ALIGNMENT) * HIDDEN_ALIGNMENT
     one = emulator.for_one_trajectory()
+    assert one.network.layers[0].weight_t.shape == (inputs, padded)
+    assert one.network.layers[1].weight.shape == (emulator.network.out_size, padded)
     s0 = jnp.asarray(rng.normal(size=6), jnp.float32)
     u = jnp.asarray(rng.uniform(-1, 1, size=(40, 3)), jnp.float32)
     lowered = [jax.jit(lambda s, u, e=e: e.rollout(s, u)).lower(s0, u) for e in (emulator, one)]
-    plain, padded = (np.asarray(c.compile()(s0, u)) for c in lowered)
-    np.testing.assert_allclose(padded, plain, rtol=1e-5, atol=1e-5)
-    first_layer = f"tensor<{emulator.network.width_size}x16xf32>"
-    assert first_layer not in lowered[0].as_text() and first_layer in lowered[1].as_text()
-    assert not emulator.aligned_input
-    assert one.network.layers[0].weight.shape == emulator.network.layers[0].weight.shape
+    plain, input_major = (np.asarray(c.compile()(s0, u)) for c in lowered)
+    np.testing.assert_allclose(input_major, plain, rtol=1e-5, atol=1e-5)
+    transposed = f"tensor<{inputs}x{padded}xf32>"
+    assert transposed not in lowered[0].as_text() and transposed in lowered[1].as_text()
+    assert isinstance(emulator.network.layers[0], eqx.nn.Linear)
+    assert emulator.network.layers[0].weight.shape == (hidden, inputs)
 
 
 def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):

@@ -18,7 +18,10 @@ from ._checkpoint import save_checkpoint as save_checkpoint
 from ._checkpoint import tree_from_arrays as tree_from_arrays
 from ._checkpoint import tree_to_arrays as tree_to_arrays
 from ._emulator import ACTIVATIONS as ACTIVATIONS
+from ._emulator import HIDDEN_ALIGNMENT as HIDDEN_ALIGNMENT
 from ._emulator import Emulator as Emulator
+from ._emulator import InputMajorLinear as InputMajorLinear
+from ._emulator import input_major as input_major
 from ._ensemble import Ensemble as Ensemble
 from ._hierarchical import HierarchicalEmulator as HierarchicalEmulator
 from ._transforms import ROUNDING_SPAN as ROUNDING_SPAN

@@ -67,8 +67,8 @@ class AbstractEmulator(eqx.Module):
 
     def for_one_trajectory(self) -> "AbstractEmulator":
         """The same emulator, computed the fastest way for one trajectory at a time (a
-        `rollout` under `jax.jit`, not `vmap`ped): the monolithic emulator pads its network's
-        input to whole vector registers. The same function to float32 rounding."""
+        `rollout` under `jax.jit`, not `vmap`ped): the monolithic emulator stores its first
+        layer input-major (`input_major`). The same function to float32 rounding."""
         return self
 
     @property

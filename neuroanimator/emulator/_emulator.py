@@ -12,7 +12,6 @@ operators (`training_pair`), so only the network is trained.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import ClassVar
 
 import equinox as eqx
@@ -32,22 +31,44 @@ ACTIVATIONS = {
 }
 
 
-# `for_one_trajectory` pads the network's input with zeros to a multiple of this many entries,
-# and its first layer's weights with zero columns: the same function, but XLA's CPU
-# matrix-vector product then runs whole 8-float vectors. A one-trajectory step took 35% less
-# time with the active pendulum's 12 inputs (412 to 267 ns) and 19% with the lander's 22;
-# value and gradient of a rollout 21% and 12%. Batched, the product is a matrix product whose
-# cost grows with the padded width (12 to 16: 18% slower), so batches keep the plain input.
-INPUT_ALIGNMENT = 8
+# `for_one_trajectory` stores the first layer's weights input-major, `(in, hidden)`, and pads
+# the hidden layer with zero units to a multiple of this many: XLA's CPU matrix-vector product of
+# an `(out, in)` weight takes a dot product per output, short (9-26 inputs) and ending in a
+# horizontal sum, where `x @ W^T` from the transposed weight adds whole 8-float columns. The
+# padded units' weights, bias and outgoing weights are zero, so the function is the same to
+# float32 rounding (the order of the first layer's sum). Measured on the Table 2 rollouts of the
+# benchmark emulators (20,000 physical steps), against the input padded to whole vectors (the
+# form before): the pendulums' rollouts took 25-32% less time, the lander's and the truck's 13%.
+# Batched, the product is a matrix product that XLA lays out itself, so batches keep the plain
+# network.
+HIDDEN_ALIGNMENT = 8
 
 
-def _aligned(network: eqx.nn.MLP, x):
-    """`network` and its input `x` `(in_size,)`, padded to a multiple of `INPUT_ALIGNMENT`."""
-    pad = -x.shape[-1] % INPUT_ALIGNMENT
-    if pad == 0:
-        return network, x
-    weight = jnp.pad(network.layers[0].weight, ((0, 0), (0, pad)))
-    return eqx.tree_at(lambda m: m.layers[0].weight, network, weight), jnp.pad(x, (0, pad))
+class InputMajorLinear(eqx.Module):
+    """A linear layer `x @ weight_t + bias` whose weight is stored transposed, `(in, out)`:
+    for one sample, XLA's CPU product then adds whole columns (`HIDDEN_ALIGNMENT`)."""
+
+    weight_t: jax.Array
+    bias: jax.Array
+
+    def __call__(self, x, *, key=None):
+        return x @ self.weight_t + self.bias
+
+
+def input_major(network: eqx.nn.MLP) -> eqx.nn.MLP:
+    """`network` with its first layer input-major (`InputMajorLinear`) and its first hidden
+    layer padded with zero units to a multiple of `HIDDEN_ALIGNMENT`: the same function. The
+    arrays are computed here, once (the transposed weight must be a stored array: a transpose
+    written inside the traced step is folded back into the product)."""
+    if network.depth == 0:
+        return network
+    first, second = network.layers[0], network.layers[1]
+    pad = -first.weight.shape[0] % HIDDEN_ALIGNMENT
+    weight_t = jnp.asarray(np.ascontiguousarray(np.pad(np.asarray(first.weight), ((0, pad), (0, 0))).T))
+    bias = jnp.zeros(first.weight.shape[0]) if first.bias is None else first.bias
+    layer = InputMajorLinear(weight_t, jnp.pad(bias, (0, pad)))
+    return eqx.tree_at(lambda m: (m.layers[0], m.layers[1].weight), network,
+                       (layer, jnp.pad(second.weight, ((0, 0), (0, pad)))))
 
 
 class Emulator(AbstractEmulator):
@@ -69,8 +90,6 @@ class Emulator(AbstractEmulator):
     # Keyword-only: a field with a default among `AbstractEmulator`'s, which type checkers
     # order first; its place among the pytree's leaves is unchanged.
     regulariser: SpringRegulariser | None = eqx.field(default=None, kw_only=True)
-    # `for_one_trajectory`: the network's input padded to whole vectors (`INPUT_ALIGNMENT`).
-    aligned_input: bool = eqx.field(default=False, static=True, kw_only=True)
     @classmethod
     def create(
         cls,
@@ -149,10 +168,8 @@ class Emulator(AbstractEmulator):
         # One product for the whole first layer: XLA otherwise splits a product of a
         # concatenation into one per part, and a batch's thin control part (3 wide for the
         # active pendulum) then costs as much as the rest (half the batched rate, measured).
-        network, x = self.network, self._normalised_input(embedded, control, force)
-        if self.aligned_input:
-            network, x = _aligned(network, x)
-        return self.sigma_output.inverse(network(jax.lax.optimization_barrier(x)))
+        x = self._normalised_input(embedded, control, force)
+        return self.sigma_output.inverse(self.network(jax.lax.optimization_barrier(x)))
 
     def step(self, state, control, force):
         """`s[t+DT] = N(s[t], u[t], f[t])`: shapes `(state_size,)`, `(control_size,)`, `(force_size,)`."""
@@ -163,7 +180,7 @@ class Emulator(AbstractEmulator):
         return self.frame, self.embed, self.delta
 
     def for_one_trajectory(self) -> Emulator:
-        return dataclasses.replace(self, aligned_input=True)
+        return eqx.tree_at(lambda e: e.network, self, input_major(self.network))
 
     def training_target(self, state, next_state):
         """The network's target for one transition: the normalised local state change."""
