@@ -17,6 +17,8 @@ from neuroanimator.emulator import (
     HierarchicalEmulator,
     TDelta,
     TSigma,
+    batched_compiler_options,
+    batched_rollout,
     load_checkpoint,
 )
 from neuroanimator.physics import hold
@@ -186,6 +188,31 @@ def test_the_one_trajectory_form_is_input_major_and_emulates_the_same(trained, r
     assert transposed not in lowered[0].as_text() and transposed in lowered[1].as_text()
     assert isinstance(emulator.network.layers[0], eqx.nn.Linear)
     assert emulator.network.layers[0].weight.shape == (hidden, inputs)
+
+
+def _library_fusions(compiled_text: str) -> list[str]:
+    """The called computations' bodies of a compiled module's library (YNNPACK) fusions."""
+    import re
+    names = re.findall(r"kind=kCustom, calls=(%[\w.\-]+)", compiled_text)
+    return [compiled_text.split(f"\n{name} ", 1)[1].split("\n}", 1)[0] for name in names]
+
+
+def test_batched_rollouts_hand_only_matrix_products_to_the_library(lander_emulator):
+    """Compiled with `BATCHED_COMPILER_OPTIONS`, a batched lander rollout's library fusions are
+    its network's matrix products; with XLA's own options the rotation helpers' small sums
+    become library calls too at this batch size (what the options are for), and both compute the
+    same states."""
+    emulator = lander_emulator
+    args = (jnp.tile(jnp.asarray([0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0], jnp.float32), (256, 1)),
+            jnp.full((256, 5, 4), 0.3, jnp.float32), jnp.zeros((256, 5, 0), jnp.float32))
+    rollout = jax.vmap(emulator.rollout)
+    default, batched = (jax.jit(rollout).lower(*args).compile(compiler_options=options)
+                        for options in (None, batched_compiler_options()))
+    assert all("dot(" in body for body in _library_fusions(batched.as_text()))
+    assert any("dot(" not in body for body in _library_fusions(default.as_text()))
+    np.testing.assert_allclose(np.asarray(batched(*args)), np.asarray(default(*args)), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(batched_rollout(emulator, *args)), np.asarray(batched(*args)),
+                               rtol=1e-6, atol=1e-6)
 
 
 def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..data import Map, super_step_runs
-from ..emulator import AbstractEmulator, TDelta
+from ..emulator import AbstractEmulator, TDelta, batched_compiler_options
 from ..physics import AbstractModel, Layout, check_inputs, hold, wrap_angle_differences
 
 
@@ -118,7 +118,7 @@ def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, force
     """The emulator's rollout of these inputs (`(batch, S)`, `(batch, steps, size)`),
     compiled, as a call without arguments that waits for its result, and its compile seconds.
     One trajectory is `rollout` of `for_one_trajectory()` under `jax.jit`, a batch the `vmap`
-    of `rollout`; the weights are closed over, so a call passes only the input arrays (the
+    of `rollout` (compiled with `BATCHED_COMPILER_OPTIONS`); the weights are closed over, so a call passes only the input arrays (the
     least dispatch work, as a user who wants speed would call it). The call goes through the
     `jax.jit` function, whose dispatch is 1-2 us shorter than the compiled object's (4% of a
     200-step rollout of the passive pendulum); the compile seconds are the ahead-of-time
@@ -128,9 +128,10 @@ def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, force
         one = emulator.for_one_trajectory()
         rollout = lambda *a: one.rollout(*a)  # a plain function: the weights become constants
         args = tuple(a[0] for a in args)
+        options = None
     else:
-        rollout = jax.vmap(emulator.rollout)
-    jitted = jax.jit(rollout)
+        rollout, options = jax.vmap(emulator.rollout), batched_compiler_options()
+    jitted = jax.jit(rollout, compiler_options=options)
     t = time.perf_counter()
     jitted.lower(*args).compile()
     compile_seconds = time.perf_counter() - t

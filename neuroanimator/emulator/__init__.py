@@ -8,7 +8,9 @@ from ..physics import LocalFrame as LocalFrame
 from ..physics import NodeFrame as NodeFrame
 from ..physics import SpringRegulariser as SpringRegulariser
 from ..physics import TZero as TZero
+from ._base import BATCHED_COMPILER_OPTIONS as BATCHED_COMPILER_OPTIONS
 from ._base import AbstractEmulator as AbstractEmulator
+from ._base import batched_compiler_options as batched_compiler_options
 from ._base import batched_rollout as batched_rollout
 from ._checkpoint import EMULATOR_KINDS as EMULATOR_KINDS
 from ._checkpoint import check_checkpoint_matches as check_checkpoint_matches

@@ -12,6 +12,7 @@ model's, one step being a super timestep `DT = n * dt`.
 
 
 import abc
+import functools
 from typing import Any, ClassVar
 
 import equinox as eqx
@@ -140,7 +141,30 @@ class AbstractEmulator(eqx.Module):
         return self.frame.from_start_frame(np.asarray(out, dtype=np.float64), frames)
 
 
-@eqx.filter_jit
-def batched_rollout(emulator: AbstractEmulator, initial_states, controls, forces):
-    """`rollout` over a batch, compiled once per shape."""
+# Batched rollouts compile with XLA:CPU's library fusions (YNNPACK) for matrix products only. By
+# default it hands reductions to the library too, and the rotation helpers' sums of 2-4 terms
+# (`rotations.multiply`, `to_matrix_centred`, a quaternion's norm) then run as library calls,
+# several a step: with them, batched rollouts of 1,024 and 16,384 trajectories took 25-35% more
+# time for the lander and the truck, and the same for the pendulums (docs/design.md, Speed).
+BATCHED_COMPILER_OPTIONS: dict[str, str | bool] = {
+    "xla_cpu_experimental_ynn_fusion_type": "LIBRARY_FUSION_TYPE_DOT,LIBRARY_FUSION_TYPE_INDIVIDUAL_DOT"}
+
+
+def batched_compiler_options() -> dict[str, str | bool] | None:
+    """`BATCHED_COMPILER_OPTIONS` on the CPU, None (XLA's own) elsewhere."""
+    return BATCHED_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
+
+
+def _vmapped_rollout(emulator: AbstractEmulator, initial_states, controls, forces):
     return jax.vmap(emulator.rollout)(initial_states, controls, forces)
+
+
+@functools.cache
+def _batched_rollout_function():
+    """The compiled batched rollout, built on first use (the backend decides its options)."""
+    return eqx.filter_jit(_vmapped_rollout, compiler_options=batched_compiler_options())
+
+
+def batched_rollout(emulator: AbstractEmulator, initial_states, controls, forces):
+    """`rollout` over a batch, compiled once per shape (`BATCHED_COMPILER_OPTIONS`)."""
+    return _batched_rollout_function()(emulator, initial_states, controls, forces)
