@@ -1,5 +1,7 @@
 """Emulation next to the physics: `compare` over a short horizon, frame-rate resampling."""
 
+import time
+
 import numpy as np
 
 from neuroanimator.emulate import compare, resample
@@ -23,3 +25,25 @@ def test_resample_interpolates_linearly_to_the_frame_rate():
     frames = resample(states, 0.5, 4)  # 1 s at 4 fps: t = 0, .25, .5, .75, 1
     np.testing.assert_allclose(frames[:, 0], [0, 0.5, 1, 2, 3])
     np.testing.assert_allclose(frames[:, 1], [10, 15, 20, 20, 20])
+
+
+
+def test_timed_blocks_follow_a_warm_up_of_their_own_side():
+    """Each alternating block of `_block_medians` starts after `warm_up` of its side: a side
+    whose first call after the other side's is slow (as an emulator call is right after a
+    batched MuJoCo call) is timed at its warm speed. Without the warm-up, half of these timed
+    calls would be the slow first ones, and the median 100 ms."""
+    from neuroanimator.emulate._rollout import WARM_SECONDS, _block_medians
+
+    log: list[str] = []
+
+    def side(name: str, first: float, then: float):
+        def call():
+            time.sleep(then if log and log[-1] == name else first)
+            log.append(name)
+        return call
+
+    start = time.perf_counter()
+    physical, emulated, calls = _block_medians(side("p", 0.0, 0.0), side("e", 0.2, 0.001), repeats=6, blocks=3)
+    assert calls == 6 and physical < 0.05 and emulated < 0.05
+    assert time.perf_counter() - start >= 6 * WARM_SECONDS  # 3 blocks of each side, each warmed

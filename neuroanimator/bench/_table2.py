@@ -11,7 +11,7 @@ import jax
 import numpy as np
 
 from ..data import Dataset, smooth_random_inputs, typical_controls
-from ..emulate import compiled_rollout, median_seconds, time_against_physics
+from ..emulate import compiled_rollout, median_seconds, time_against_physics, warm_up
 from ..emulator import AbstractEmulator, Emulator, HierarchicalEmulator
 from ..physics import AbstractModel, DolphinModel
 from ..train import train_hierarchical
@@ -78,7 +78,7 @@ def time_emulator_batch(model: AbstractModel, emulator: Emulator, batch: int, ph
     n = emulator.n
     s0, u, f = _inputs(model, batch, physical_steps // n, n, seed)
     run, compile_seconds = compiled_rollout(emulator, s0, u, f)
-    run()
+    warm_up(run)
     seconds = median_seconds(run, repeats)
     super_steps = u.shape[1]
     return {"trajectories": batch, "physical_steps": super_steps * n, "super_steps": super_steps,

@@ -87,6 +87,21 @@ def state_error(layout: Layout, reference: np.ndarray, other: np.ndarray) -> np.
     return np.abs(wrap_angle_differences(layout, difference))
 
 
+# Before a timed block, each side runs untimed for at least this long: right after a 5 s batched
+# MuJoCo call, a 14 ms batched emulator call took 17-24 ms for about a quarter to half a second
+# (no MuJoCo thread is left running; the machine's own state recovers), which is not the speed of
+# either side run in a loop (docs/design.md, Speed).
+WARM_SECONDS = 0.5
+
+
+def warm_up(fn, seconds: float = WARM_SECONDS) -> None:
+    """Call `fn` untimed until `seconds` have passed (at least once)."""
+    start = time.perf_counter()
+    fn()
+    while time.perf_counter() - start < seconds:
+        fn()
+
+
 def median_seconds(fn, repeats: int) -> float:
     """Median wall time of `repeats` calls of `fn` (already warmed up by the caller)."""
     times = []
@@ -100,13 +115,15 @@ def median_seconds(fn, repeats: int) -> float:
 def _block_medians(physical, emulated, repeats: int, blocks: int = 3) -> tuple[float, float, int]:
     """Medians over `blocks` alternating blocks of back-to-back calls (physical x k, then
     emulator x k, ...), and the number of calls each. Each side is timed warm, as it runs in
-    a loop: timed right after a MuJoCo call, an emulator call runs with cold threads and
-    caches and looks several times slower (docs/design.md, Speed), which is not the
-    emulator's speed. Alternating blocks spreads machine noise over both sides."""
+    a loop: every block starts after `warm_up` of its side, since an emulator call timed right
+    after a MuJoCo call runs with cold threads and caches and looks slower (docs/design.md,
+    Speed), which is not the emulator's speed. Alternating blocks spreads machine noise over
+    both sides."""
     per_block = max(1, -(-repeats // blocks))
     times: dict[Callable[[], object], list[float]] = {physical: [], emulated: []}
     for _ in range(blocks):
         for fn in (physical, emulated):
+            warm_up(fn)
             for _ in range(per_block):
                 t = time.perf_counter()
                 fn()
@@ -154,7 +171,6 @@ def time_against_physics(model: AbstractModel, emulator: AbstractEmulator, initi
     uh, fh = hold(u, n), hold(f, n)
     emulate, compile_seconds = compiled_rollout(emulator, s0, u, f)
     simulate = lambda: model.simulate(s0, uh, fh)
-    emulate(), simulate()  # warm up both (first-call allocation, thread pool start)
     physical, emulated, calls = _block_medians(simulate, emulate, repeats)
     return {
         "physical_seconds": physical,

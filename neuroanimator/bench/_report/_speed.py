@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ...emulate import WARM_SECONDS
 from .. import _paper
 from ._format import _prose, _run_header, _runs, _source, _table
 
@@ -16,13 +17,15 @@ def _table2_section(result: dict, relative) -> str:
         _prose(
             "One trajectory of 20,000 physical timesteps on the physical model and on the emulator, ours in "
             "milliseconds, the paper's (1998 hardware) in seconds; medians of repeats, the two sides timed "
-            "in alternating blocks of back-to-back calls (each warm). Target: a speed-up of "
+            "in alternating blocks of back-to-back calls, each block after "
+            f"{WARM_SECONDS:g} s of untimed calls of its side (right after a batched MuJoCo call an emulator "
+            "call runs slower for a quarter to half a second). Target: a speed-up of "
             f"{_paper.TARGET_FACTOR:g}x the paper's. The batched table runs many trajectories at once: MuJoCo "
             f"multi-threaded (one thread per core) against the `vmap`ped emulator; its target is a batched "
             f"speed-up of at least {BATCHED_RATIO:g}x the one-trajectory one. Its GFLOP/s count the network's "
             "multiply-adds; the float32 2048x2048 matrix multiply in JAX, measured in the same run, shows what "
             "this machine can do. The sweep times the emulator alone over batch sizes at the super timestep "
-            "nearest 50 (MuJoCo at 65,536 trajectories would take minutes: its speed-up divides by the batched "
+            "nearest 50, each size after the same warm-up (MuJoCo at 65,536 trajectories would take minutes: its speed-up divides by the batched "
             "line's MuJoCo rate, whose threads are busy at 1,024); target: at least "
             f"{MATMUL_SHARE:.0%} of the matrix multiply's rate at some batch size."),
         "",
