@@ -11,15 +11,18 @@ from helpers import train_small_emulator, travelling_wave
 
 from neuroanimator import NeuroAnimatorError, rotations
 from neuroanimator.emulator import (
+    CHUNK_TRAJECTORIES,
     HIDDEN_ALIGNMENT,
     AngleEmbedding,
     Emulator,
     HierarchicalEmulator,
     TDelta,
     TSigma,
+    batch_chunks,
     batched_compiler_options,
     batched_rollout,
     load_checkpoint,
+    split_batch,
 )
 from neuroanimator.physics import hold
 
@@ -213,6 +216,28 @@ def test_batched_rollouts_hand_only_matrix_products_to_the_library(lander_emulat
     np.testing.assert_allclose(np.asarray(batched(*args)), np.asarray(default(*args)), rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(np.asarray(batched_rollout(emulator, *args)), np.asarray(batched(*args)),
                                rtol=1e-6, atol=1e-6)
+
+
+def test_a_batch_runs_in_equal_chunks_one_per_core_and_emulates_the_same(lander_emulator):
+    """`batch_chunks` gives each of 2 workers a chunk where each holds `MIN_CHUNK`, at most
+    `CHUNK_TRAJECTORIES` a chunk, equal sizes (the last padded); `batched_rollout` over 599
+    trajectories (on 2 cores or more, 2 chunks of 300, the last padded) gives the states of one
+    call."""
+    assert batch_chunks(1024, 2) == (2, 512)
+    assert batch_chunks(300, 2) == (1, 300)  # two chunks would hold under MIN_CHUNK each
+    assert batch_chunks(65536, 2) == (65536 // CHUNK_TRAJECTORIES, CHUNK_TRAJECTORIES)
+    assert batch_chunks(1001, 2) == (2, 501)
+    parts = split_batch((np.arange(1001), np.arange(1001) * 2), 2, 501)
+    assert [p[0].shape for p in parts] == [(501,), (501,)] and parts[1][0][-1] == 1000 == parts[1][0][-2]
+    rng = np.random.default_rng(3)
+    s0 = np.tile(np.asarray([0, 0, 1, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0], np.float32), (599, 1))
+    s0[:, 2] += rng.uniform(0, 1, 599)
+    u = jnp.asarray(rng.uniform(0, 1, (599, 6, 4)), jnp.float32)
+    f = jnp.zeros((599, 6, 0), jnp.float32)
+    whole = jax.jit(jax.vmap(lander_emulator.rollout))(jnp.asarray(s0), u, f)
+    chunked = batched_rollout(lander_emulator, jnp.asarray(s0), u, f)
+    assert chunked.shape == whole.shape
+    np.testing.assert_allclose(np.asarray(chunked), np.asarray(whole), rtol=1e-5, atol=1e-5)
 
 
 def test_quaternions_stay_unit_over_1000_steps(lander, lander_emulator):

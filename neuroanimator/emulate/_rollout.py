@@ -12,7 +12,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..data import Map, super_step_runs
-from ..emulator import AbstractEmulator, TDelta, batched_compiler_options
+from ..emulator import (
+    AbstractEmulator,
+    TDelta,
+    batch_chunks,
+    batched_compiler_options,
+    run_chunks,
+    split_batch,
+)
 from ..physics import AbstractModel, Layout, check_inputs, hold, wrap_angle_differences
 
 
@@ -135,8 +142,10 @@ def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, force
     """The emulator's rollout of these inputs (`(batch, S)`, `(batch, steps, size)`),
     compiled, as a call without arguments that waits for its result, and its compile seconds.
     One trajectory is `rollout` of `for_one_trajectory()` under `jax.jit`, a batch the `vmap`
-    of `rollout` (compiled with `BATCHED_COMPILER_OPTIONS`); the weights are closed over, so a call passes only the input arrays (the
-    least dispatch work, as a user who wants speed would call it). The call goes through the
+    of `rollout` (compiled with `BATCHED_COMPILER_OPTIONS`) in chunks side by side, one thread
+    per core (`emulator.batch_chunks`); the weights are closed over, so a call passes only the
+    input arrays (the least dispatch work, as a user who wants speed would call it). The call
+    goes through the
     `jax.jit` function, whose dispatch is 1-2 us shorter than the compiled object's (4% of a
     200-step rollout of the passive pendulum); the compile seconds are the ahead-of-time
     compilation's."""
@@ -144,15 +153,15 @@ def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, force
     if args[0].shape[0] == 1:
         one = emulator.for_one_trajectory()
         rollout = lambda *a: one.rollout(*a)  # a plain function: the weights become constants
-        args = tuple(a[0] for a in args)
-        options = None
+        jitted = jax.jit(rollout)
+        chunk_args = [tuple(a[0] for a in args)]
     else:
-        rollout, options = jax.vmap(emulator.rollout), batched_compiler_options()
-    jitted = jax.jit(rollout, compiler_options=options)
+        jitted = jax.jit(jax.vmap(emulator.rollout), compiler_options=batched_compiler_options())
+        chunk_args = split_batch(args, *batch_chunks(args[0].shape[0]))
     t = time.perf_counter()
-    jitted.lower(*args).compile()
+    jitted.lower(*chunk_args[0]).compile()
     compile_seconds = time.perf_counter() - t
-    return (lambda: jitted(*args).block_until_ready()), compile_seconds
+    return (lambda: run_chunks(jitted, chunk_args)), compile_seconds
 
 
 def time_against_physics(model: AbstractModel, emulator: AbstractEmulator, initial_states, controls, forces, *,

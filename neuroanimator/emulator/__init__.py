@@ -9,9 +9,14 @@ from ..physics import NodeFrame as NodeFrame
 from ..physics import SpringRegulariser as SpringRegulariser
 from ..physics import TZero as TZero
 from ._base import BATCHED_COMPILER_OPTIONS as BATCHED_COMPILER_OPTIONS
+from ._base import CHUNK_TRAJECTORIES as CHUNK_TRAJECTORIES
+from ._base import MIN_CHUNK as MIN_CHUNK
 from ._base import AbstractEmulator as AbstractEmulator
+from ._base import batch_chunks as batch_chunks
 from ._base import batched_compiler_options as batched_compiler_options
 from ._base import batched_rollout as batched_rollout
+from ._base import run_chunks as run_chunks
+from ._base import split_batch as split_batch
 from ._checkpoint import EMULATOR_KINDS as EMULATOR_KINDS
 from ._checkpoint import check_checkpoint_matches as check_checkpoint_matches
 from ._checkpoint import emulator_metadata as emulator_metadata

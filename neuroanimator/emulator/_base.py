@@ -13,6 +13,8 @@ model's, one step being a super timestep `DT = n * dt`.
 
 import abc
 import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, ClassVar
 
 import equinox as eqx
@@ -155,6 +157,64 @@ def batched_compiler_options() -> dict[str, str | bool] | None:
     return BATCHED_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
 
 
+# A batch runs as chunks of trajectories, one compiled call each, on one thread per core, as
+# `mujoco.rollout` runs its batches. XLA:CPU splits each of a batched step's small kernels (about
+# 30 for the lander) across its threads, and a single call kept 1.3-1.5 of 2 cores busy; calls
+# on chunks of their own, side by side, keep both: in one interleaved run, 1,024 lander
+# trajectories took 6.7-7.5 ms as two chunks on two threads against 14.6-17.5 ms as one call, the
+# passive pendulum's 2.5-4.0 against 5.0-6.3 ms, and 65,536 took 40-60% less time in chunks of
+# 4,096 (docs/design.md, Speed). A chunk holds at most `CHUNK_TRAJECTORIES` (larger ones leave
+# the cache) and at least `MIN_CHUNK` (smaller ones cost more in calls than they gain).
+CHUNK_TRAJECTORIES = 4096
+MIN_CHUNK = 256
+
+
+def batch_chunks(batch: int, workers: int | None = None) -> tuple[int, int]:
+    """`(chunks, size)` for a batch of `batch` trajectories on `workers` threads (default: one
+    per core): at least one chunk per worker where each holds `MIN_CHUNK`, chunks of at most
+    `CHUNK_TRAJECTORIES`, all of one size (the last padded). One chunk off the CPU, where one
+    call fills the device."""
+    workers = workers or os.cpu_count() or 1
+    if jax.default_backend() != "cpu":
+        return 1, batch
+    chunks = max(1, min(max(workers, -(-batch // CHUNK_TRAJECTORIES)), batch // MIN_CHUNK))
+    return chunks, -(-batch // chunks)
+
+
+def split_batch(arrays: tuple, chunks: int, size: int) -> list[tuple]:
+    """`arrays` (a shared leading batch axis) as `chunks` tuples of `size` entries each, the
+    last padded with copies of the batch's last entry (drop them from the results)."""
+    batch = arrays[0].shape[0]
+    index = np.minimum(np.arange(chunks * size), batch - 1).reshape(chunks, size)
+    return [tuple(a[i] for a in arrays) for i in index] if chunks > 1 else [tuple(arrays)]
+
+
+_POOL: dict[int, ThreadPoolExecutor] = {}
+
+
+def _threads() -> ThreadPoolExecutor:
+    """The chunks' threads, one per core, made once per process (a forked child has none of
+    its parent's threads, so it makes its own)."""
+    pid = os.getpid()
+    if pid not in _POOL:
+        _POOL.clear()
+        _POOL[pid] = ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="neuroanimator-chunk")
+    return _POOL[pid]
+
+
+def run_chunks(call, chunk_args: list[tuple]) -> list:
+    """`call(*args)` for every chunk's arguments, side by side on one thread per core, each
+    result waited for; the results in the chunks' order."""
+    if len(chunk_args) == 1:
+        return [_waited(call, chunk_args[0])]
+    futures = [_threads().submit(_waited, call, args) for args in chunk_args]
+    return [f.result() for f in futures]
+
+
+def _waited(call, args: tuple):
+    return jax.block_until_ready(call(*args))
+
+
 def _vmapped_rollout(emulator: AbstractEmulator, initial_states, controls, forces):
     return jax.vmap(emulator.rollout)(initial_states, controls, forces)
 
@@ -166,5 +226,10 @@ def _batched_rollout_function():
 
 
 def batched_rollout(emulator: AbstractEmulator, initial_states, controls, forces):
-    """`rollout` over a batch, compiled once per shape (`BATCHED_COMPILER_OPTIONS`)."""
-    return _batched_rollout_function()(emulator, initial_states, controls, forces)
+    """`rollout` over a batch, compiled once per chunk shape (`BATCHED_COMPILER_OPTIONS`), in
+    chunks side by side (`batch_chunks`)."""
+    batch = initial_states.shape[0]
+    chunks, size = batch_chunks(batch)
+    function = _batched_rollout_function()
+    parts = run_chunks(lambda *a: function(emulator, *a), split_batch((initial_states, controls, forces), chunks, size))
+    return parts[0] if chunks == 1 else jnp.concatenate(parts)[:batch]
