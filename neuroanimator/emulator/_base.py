@@ -160,10 +160,10 @@ def batched_compiler_options() -> dict[str, str | bool] | None:
 # A batch runs as chunks of trajectories, one compiled call each, on one thread per core, as
 # `mujoco.rollout` runs its batches. XLA:CPU splits each of a batched step's small kernels (about
 # 30 for the lander) across its threads, and a single call kept 1.3-1.5 of 2 cores busy; calls
-# on chunks of their own, side by side, keep both: in one interleaved run, 1,024 lander
-# trajectories took 6.7-7.5 ms as two chunks on two threads against 14.6-17.5 ms as one call, the
-# passive pendulum's 2.5-4.0 against 5.0-6.3 ms, and 65,536 took 40-60% less time in chunks of
-# 4,096 (docs/design.md, Speed). A chunk holds at most `CHUNK_TRAJECTORIES` (larger ones leave
+# on chunks of their own, side by side, keep both: in interleaved runs, 1,024 lander trajectories
+# took 6.7-10 ms as two chunks on two threads against 14.6-17.5 ms as one call, the passive
+# pendulum's 2.5-4.0 against 5.0-6.8 ms, and 65,536 lander trajectories 500 against 986 ms in
+# chunks of 4,096 (docs/design.md, Speed). A chunk holds at most `CHUNK_TRAJECTORIES` (larger ones leave
 # the cache) and at least `MIN_CHUNK` (smaller ones cost more in calls than they gain).
 CHUNK_TRAJECTORIES = 4096
 MIN_CHUNK = 256
