@@ -27,7 +27,6 @@ def test_resample_interpolates_linearly_to_the_frame_rate():
     np.testing.assert_allclose(frames[:, 1], [10, 15, 20, 20, 20])
 
 
-
 def test_timed_blocks_follow_a_warm_up_of_their_own_side():
     """Each alternating block of `_block_medians` starts after `warm_up` of its side: a side
     whose first call after the other side's is slow (as an emulator call is right after a

@@ -1,6 +1,7 @@
 """Emulators: the paper's operators, the monolithic emulator, checkpoints, free bodies, the hierarchy."""
 
 import dataclasses
+import re
 
 import equinox as eqx
 import jax
@@ -195,7 +196,6 @@ def test_the_one_trajectory_form_is_input_major_and_emulates_the_same(trained, r
 
 def _library_fusions(compiled_text: str) -> list[str]:
     """The called computations' bodies of a compiled module's library (YNNPACK) fusions."""
-    import re
     names = re.findall(r"kind=kCustom, calls=(%[\w.\-]+)", compiled_text)
     return [compiled_text.split(f"\n{name} ", 1)[1].split("\n}", 1)[0] for name in names]
 

@@ -145,10 +145,9 @@ def compiled_rollout(emulator: AbstractEmulator, initial_states, controls, force
     of `rollout` (compiled with `BATCHED_COMPILER_OPTIONS`) in chunks side by side, one thread
     per core (`emulator.batch_chunks`); the weights are closed over, so a call passes only the
     input arrays (the least dispatch work, as a user who wants speed would call it). The call
-    goes through the
-    `jax.jit` function, whose dispatch is 1-2 us shorter than the compiled object's (4% of a
-    200-step rollout of the passive pendulum); the compile seconds are the ahead-of-time
-    compilation's."""
+    goes through the `jax.jit` function, whose dispatch is 1-2 us shorter than the compiled
+    object's (4% of a 200-step rollout of the passive pendulum); the compile seconds are the
+    ahead-of-time compilation's."""
     args = tuple(jnp.asarray(a, jnp.float32) for a in (initial_states, controls, forces))
     if args[0].shape[0] == 1:
         one = emulator.for_one_trajectory()
