@@ -15,9 +15,13 @@ from .._task import EmulatorSettings, Task
 from ._rigid import angle_error, at_rest_term, heading_term
 
 # The truck's multi-step training (`RolloutConfig` fields and the windows' runs): 8-step windows
-# from 3,000 runs, 100 epochs, noise injection 0.1, errors counted per state group (per
-# variable, the height and tilt's millimetre contact jitter outweighed the heading and speed).
-TRUCK_ROLLOUT = {"steps": 8, "max_epochs": 100, "scale": "group", "input_noise": 0.1, "window_runs": 3000}
+# from 3,000 runs, 200 epochs, Adam at 3e-3 annealed over them, noise injection 0.1, errors
+# counted per state group (per variable, the height and tilt's millimetre contact jitter
+# outweighed the heading and speed). At 3e-4 and 100 epochs the task emulator's Fig. 12 error
+# was 0.210 (seed 0) and 0.196 (seed 1); at 3e-3 and 200 epochs 0.117 and 0.155 (docs/design.md,
+# "The rollout stage's rate").
+TRUCK_ROLLOUT = {"steps": 8, "max_epochs": 200, "scale": "group", "input_noise": 0.1, "window_runs": 3000,
+                 "learning_rate": 3e-3}
 
 
 def _start(model):
