@@ -182,6 +182,8 @@ def targets_score(model, runs: dict):
 
 
 SCORES = {"targets": targets_score, "swim": swim_score}
+# The rate its rollout stage was measured at (the library's default was 3e-4 then).
+DOLPHIN_ROLLOUT_RATE = 3e-4
 
 
 def _rollout_tuned(options, model, emulator, record, windows, label: str, seconds: float, regulariser,
@@ -192,7 +194,7 @@ def _rollout_tuned(options, model, emulator, record, windows, label: str, second
     where `select` is None."""
     t = time.perf_counter()
     tuned, meta = train_rollout(emulator.with_regulariser(regulariser), windows["train"], windows["validation"],
-                                max_seconds=seconds, max_epochs=200, seed=seed,
+                                max_seconds=seconds, max_epochs=200, learning_rate=DOLPHIN_ROLLOUT_RATE, seed=seed,
                                 select=SCORES[select](model, windows["validation"]) if select else None,
                                 progress=options.progress, desc=f"rollout training {label}")
     tuned = tuned.with_regulariser(None)

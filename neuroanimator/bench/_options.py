@@ -22,7 +22,9 @@ _E = TypeVar("_E", bound=AbstractEmulator)
 # The multi-step variant of each benchmark emulator (`bench fig12`, `bench train`): its one-step
 # emulator trained on through 4-step rollouts (`train.train_multistep`) on windows from the
 # same starts; `rollout` settings of `default_spec`.
-MULTISTEP = {"steps": 4, "max_epochs": 20, "learning_rate": 3e-4, "window_runs": 400, "window_seconds": 10.0}
+# Adam at 3e-3: every variant's Fig. 12 error was lower than at 3e-4 (docs/design.md, "The rollout
+# stage's rate").
+MULTISTEP = {"steps": 4, "max_epochs": 20, "learning_rate": 3e-3, "window_runs": 400, "window_seconds": 10.0}
 # What a model's multi-step variant changes from `MULTISTEP`: the truck's is the one its parking
 # task's emulator ends with (errors per state group; with it the 20 s drift of the benchmark's
 # emulator from rest fell from 1.12 to 0.74 m, docs/design.md "Errors counted in metres and radians").

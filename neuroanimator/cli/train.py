@@ -36,8 +36,8 @@ def add_parser(sub):
                    help="fine-tune this checkpoint through rollouts instead of training one-step first")
     g.add_argument("--rollout-epochs", type=kind("max_epochs"), default=20, help="epoch budget of the rollout stage (default 20)")
     g.add_argument("--rollout-seconds", type=kind("max_seconds"), default=None, help="time budget of the rollout stage")
-    g.add_argument("--rollout-lr", type=kind("learning_rate"), default=3e-4,
-                   help="Adam's learning rate in the rollout stage, annealed over its budget (default 3e-4)")
+    g.add_argument("--rollout-lr", type=kind("learning_rate"), default=3e-3,
+                   help="Adam's learning rate in the rollout stage, annealed over its budget (default 3e-3)")
     g.add_argument("--rollout-batch-size", type=kind("batch_size"), default=32, help="windows per mini-batch (default 32)")
     g.add_argument("--rollout-noise", type=kind("input_noise"), default=0.0,
                    help="noise injection on the windows' start states, in standard deviations of each variable's "

@@ -41,7 +41,7 @@ def _check_scale(scale: str) -> None:
 
 
 def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *, max_seconds: float | None = None,
-                  max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-4, seed: int = 0,
+                  max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-3, seed: int = 0,
                   select=None, checkpoint: str | Path | None = None, resume: bool = False,
                   metadata: dict | None = None, input_noise: float = 0.0, scale: str = "variable",
                   replace: bool = False, progress: bool = True, desc: str = "rollout training"):
@@ -149,7 +149,9 @@ class RolloutConfig:
     max_epochs: int = dataclasses.field(default=20, metadata=COUNT.field())
     max_seconds: float | None = dataclasses.field(default=None, metadata=OPTIONAL_SECONDS.field())
     batch_size: int = dataclasses.field(default=32, metadata=COUNT.field())
-    learning_rate: float = dataclasses.field(default=3e-4, metadata=POSITIVE.field())
+    # 3e-3: on every benchmark emulator's multi-step variant a lower Fig. 12 error than 3e-4
+    # (docs/design.md, "The rollout stage's rate")
+    learning_rate: float = dataclasses.field(default=3e-3, metadata=POSITIVE.field())
     input_noise: float = dataclasses.field(default=0.0, metadata=NON_NEGATIVE.field())
     scale: str = "variable"  # of ROLLOUT_SCALES (see `train_rollout`)
     regularise: bool = False
