@@ -182,7 +182,8 @@ def targets_score(model, runs: dict):
 
 
 SCORES = {"targets": targets_score, "swim": swim_score}
-# The rate its rollout stage was measured at (the library's default was 3e-4 then).
+# The rate the rollout-trained rows of `bench dolphin` are measured at (`train_rollout`'s default
+# is 3e-3; the dolphin was not measured at it).
 DOLPHIN_ROLLOUT_RATE = 3e-4
 
 
