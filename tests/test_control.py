@@ -18,6 +18,7 @@ from neuroanimator.control import (
     Controller,
     Objective,
     RefineSettings,
+    Squares,
     SynthesisSettings,
     TaskProblem,
     actuator_work,
@@ -26,12 +27,14 @@ from neuroanimator.control import (
     effort,
     final_state,
     get_task,
+    jacobian_mode,
     load_controller,
     register_task,
     replay,
     run_baseline,
     save_controller,
     solve,
+    synthesis_function,
     synthesise,
     task_names,
     write_outputs,
@@ -147,6 +150,40 @@ def test_objective_residuals_are_the_objective(trained):
     assert not work.least_squares
     with pytest.raises(NeuroAnimatorError, match="not sums of squares"):
         work.residuals(states, controls)
+
+
+def test_reverse_mode_jacobian_is_the_forward_one(trained):
+    """Levenberg-Marquardt's Jacobian taken in reverse mode (the terms that read the states)
+    and without the emulator (`effort`, the controls alone) has the forward mode's rows,
+    the state terms' first; `auto` picks reverse mode for a final-state goal."""
+    emulator = trained[0]
+    controller, objective = _task(emulator, [0.4, -0.2, 0.1], steps=12, knots=12)
+    assert not objective.terms[0].reads_states and objective.terms[1].reads_states
+    v = jnp.asarray(np.random.default_rng(6).normal(0.0, 0.7, controller.shape), jnp.float32)
+    s0 = jnp.asarray([0.1, -0.2, 0.05, 0.0, 0.3, 0.0], jnp.float32)
+    out = {}
+    for mode in ("forward", "reverse"):
+        function, _ = synthesis_function(emulator, controller, objective, "levenberg-marquardt", jacobian=mode)
+        out[mode] = jax.jit(function)(v, s0, jnp.int32(3), jnp.zeros(0, jnp.float32))
+    (value, states), (r, jac) = out["forward"]
+    (value_r, states_r), (r_r, jac_r) = out["reverse"]
+    states_rows = 6  # the final state's angles and speeds; the effort's 12 x 3 follow
+    order = np.r_[np.arange(36, 42), np.arange(36)]
+    np.testing.assert_allclose(r_r, np.asarray(r)[order], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(jac_r, np.asarray(jac)[order], rtol=1e-3, atol=1e-4 * float(jnp.max(jnp.abs(jac))))
+    assert float(value_r) == pytest.approx(float(value), rel=1e-5) and r_r.shape == (states_rows + 36,)
+    np.testing.assert_allclose(states_r, states)
+    assert jacobian_mode(emulator, controller, objective) == "reverse"  # 6 rows against 36 variables
+    every_step = Objective.of(path=(1.0, Squares(lambda states, controls, end: states[1:, :3])))
+    assert jacobian_mode(emulator, controller, every_step) == "forward"  # 36 rows against 36
+
+
+def test_host_controls_are_the_controllers(trained):
+    controller, _ = _task(trained[0], [0.4, -0.2, 0.1], steps=12, knots=4)
+    controller = Controller.create(trained[0].layout.control, 12, 4, "linear")
+    v = np.random.default_rng(7).normal(0.0, 2.0, controller.shape)
+    np.testing.assert_allclose(controller.host_controls(v), controller.controls(jnp.asarray(v, jnp.float32)),
+                               atol=1e-6)
 
 
 def test_levenberg_marquardt_reaches_an_easy_goal_in_few_iterations(trained):
@@ -290,6 +327,8 @@ def test_closed_loop_replays_its_own_controls(trained, active_model):
     np.testing.assert_allclose(closed.states, states, atol=1e-9)
     assert closed.errors == task.errors(active_model, problem.goal, states, fine)
     assert result.synthesis.compile_seconds > 0 and closed.iterations == result.synthesis.iterations + 3 * 2
+    # re-planned through a function of its own: the Jacobian of a final-state goal in reverse mode
+    assert problem.replan_compile_seconds > 0 and problem._replan_function() is not problem.compiled
 
 
 @pytest.mark.parametrize("tolerance", [1e6, 0.0])

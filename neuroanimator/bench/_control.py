@@ -149,6 +149,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
             entry["emulator"]["calibration"]["goals_met"] = sum(g["met"] for g in calibrated["goals"])
         closing = problem.replan_settings(replan, replan_iterations)  # the closed loop's
         entry["replan"], entry["replan_iterations"] = closing.replan, closing.iterations
+        entry["replan_compile_seconds"] = problem.replan_compile_seconds  # once, before the first closed loop
         entry["paper_iterations"] = task.paper_iterations
         entry["wall_seconds_with_compile"] = main.synthesis.seconds + main.synthesis.compile_seconds
         if video:

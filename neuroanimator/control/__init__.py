@@ -37,6 +37,7 @@ from ._synthesis import Synthesis as Synthesis
 from ._synthesis import SynthesisSettings as SynthesisSettings
 from ._synthesis import animation_function as animation_function
 from ._synthesis import compile_synthesis as compile_synthesis
+from ._synthesis import jacobian_mode as jacobian_mode
 from ._synthesis import synthesis_function as synthesis_function
 from ._synthesis import synthesise as synthesise
 from ._task import TASK_FACTORIES as TASK_FACTORIES

@@ -56,6 +56,13 @@ class Controller(eqx.Module):
         """Controls `(steps, control_size)` from variables `(knots, control_size)`."""
         return self.matrix @ (self.low + (self.high - self.low) * jax.nn.sigmoid(variables))
 
+    def host_controls(self, variables) -> np.ndarray:
+        """`controls` in numpy (float64), within float32 rounding of it, for loops on the host
+        that would otherwise dispatch a few eager operations a call (closed-loop re-planning)."""
+        v = np.asarray(variables, np.float64)
+        low, high = np.asarray(self.low, np.float64), np.asarray(self.high, np.float64)
+        return np.asarray(self.matrix, np.float64) @ (low + (high - low) / (1.0 + np.exp(-v)))
+
     def variables_for(self, values) -> jnp.ndarray:
         """The variables whose knots take the given control values (inside the limits)."""
         frac = (jnp.asarray(values) - self.low) / (self.high - self.low)

@@ -10,6 +10,7 @@ animation and compiled with the rollout.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import cast
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -22,9 +23,12 @@ Term = Callable[[jnp.ndarray, jnp.ndarray, jnp.ndarray], jnp.ndarray]
 
 class Squares(eqx.Module):
     """A term that is half a sum of squares, `1/2 |r|^2`, of residuals `r(states, controls, end)`;
-    least-squares optimisers (Levenberg-Marquardt) use the residuals themselves."""
+    least-squares optimisers (Levenberg-Marquardt) use the residuals themselves.
+    `reads_states` False declares residuals of the controls alone (`effort`), whose Jacobian
+    needs no pass through the emulated animation."""
 
     residuals: Callable = eqx.field(static=True)
+    reads_states: bool = eqx.field(static=True, default=True)
 
     def __call__(self, states, controls, end):
         return 0.5 * jnp.sum(self.residuals(states, controls, end) ** 2)
@@ -58,21 +62,25 @@ class Objective(eqx.Module):
     def least_squares(self) -> bool:
         return all(isinstance(t, Squares) for t in self.terms)
 
-    def residuals(self, states, controls, end=None):
-        """All residuals, each term's scaled by `sqrt(weight)`: `J = 1/2 |residuals|^2`."""
+    def residuals(self, states, controls, end=None, reads_states: bool | None = None):
+        """All residuals, each term's scaled by `sqrt(weight)`: `J = 1/2 |residuals|^2`;
+        with `reads_states` True or False, those of the terms that read the states or of
+        those that read the controls alone (`states` may then be None)."""
         if not self.least_squares:
             others = [n for n, t in zip(self.names, self.terms) if not isinstance(t, Squares)]
             raise NeuroAnimatorError(f"terms {', '.join(others)} are not sums of squares")
         end = controls.shape[0] if end is None else end
-        return jnp.concatenate([jnp.sqrt(w) * jnp.ravel(t.residuals(states, controls, end))
-                                for w, t in zip(self.weights, self.terms)])
+        squares = cast(tuple[Squares, ...], self.terms)
+        parts = [jnp.sqrt(w) * jnp.ravel(t.residuals(states, controls, end)) for w, t in zip(self.weights, squares)
+                 if reads_states is None or t.reads_states == reads_states]
+        return jnp.concatenate(parts) if parts else jnp.zeros(0, controls.dtype)
 
 
 def effort(low, high) -> Term:
     """`1/2 sum |u|^2` over the animation, each control scaled by its half range."""
     scale = 0.5 * (jnp.asarray(high) - jnp.asarray(low))
 
-    return Squares(lambda states, controls, end: _active(controls, end) * (controls / scale))
+    return Squares(lambda states, controls, end: _active(controls, end) * (controls / scale), reads_states=False)
 
 
 def final_state(layout: Layout, indices, goal, scales) -> Term:

@@ -18,7 +18,7 @@ from ..data import Map, super_step_runs
 from ..emulator import AbstractEmulator, Ensemble
 from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
-from ._synthesis import ITERATIONS, Synthesis, SynthesisSettings, compile_synthesis, synthesise
+from ._synthesis import ITERATIONS, Synthesis, SynthesisSettings, compile_synthesis, jacobian_mode, synthesise
 from ._task import Task
 
 
@@ -231,20 +231,43 @@ class TaskProblem:
             if on_miss else None
         controls = self.controls(variables)
         # One-time compilation is not timed: a simulator that compiles per shape (the
-        # dolphin's) compiles its `every`-step rollout here, before the clock starts.
+        # dolphin's) compiles its `every`-step rollout here, before the clock starts, and the
+        # re-planning function compiles on first use.
         self.physics(controls[:every])
+        compiled = self._replan_function()
         t = time.perf_counter()
         state, total = self.initial_state, 0
         for start in range(every, steps, every):
             _, fine = self.physics(controls[start - every : start], state)
             state = fine[-1]
             plan = synthesise(self.emulator, self.controller, self.objective_of, state, settings,
-                              initial_variables=variables, start=start, goal=self.goal, compiled=self.compiled,
+                              initial_variables=variables, start=start, goal=self.goal, compiled=compiled,
                               offsets=self.calibration, success=success, progress=False)
             total += plan.iterations
             variables = plan.variables
-            controls[start:] = self.controls(variables)[start:]
+            controls[start:] = self.controller.host_controls(variables)[start:]
         return self.replay(controls, time.perf_counter() - t, total, planned)
+
+    def _replan_function(self):
+        """The synthesis function that closed-loop re-plans call, compiled on first use (its
+        compile time in `replan_compile_seconds`): for Levenberg-Marquardt, its Jacobian taken
+        in the mode `jacobian_mode` picks. A first synthesis of a few iterations takes forward
+        mode, which compiles in less time (truck-park: 0.9 s against 1.7 s); a closed loop calls
+        the function a few hundred times, and reverse mode, where it applies, halves each call.
+        Otherwise the first synthesis' function."""
+        if "replan" not in self._lazy:
+            compiled, seconds = self.compiled, 0.0
+            if self.method == "levenberg-marquardt" and \
+                    jacobian_mode(self.emulator, self.controller, self.objective_of, len(self.task.goal_names)) != "forward":
+                compiled, seconds = compile_synthesis(self.emulator, self.controller, self.objective_of, self.method,
+                                                      len(self.task.goal_names), corrected=self.calibration is not None,
+                                                      jacobian="reverse")
+            self._lazy.update(replan=compiled, replan_seconds=seconds)
+        return self._lazy["replan"]
+
+    @property
+    def replan_compile_seconds(self) -> float:
+        return self._lazy.get("replan_seconds", 0.0)
 
     def _corrected_functions(self):
         """The synthesis function that takes per-step offsets, and the offsets of a physical

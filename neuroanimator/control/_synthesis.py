@@ -9,9 +9,12 @@ fixed) gives the gradient; the function is compiled once. Update rules:
 - `adam` (optax), as an option;
 - `levenberg-marquardt`, beyond the paper, for objectives that are sums of squares (every
   term a `Squares`): each iteration takes the residuals and their Jacobian with respect to
-  the variables (`jax.jacfwd`, one forward pass per variable, batched) and solves
-  `(J^T J + lambda diag(J^T J)) dv = -J^T r`; a step that does not lower the objective is
-  refused and `lambda` raised. An iteration is one such evaluation, refused or not.
+  the variables and solves `(J^T J + lambda diag(J^T J)) dv = -J^T r`; a step that does not
+  lower the objective is refused and `lambda` raised. An iteration is one such evaluation,
+  refused or not. The Jacobian is taken in forward mode (`jax.jacfwd`, one forward pass per
+  variable, batched), or (`jacobian="reverse"`) the rows of the terms that read the states
+  in reverse mode (one backward pass per row, batched) and those of the controls alone
+  (`effort`) without the emulator: fewer passes where the goal is a few final values.
 """
 
 from __future__ import annotations
@@ -33,7 +36,13 @@ from ._controller import Controller
 from ._objective import Objective
 
 METHODS = ("gradient-descent", "momentum", "adam", "levenberg-marquardt")
-REPLAN = ("always", "on-miss")  # closed loop: when a re-plan changes the plan (`SynthesisSettings.replan`)
+REPLAN = ("always", "on-miss")
+# How Levenberg-Marquardt's Jacobian is taken (`_residual_function`): "auto" is reverse mode
+# where the terms that read the states have fewer than half as many residuals as there are
+# variables (the truck's and the pendulum's final-state goals: 7 and 6 rows against 40 and 60
+# variables, half the time of forward mode), forward mode otherwise (the lander's terms over
+# every step: 417 rows against 80, where reverse mode took 8x as long).
+JACOBIANS = ("forward", "reverse", "auto")  # closed loop: when a re-plan changes the plan (`SynthesisSettings.replan`)
 
 
 ITERATIONS = Range(1, 10**6, integer=True)  # an iteration budget
@@ -150,33 +159,70 @@ def animation_function(emulator: AbstractEmulator, controller: Controller, objec
     return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0, no_goal)
 
 
-def _residual_function(emulator: AbstractEmulator, controller: Controller, objective):
+def _residual_function(emulator: AbstractEmulator, controller: Controller, objective, jacobian: str = "forward",
+                       goal_size: int = 0):
     """`(variables, initial_state, start, goal[, offsets]) -> ((J, states), (r, dr/dvariables))`,
-    the Jacobian flattened to `(residuals, variables)`."""
+    the Jacobian flattened to `(residuals, variables)`, taken as `jacobian` says (`JACOBIANS`;
+    in reverse mode the rows of the terms that read the states come first)."""
+    if jacobian not in JACOBIANS:
+        raise ValueError(f"jacobian must be one of {JACOBIANS}, got {jacobian!r}")
     steps = controller.matrix.shape[0]
     objective_of = _objective_of(objective)
 
-    def residuals(flat, s0, start, goal, offsets):
+    def residuals(flat, s0, start, goal, offsets, reads_states=None):
         controls, states = _emulate(emulator, controller, flat.reshape(controller.shape), s0, start, offsets)
-        r = objective_of(goal).residuals(states, controls, steps - start)
+        r = objective_of(goal).residuals(states, controls, steps - start, reads_states)
         return r, (r, states)
 
+    def of_controls(flat, start, goal):
+        controls = jnp.roll(controller.controls(flat.reshape(controller.shape)), -start, axis=0)
+        r = objective_of(goal).residuals(None, controls, steps - start, reads_states=False)
+        return r, r
+
+    def forward(flat, s0, start, goal, offsets):
+        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(flat, s0, start, goal, offsets)
+        return r, jac, states
+
+    def reverse(flat, s0, start, goal, offsets):
+        jac, (r, states) = jax.jacrev(residuals, has_aux=True)(flat, s0, start, goal, offsets, True)
+        jac_c, r_c = jax.jacfwd(of_controls, has_aux=True)(flat, start, goal)
+        return jnp.concatenate([r, r_c]), jnp.concatenate([jac, jac_c]), states
+
+    mode = jacobian_mode(emulator, controller, objective, goal_size) if jacobian == "auto" else jacobian
+    jacobian_of = reverse if mode == "reverse" else forward
+
     def evaluate(variables, s0, start, goal, offsets=None):
-        jac, (r, states) = jax.jacfwd(residuals, has_aux=True)(variables.reshape(-1), s0, start, goal, offsets)
+        r, jac, states = jacobian_of(variables.reshape(-1), s0, start, goal, offsets)
         return (0.5 * jnp.sum(r**2), states), (r, jac)
 
     return evaluate
 
 
+def jacobian_mode(emulator: AbstractEmulator, controller: Controller, objective, goal_size: int = 0) -> str:
+    """The mode `jacobian="auto"` takes Levenberg-Marquardt's Jacobian in: "reverse" where the
+    terms that read the states have fewer than half as many residuals as there are variables,
+    else "forward" (`JACOBIANS`)."""
+    steps = controller.matrix.shape[0]
+
+    def rows():
+        controls, states = _emulate(emulator, controller, jnp.zeros(controller.shape, jnp.float32),
+                                    jnp.zeros(emulator.layout.state.size, jnp.float32), 0)
+        objective_now = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
+        return objective_now.residuals(states, controls, steps, reads_states=True)
+
+    variables = controller.shape[0] * controller.shape[1]
+    return "reverse" if 2 * jax.eval_shape(rows).shape[0] < variables else "forward"
+
+
 def synthesis_function(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
-                       goal_size: int = 0, corrected: bool = False) -> tuple[Callable, tuple]:
+                       goal_size: int = 0, corrected: bool = False, jacobian: str = "forward") -> tuple[Callable, tuple]:
     """The synthesis function that `compile_synthesis` compiles, uncompiled, and example
     arguments of its shapes (zeros)."""
     probe = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
     if method == "levenberg-marquardt":
         if not probe.least_squares:
             raise NeuroAnimatorError("levenberg-marquardt needs an objective made of sums of squares")
-        function = _residual_function(emulator, controller, objective)
+        function = _residual_function(emulator, controller, objective, jacobian, goal_size)
     else:
         function = jax.value_and_grad(animation_function(emulator, controller, objective), has_aux=True)
     args: tuple = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
@@ -188,15 +234,16 @@ def synthesis_function(emulator: AbstractEmulator, controller: Controller, objec
 
 def compile_synthesis(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
                       goal_size: int = 0, corrected: bool = False,
-                      compiler_options: dict[str, str | bool] | None = None):
+                      compiler_options: dict[str, str | bool] | None = None, jacobian: str = "forward"):
     """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
     (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
     (tracing, compilation and the first call's one-time set-up); one function serves every
     start state, re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`).
     `corrected`: the function takes the steps' `offsets` `(steps, D)` as a fifth argument.
-    `compiler_options`: XLA's (None: `SYNTHESIS_COMPILER_OPTIONS` on the CPU; `{}`: XLA's own)."""
+    `compiler_options`: XLA's (None: `SYNTHESIS_COMPILER_OPTIONS` on the CPU; `{}`: XLA's own).
+    `jacobian`: how Levenberg-Marquardt's Jacobian is taken (`JACOBIANS`)."""
     t = time.perf_counter()
-    function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected)
+    function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected, jacobian)
     if compiler_options is None and jax.default_backend() == "cpu":
         compiler_options = SYNTHESIS_COMPILER_OPTIONS
     compiled = jax.jit(function).lower(*args).compile(compiler_options=compiler_options or None)

@@ -116,6 +116,9 @@ def _control_section(result: dict, relative) -> str:
                 "the goal, stopping once it meets it)" if on_miss else "") + "."
              + (f" Corrected: up to {settings['correct']} replays, {settings['correct_iterations']} iterations "
                 "each." if settings.get("correct") else "")
+             + "".join(f" {t['name']}'s re-planning function (its Jacobian in reverse mode) compiled once before "
+                       f"its first closed loop, in {t['replan_compile_seconds']:.2f} s, not counted in the closed-loop "
+                       "seconds." for t in group if t.get("replan_compile_seconds"))
              + f" Baseline budget: {budget['evaluations']:,} evaluations or {budget['seconds']:g} s."
              + "".join(f" {t['name']}'s calibration, made once for the task and its emulators before any goal "
                        f"({c['replays']} replays of plans for goals of its own, {c['seconds']:.1f} s"
