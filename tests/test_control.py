@@ -1,6 +1,7 @@
 """Controller synthesis by backpropagation through time (paper sec. 4), its tasks and their objectives."""
 
 import dataclasses
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -179,11 +180,13 @@ def test_reverse_mode_jacobian_is_the_forward_one(trained):
 
 
 def test_host_controls_are_the_controllers(trained):
-    controller, _ = _task(trained[0], [0.4, -0.2, 0.1], steps=12, knots=4)
     controller = Controller.create(trained[0].layout.control, 12, 4, "linear")
     v = np.random.default_rng(7).normal(0.0, 2.0, controller.shape)
-    np.testing.assert_allclose(controller.host_controls(v), controller.controls(jnp.asarray(v, jnp.float32)),
-                               atol=1e-6)
+    v[0, 0], v[1, 1] = -1e3, 1e3  # saturated, without an overflow warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        host = controller.host_controls(v)
+    np.testing.assert_allclose(host, controller.controls(jnp.asarray(v, jnp.float32)), atol=1e-6)
 
 
 def test_levenberg_marquardt_reaches_an_easy_goal_in_few_iterations(trained):

@@ -61,7 +61,8 @@ class Controller(eqx.Module):
         that would otherwise dispatch a few eager operations a call (closed-loop re-planning)."""
         v = np.asarray(variables, np.float64)
         low, high = np.asarray(self.low, np.float64), np.asarray(self.high, np.float64)
-        return np.asarray(self.matrix, np.float64) @ (low + (high - low) / (1.0 + np.exp(-v)))
+        with np.errstate(over="ignore"):  # exp(-v) of a very negative v is inf: its sigmoid is 0
+            return np.asarray(self.matrix, np.float64) @ (low + (high - low) / (1.0 + np.exp(-v)))
 
     def variables_for(self, values) -> jnp.ndarray:
         """The variables whose knots take the given control values (inside the limits)."""
