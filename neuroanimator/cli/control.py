@@ -64,7 +64,9 @@ def add_parser(sub):
                    help="iteration budget (default: the task's, 30; dolphin-swim 20, travel 100)")
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
-                        "(0, the default: open loop, as in the paper)")
+                        "(0, the default: open loop, as in the paper). A task whose goal is a few final values "
+                        "re-plans through a function of its own (Jacobians in reverse mode), compiled once and "
+                        "kept in the compilation cache")
     budgets, rules = replan_defaults(TASKS)
     p.add_argument("--replan-iterations", type=SOLVE_RANGES["replan_iterations"].argument(), default=None,
                    help=f"iterations per re-plan (default: the task's, {budgets})")
