@@ -156,7 +156,7 @@ def test_objective_residuals_are_the_objective(trained):
 def test_reverse_mode_jacobian_is_the_forward_one(trained):
     """Levenberg-Marquardt's Jacobian taken in reverse mode (the terms that read the states)
     and without the emulator (`effort`, the controls alone) has the forward mode's rows,
-    the state terms' first; `auto` picks reverse mode for a final-state goal."""
+    the state terms' first; `jacobian_mode` picks reverse mode for a final-state goal."""
     emulator = trained[0]
     controller, objective = _task(emulator, [0.4, -0.2, 0.1], steps=12, knots=12)
     assert not objective.terms[0].reads_states and objective.terms[1].reads_states

@@ -256,11 +256,11 @@ class TaskProblem:
         the function a few hundred times, and reverse mode, where it applies, halves each call.
         Otherwise the first synthesis' function."""
         if "replan" not in self._lazy:
-            compiled, seconds = self.compiled, 0.0
+            compiled, seconds, goal_size = self.compiled, 0.0, len(self.task.goal_names)
             if self.method == "levenberg-marquardt" and \
-                    jacobian_mode(self.emulator, self.controller, self.objective_of, len(self.task.goal_names)) != "forward":
+                    jacobian_mode(self.emulator, self.controller, self.objective_of, goal_size) == "reverse":
                 compiled, seconds = compile_synthesis(self.emulator, self.controller, self.objective_of, self.method,
-                                                      len(self.task.goal_names), corrected=self.calibration is not None,
+                                                      goal_size, corrected=self.calibration is not None,
                                                       jacobian="reverse")
             self._lazy.update(replan=compiled, replan_seconds=seconds)
         return self._lazy["replan"]

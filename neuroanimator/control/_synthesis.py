@@ -36,13 +36,8 @@ from ._controller import Controller
 from ._objective import Objective
 
 METHODS = ("gradient-descent", "momentum", "adam", "levenberg-marquardt")
-REPLAN = ("always", "on-miss")
-# How Levenberg-Marquardt's Jacobian is taken (`_residual_function`): "auto" is reverse mode
-# where the terms that read the states have fewer than half as many residuals as there are
-# variables (the truck's and the pendulum's final-state goals: 7 and 6 rows against 40 and 60
-# variables, half the time of forward mode), forward mode otherwise (the lander's terms over
-# every step: 417 rows against 80, where reverse mode took 8x as long).
-JACOBIANS = ("forward", "reverse", "auto")  # closed loop: when a re-plan changes the plan (`SynthesisSettings.replan`)
+REPLAN = ("always", "on-miss")  # closed loop: when a re-plan changes the plan (`SynthesisSettings.replan`)
+JACOBIANS = ("forward", "reverse")  # how Levenberg-Marquardt's Jacobian is taken (`jacobian_mode`)
 
 
 ITERATIONS = Range(1, 10**6, integer=True)  # an iteration budget
@@ -122,13 +117,18 @@ def _objective_of(objective) -> Callable[[jnp.ndarray], Objective]:
     return (lambda goal: objective) if isinstance(objective, Objective) else objective
 
 
+def _shifted_controls(controller: Controller, variables, start):
+    """The controls from super step `start` on, shifted to the front."""
+    return jnp.roll(controller.controls(variables), -start, axis=0)
+
+
 def _emulate(emulator: AbstractEmulator, controller: Controller, variables, s0, start, offsets=None):
     """The controls from super step `start` on, shifted to the front, and the emulated
     animation from `s0` through the full-length rollout (each step corrected by `offsets`
     `(steps, D)`, shifted with the controls, where given)."""
     steps = controller.matrix.shape[0]
     forces = jnp.zeros((steps, emulator.layout.force.size), jnp.float32)
-    controls = jnp.roll(controller.controls(variables), -start, axis=0)
+    controls = _shifted_controls(controller, variables, start)
     if offsets is not None:
         offsets = jnp.roll(offsets, -start, axis=0)
     s0 = jnp.asarray(s0, jnp.float32)
@@ -159,8 +159,7 @@ def animation_function(emulator: AbstractEmulator, controller: Controller, objec
     return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0, no_goal)
 
 
-def _residual_function(emulator: AbstractEmulator, controller: Controller, objective, jacobian: str = "forward",
-                       goal_size: int = 0):
+def _residual_function(emulator: AbstractEmulator, controller: Controller, objective, jacobian: str = "forward"):
     """`(variables, initial_state, start, goal[, offsets]) -> ((J, states), (r, dr/dvariables))`,
     the Jacobian flattened to `(residuals, variables)`, taken as `jacobian` says (`JACOBIANS`;
     in reverse mode the rows of the terms that read the states come first)."""
@@ -175,7 +174,7 @@ def _residual_function(emulator: AbstractEmulator, controller: Controller, objec
         return r, (r, states)
 
     def of_controls(flat, start, goal):
-        controls = jnp.roll(controller.controls(flat.reshape(controller.shape)), -start, axis=0)
+        controls = _shifted_controls(controller, flat.reshape(controller.shape), start)
         r = objective_of(goal).residuals(None, controls, steps - start, reads_states=False)
         return r, r
 
@@ -188,8 +187,7 @@ def _residual_function(emulator: AbstractEmulator, controller: Controller, objec
         jac_c, r_c = jax.jacfwd(of_controls, has_aux=True)(flat, start, goal)
         return jnp.concatenate([r, r_c]), jnp.concatenate([jac, jac_c]), states
 
-    mode = jacobian_mode(emulator, controller, objective, goal_size) if jacobian == "auto" else jacobian
-    jacobian_of = reverse if mode == "reverse" else forward
+    jacobian_of = reverse if jacobian == "reverse" else forward
 
     def evaluate(variables, s0, start, goal, offsets=None):
         r, jac, states = jacobian_of(variables.reshape(-1), s0, start, goal, offsets)
@@ -199,9 +197,11 @@ def _residual_function(emulator: AbstractEmulator, controller: Controller, objec
 
 
 def jacobian_mode(emulator: AbstractEmulator, controller: Controller, objective, goal_size: int = 0) -> str:
-    """The mode `jacobian="auto"` takes Levenberg-Marquardt's Jacobian in: "reverse" where the
-    terms that read the states have fewer than half as many residuals as there are variables,
-    else "forward" (`JACOBIANS`)."""
+    """The cheaper mode of Levenberg-Marquardt's Jacobian (`JACOBIANS`) for this problem:
+    "reverse" where the terms that read the states have fewer than half as many residuals as
+    there are variables (the truck's and the pendulum's final-state goals: 7 and 6 rows against
+    40 and 60 variables, half the time of forward mode), else "forward" (the lander's terms over
+    every step: 417 rows against 80, where reverse mode took 8x as long)."""
     steps = controller.matrix.shape[0]
 
     def rows():
@@ -222,7 +222,7 @@ def synthesis_function(emulator: AbstractEmulator, controller: Controller, objec
     if method == "levenberg-marquardt":
         if not probe.least_squares:
             raise NeuroAnimatorError("levenberg-marquardt needs an objective made of sums of squares")
-        function = _residual_function(emulator, controller, objective, jacobian, goal_size)
+        function = _residual_function(emulator, controller, objective, jacobian)
     else:
         function = jax.value_and_grad(animation_function(emulator, controller, objective), has_aux=True)
     args: tuple = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
