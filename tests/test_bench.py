@@ -203,9 +203,10 @@ def test_bench_control_tiny(tmp_path, monkeypatch):
     assert "## Controller synthesis" in report and "| pendulum-reach |" in report
 
 
-def test_task_emulator_ends_with_its_multistep_stage(tmp_path):
+def test_task_emulator_ends_with_its_multistep_stages(tmp_path):
     """A task's `EmulatorSettings.rollout`: its emulator trained on through rollouts as the
-    last stage, timed beside the one-step training, cached on its own."""
+    last stage, timed beside the one-step training, cached on its own; and with
+    `refine_rollout`, refined through rollouts after it, cached on its own too."""
     from neuroanimator.bench import task_emulator
     from neuroanimator.control import EmulatorSettings, get_task
 
@@ -220,6 +221,19 @@ def test_task_emulator_ends_with_its_multistep_stage(tmp_path):
     again, record_again = task_emulator(task, tmp_path, progress=False)
     assert record_again["cached"] and record_again["path"] == record["path"]
     assert jnp.array_equal(again.network.layers[0].weight, tuned.network.layers[0].weight)
+    # refined through rollouts after that stage, from its cached emulator, cached on its own
+    from neuroanimator.control import RefineSettings
+    with pytest.raises(ValueError, match="give rollout too"):
+        EmulatorSettings(training=TINY, refine_rollout=RefineSettings())
+    refine = RefineSettings(rounds=1, goals=1, perturbed=0, epochs=1)
+    task = dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, refine_rollout=refine))
+    refined, refined_record = task_emulator(task, tmp_path, progress=False)
+    assert "refined-rollouts" in refined_record["path"] and not refined_record["cached"]
+    assert not jnp.array_equal(refined.network.layers[0].weight, tuned.network.layers[0].weight)
+    stage = refined_record["rollout_refinement"]
+    assert len(stage["rounds"]) == 1 and stage["windows"] == task.steps - rollout["steps"] + 1
+    assert refined_record["train_seconds"] == pytest.approx(record["train_seconds"] + stage["seconds"])
+    assert task_emulator(task, tmp_path, progress=False)[1]["cached"]
 
 
 def test_bench_compile_times_both_emitters_of_the_same_function(tmp_path):

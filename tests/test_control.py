@@ -566,6 +566,60 @@ def test_refinement_adds_the_replays_transitions_and_never_the_benchmarks_goals(
     assert len(used) == 4 and not set(used) & benchmark
 
 
+def test_refinement_through_rollouts_adds_the_replays_windows(trained, active_model, monkeypatch):
+    """Each round cuts its replays (the plan and its perturbed copies, on the physics) into
+    every window of the rollout's steps, adds them to the random windows at their share and
+    fine-tunes through rollouts on the union; its goals come from a stream of their own."""
+    from neuroanimator.control import RefineSettings, refine_through_rollouts
+    from neuroanimator.control import _refine as module
+    from neuroanimator.data import sample_windows
+    from neuroanimator.physics import hold
+    from neuroanimator.train import RolloutConfig
+
+    emulator, _, _ = trained
+    task = get_task("pendulum-reach")
+    rollout = RolloutConfig(steps=3, input_noise=0.1, scale="group")
+    random = sample_windows(active_model, task.n, 120, 4.0, rollout.steps, seed=0, progress=False)
+    base = len(random["states"])  # 120 runs of 8 super steps: 720 windows
+    windows = {"states": random["states"], "controls": random["controls"],
+               "forces": np.zeros((base, rollout.steps, 0), np.float32)}
+    validation = {k: v[:10] for k, v in windows.items()}
+    seen, original = [], module.train_rollout
+
+    def spy(em, train_w, val_w, **kwargs):
+        seen.append((train_w, val_w, kwargs))
+        return original(em, train_w, val_w, **kwargs)
+
+    monkeypatch.setattr(module, "train_rollout", spy)
+    settings = RefineSettings(rounds=2, goals=2, perturbed=1, epochs=2, seed=0)
+    refined, record = refine_through_rollouts(task, active_model, emulator, windows, validation, settings, rollout,
+                                              progress=False)
+    per_goal = (1 + settings.perturbed) * (task.steps - rollout.steps + 1)
+    assert [r["windows_added"] for r in record["rounds"]] == [2 * per_goal, 2 * per_goal]
+    assert record["windows"] == 4 * per_goal and len(seen) == 2
+    train_w, val_w, kwargs = seen[1]
+    assert kwargs["max_epochs"] == 2 and kwargs["input_noise"] == 0.1 and kwargs["scale"] == "group"
+    assert kwargs["keep"] == "last"
+    np.testing.assert_array_equal(train_w["states"][:base], windows["states"])
+    # fewer than ten goals: none held out, the validation windows are the random ones
+    np.testing.assert_array_equal(val_w["states"], validation["states"])
+    added_states, added_controls = train_w["states"][base:], train_w["controls"][base:]
+    assert abs(len(added_states) / len(train_w["states"]) - settings.share) < 0.1
+    # every added window is the physics, step by step, from its first state
+    pick = np.random.default_rng(0).choice(len(added_states), 10, replace=False)
+    for i in pick:
+        s = added_states[i, :1].astype(np.float64)
+        for k in range(rollout.steps):
+            s = active_model.simulate(s, hold(added_controls[i, k][None, None], task.n))[:, -1]
+            np.testing.assert_allclose(s[0], added_states[i, k + 1], atol=1e-4)
+    assert any(np.any(np.asarray(a) != np.asarray(b)) for a, b in
+               zip(jax.tree_util.tree_leaves(emulator.network), jax.tree_util.tree_leaves(refined.network)))
+    # the goals: a stream of their own, not one-step refinement's
+    used = {tuple(g) for r in record["rounds"] for g in r["goals"]}
+    rng = np.random.default_rng([0, module.REFINE_STREAM])
+    assert len(used) == 4 and not used & {tuple(task.goal_sampler(rng).tolist()) for _ in range(8)}
+
+
 def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, active_model):
     """A run from zeros that misses the goal is followed by `restarts` runs from fixed random
     starts (the same for every goal); iterations and seconds count all of them, the best run

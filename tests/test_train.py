@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from neuroanimator import NeuroAnimatorError
 from neuroanimator.data import Dataset, sample_windows
 from neuroanimator.train import Budget, TrainConfig, budget_schedule, scale_by_budget, train, train_rollout
 
@@ -76,6 +77,17 @@ def test_rollout_training_keeps_the_epoch_its_select_score_prefers(dolphin, tiny
     for a, b in zip(leaves(tiny_emulator), leaves(same)):
         np.testing.assert_array_equal(a, b)
     assert any(np.any(a != b) for a, b in zip(leaves(tiny_emulator), leaves(tuned)))
+    # keep="last": the last epoch, whatever the validation loss, and the same networks as a
+    # run of the same seed that keeps the epoch a score lowest at the end prefers
+    last, record = train_rollout(tiny_emulator, windows, validation, max_epochs=3, learning_rate=1e-3, keep="last")
+    assert record["best_epoch"] == 3 and record["validation_loss"] == record["history"][-1]
+    calls = iter([3.0, 2.0, 1.0, 0.0])
+    ranked, _ = train_rollout(tiny_emulator, windows, validation, max_epochs=3, learning_rate=1e-3,
+                              select=lambda e: next(calls))
+    for a, b in zip(leaves(last), leaves(ranked)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(NeuroAnimatorError, match="keep must be"):
+        train_rollout(tiny_emulator, windows, validation, max_epochs=1, keep="first")
 
 
 def test_a_time_budget_anneals_the_learning_rate():

@@ -140,7 +140,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         entry = result_summary(main)
         entry["emulator"] = {k: record.get(k) for k in ("path", "validation_loss", "train_seconds", "spec",
                                                          "one_step_seconds", "refinement", "rollout_seconds",
-                                                         "rollout_epochs") if k in record}
+                                                         "rollout_epochs", "rollout_refinement") if k in record}
         entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
                                         for _, r in emulators]
         entry["emulator"]["ensemble"] = isinstance(emulator, Ensemble)

@@ -403,6 +403,11 @@ def run_train(options: BenchOptions) -> dict:
                         "refinement_rounds": [{k: r[k] for k in ("open_loop_met", "transitions_added", "seconds")}
                                               for r in record["refinement"]["rounds"]]}
                        if "refinement" in record else {}),
+                    **({"rollout_refinement": {k: record["rollout_refinement"][k] for k in ("settings", "windows",
+                                                                                         "seconds")},
+                        "rollout_refinement_rounds": [{k: r[k] for k in ("open_loop_met", "windows_added", "seconds")}
+                                                      for r in record["rollout_refinement"]["rounds"]]}
+                       if "rollout_refinement" in record else {}),
                     "trained_on": record.get("trained_on"), "cached": record["cached"],
                 })
             bar.update(1)

@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .._errors import NeuroAnimatorError
-from ..control import TaskProblem, calibrate, refine
+from ..control import TaskProblem, calibrate, refine, refine_through_rollouts
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
@@ -321,11 +321,12 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
     """The emulator a control task runs on: the benchmark emulator of its settings
     (`task.emulator.training`, then `overrides`), refined on the task by data aggregation
     where the task asks for it (`task.emulator.refine`), then trained on through rollouts
-    where it asks for that (`task.emulator.rollout`), each stage from the cache or made now.
+    where it asks for that (`task.emulator.rollout`), and refined again through rollouts where
+    it asks for that (`task.emulator.refine_rollout`), each stage from the cache or made now.
 
     The record is `trained_emulator`'s, and for a refined emulator also `refinement` (its
-    rounds), for a final multi-step stage `rollout_seconds` and `rollout_epochs`;
-    `train_seconds` covers every stage."""
+    rounds), for a multi-step stage `rollout_seconds` and `rollout_epochs`, for refinement
+    through rollouts `rollout_refinement` (its rounds); `train_seconds` covers every stage."""
     given = {k: v for k, v in (overrides or {}).items() if v is not None}
     spec = default_spec(task.model, task.n, seed=seed, **{**task.emulator.training, **given})
     emulator, record = trained_emulator(spec, cache_dir, retrain=retrain, progress=progress, map=map)
@@ -340,17 +341,20 @@ def task_emulator(task, cache_dir: str | Path, *, seed: int = 0, overrides: dict
     key = _key({"task": task.name, "base": Path(record["path"]).name, "rollout": task.emulator.rollout})
     path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-multistep-{key}.npz"
     cached = _cached_checkpoint(path, retrain, "training it again")
-    if cached is not None:
+    if cached is None:
+        _, base_meta, _ = load_checkpoint(record["path"])
+        tuned, meta, stage = _through_rollouts(spec, task.emulator.rollout, model, cache_dir, path,
+                                               (emulator, base_meta), retrain=retrain, progress=progress, map=map)
+        tuned_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")}, **stage,
+                        "trained_on": _trained_on(), "data_seconds": record["data_seconds"] + stage["data_seconds"],
+                        "train_seconds": record["train_seconds"] + stage["rollout_seconds"]}
+        save_checkpoint(path, tuned, {**{k: v for k, v in meta.items() if k != "rollout"}, "seed": seed,
+                                      "base": record["path"], "benchmark": tuned_record})
+        cached = tuned, {**tuned_record, "cached": False, "path": str(path)}
+    if task.emulator.refine_rollout is None:
         return cached
-    _, base_meta, _ = load_checkpoint(record["path"])
-    tuned, meta, stage = _through_rollouts(spec, task.emulator.rollout, model, cache_dir, path, (emulator, base_meta),
-                                           retrain=retrain, progress=progress, map=map)
-    tuned_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")}, **stage,
-                    "trained_on": _trained_on(), "data_seconds": record["data_seconds"] + stage["data_seconds"],
-                    "train_seconds": record["train_seconds"] + stage["rollout_seconds"]}
-    save_checkpoint(path, tuned, {**{k: v for k, v in meta.items() if k != "rollout"}, "seed": seed,
-                                  "base": record["path"], "benchmark": tuned_record})
-    return tuned, {**tuned_record, "cached": False, "path": str(path)}
+    return _refined_through_rollouts(task, spec, model, *cached, dataclasses.replace(task.emulator.refine_rollout,
+                                     seed=seed), cache_dir, retrain=retrain, progress=progress, map=map)
 
 
 def task_emulators(task, cache_dir: str | Path, *, seed: int = 0, members: range | None = None,
@@ -400,6 +404,30 @@ def _cached_checkpoint(path: Path, retrain: bool, remedy: str) -> tuple[Abstract
     except (NeuroAnimatorError, KeyError) as e:  # unreadable, from an older layout or normalisation
         _warn_unreadable(path, e, remedy)
         return None
+
+
+def _refined_through_rollouts(task, spec: EmulatorSpec, model, emulator: AbstractEmulator, record: dict, settings,
+                              cache_dir: Path, *, retrain: bool, progress: bool,
+                              map: Map | None) -> tuple[AbstractEmulator, dict]:
+    """`task_emulator`'s last stage (`control.refine_through_rollouts`) on the windows of the
+    rollout stage, cached by the task, the file it starts from and the settings."""
+    key = _key({"task": task.name, "base": Path(record["path"]).name, "refine": settings.to_json(), "keep": "last"})
+    path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-refined-rollouts-{key}.npz"
+    cached = _cached_checkpoint(path, retrain, "refining it again")
+    if cached is not None:
+        return cached
+    rollout, window_runs, window_seconds = _rollout_settings(task.emulator.rollout, spec.data_seed)
+    windows, _ = _cached_windows(spec, model, cache_dir, rollout, window_runs, window_seconds, retrain=False,
+                                 progress=progress, map=map)
+    refined, refinement = refine_through_rollouts(task, model, emulator, windows.windows("train", rollout.steps),
+                                                  windows.windows("validation", rollout.steps), settings, rollout,
+                                                  progress=progress)
+    refined_record = {**{k: v for k, v in record.items() if k not in ("cached", "path")},
+                      "trained_on": _trained_on(), "rollout_refinement": refinement,
+                      "train_seconds": record["train_seconds"] + refinement["seconds"]}
+    save_checkpoint(path, refined, {"model": model.name, "model_hash": model.content_hash, "seed": settings.seed,
+                                    "base": record["path"], "benchmark": refined_record})
+    return refined, {**refined_record, "cached": False, "path": str(path)}
 
 
 def _refined(task, spec: EmulatorSpec, model, emulator: AbstractEmulator, record: dict, settings, cache_dir: Path, *,

@@ -18,8 +18,10 @@ from ._outputs import replay_summary as replay_summary
 from ._outputs import result_summary as result_summary
 from ._outputs import write_outputs as write_outputs
 from ._refine import refine as refine
+from ._refine import refine_through_rollouts as refine_through_rollouts
 from ._refine_settings import CALIBRATE_STREAM as CALIBRATE_STREAM
 from ._refine_settings import REFINE_STREAM as REFINE_STREAM
+from ._refine_settings import REFINE_WINDOWS_STREAM as REFINE_WINDOWS_STREAM
 from ._refine_settings import CalibrateSettings as CalibrateSettings
 from ._refine_settings import RefineSettings as RefineSettings
 from ._replay import load_controller as load_controller

@@ -8,6 +8,7 @@ import dataclasses
 from .._checks import COUNT, NON_NEGATIVE, POSITIVE, SEED, Range, check_fields
 
 REFINE_STREAM = 31  # refinement goals and perturbations: `default_rng([seed, REFINE_STREAM])`
+REFINE_WINDOWS_STREAM = 41  # those of refinement through rollouts (`control.refine_through_rollouts`)
 CALIBRATE_STREAM = 37  # calibration goals: `default_rng([seed, CALIBRATE_STREAM])`
 
 

@@ -37,6 +37,8 @@ class EmulatorSettings:
     `refine`: refine it by data aggregation on the task (`control.refine`; None: not);
     `rollout`: then train it on through rollouts, the last stage (`RolloutConfig` fields and
     the windows' `window_runs`, `window_seconds`, as `bench.default_spec` takes them; None: not);
+    `refine_rollout`: after that, refine it by data aggregation through rollouts on the
+    replays' windows (`control.refine_through_rollouts`; None: not; needs `rollout`);
     `members`: how many emulators the task has, this one and `members - 1` more made the same
     way from the seeds after its own (data and weights); correction turns to the next when one's
     corrected controller misses the goal (`solve(members=)`); `ensemble`: plan on the mean of
@@ -49,12 +51,15 @@ class EmulatorSettings:
     regularise: bool = False
     refine: RefineSettings | None = None
     rollout: dict[str, Any] | None = None
+    refine_rollout: RefineSettings | None = None
     members: int = dataclasses.field(default=1, metadata=Range(1, 100, integer=True).field())
     ensemble: bool = False
     calibrate: CalibrateSettings | None = None
 
     def __post_init__(self):
         check_fields(self)
+        if self.refine_rollout is not None and self.rollout is None:
+            raise ValueError("refine_rollout refines an emulator trained through rollouts: give rollout too")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,6 +15,7 @@ can pick the epoch by a score over long free runs instead.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from pathlib import Path
 
 import equinox as eqx
@@ -44,7 +45,7 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
                   max_epochs: int = 20, batch_size: int = 32, learning_rate: float = 3e-3, seed: int = 0,
                   select=None, checkpoint: str | Path | None = None, resume: bool = False,
                   metadata: dict | None = None, input_noise: float = 0.0, scale: str = "variable",
-                  replace: bool = False, progress: bool = True, desc: str = "rollout training"):
+                  replace: bool = False, keep: str = "best", progress: bool = True, desc: str = "rollout training"):
     """Fine-tune `emulator`'s networks through `K`-step rollouts.
 
     - `windows`, `validation`: `states` `(W, K + 1, S)` (the first the start), `controls`
@@ -66,6 +67,9 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
       errors count in the group's unit (metres, radians, m/s, rad/s) and an entry that barely
       moves (a rolling truck's height and tilt, whose change is mostly contact jitter) weighs
       what its metres or radians are worth instead of as much as the heading.
+    - `keep`: `"best"`, the epoch chosen as above; `"last"`, the last epoch's networks
+      (where the validation windows do not rank epochs by what matters: refinement through
+      rollouts, `control.refine_through_rollouts`).
 
     Returns the emulator (its regulariser as given) and a record of the training: the
     loop's `progress`, and `rollout_steps`, `windows`, `initial_validation_loss`,
@@ -111,7 +115,14 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
     settings = {"kind": "rollout", "steps": int(data[1].shape[1]), "max_epochs": max_epochs, "max_seconds": max_seconds,
                 "batch_size": batch_size, "learning_rate": learning_rate, "seed": seed,
                 **({"input_noise": input_noise} if input_noise else {}), **({"scale": scale} if scale != "variable" else {})}
+    if keep not in ("best", "last"):
+        raise NeuroAnimatorError(f"keep must be 'best' or 'last', got {keep!r}")
+    if keep == "last" and select is not None:
+        raise NeuroAnimatorError("keep='last' keeps the last epoch: give no select")
     score = (lambda p: float(select(eqx.combine(p, static)))) if select is not None else None
+    if keep == "last":  # each epoch scores below the one before: the last is kept
+        epochs = itertools.count()
+        score = lambda p: -float(next(epochs))
     state = run(problem, params, adam_over_budget(learning_rate), Budget(max_epochs, max_seconds),
                 key=jax.random.PRNGKey(seed), select=score, initial_is_candidate=True, divergence="stop",
                 checkpoint=_checkpointer(checkpoint, static, {**(metadata or {}), "training": settings}, replace),

@@ -111,6 +111,11 @@ def _train_section(result: dict, relative) -> str:
                           + ", ".join(str(x["open_loop_met"]) for x in rounds) + ")")
         if "rollout_seconds" in r:
             stages.append(f"{r['rollout_epochs']} rollout epochs, {r['rollout_seconds']:.0f} s")
+        if "rollout_refinement" in r:
+            rounds = r["rollout_refinement_rounds"]
+            stages.append(f"{len(rounds)} rounds through rollouts, {r['rollout_refinement']['windows']} windows, "
+                          f"{r['rollout_refinement']['seconds']:.0f} s (met before each: "
+                          + ", ".join(str(x["open_loop_met"]) for x in rounds) + ")")
         return "; then ".join(stages)
 
     rows = [[r["model"], f"N^{r['n']}", r.get("variant", "one-step"), r["examples"], r["hidden"], r["method"],
@@ -126,8 +131,9 @@ def _train_section(result: dict, relative) -> str:
             "trained on data an earlier emulator's training had sampled). Validation loss: "
             "the mean squared error of the normalised state change (of the one-step stage). Training time "
             "counts every stage: one-step training, multi-step training through rollouts, and refinement by "
-            "data aggregation on a control task (its rounds: random goals of its own, the goals met open loop "
-            "on the physical model before each round's fine-tuning). Targets: each one-step pendulum emulator "
+            "data aggregation on a control task, one-step or through rollouts on the replays' windows (its "
+            "rounds: random goals of its own, the goals met open loop on the physical model before each "
+            "round's fine-tuning). Targets: each one-step pendulum emulator "
             f"within {_paper.TRAIN_MAX_SECONDS:g} s, every other within {TRAIN_MAX_SECONDS_ANY:g} s, on 2 cores."),
         "",
         _source(result),

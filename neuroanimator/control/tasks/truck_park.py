@@ -76,6 +76,9 @@ TRUCK_PARK = Task(
     # 128 units, refined on the task, then trained through rollouts (`TRUCK_ROLLOUT`): open
     # loop, the drift of a 20 s drive fell from 1.0-1.4 m to 0.4-0.5 m (docs/design.md, "Errors
     # counted in metres and radians"). Two of them: the goals one misses corrected, the other
-    # mostly meets (docs/design.md, "Several emulators").
-    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT, members=2),
+    # mostly meets (docs/design.md, "Several emulators"). Then refined through rollouts on
+    # windows of its own plans' replays (half the windows), 2 rounds: open loop, `bench
+    # control`'s 20 random goals met 8 instead of 2 (docs/design.md, "Refinement through rollouts").
+    emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT,
+                              refine_rollout=RefineSettings(rounds=2, goals=16, share=0.5, epochs=60), members=2),
 )
