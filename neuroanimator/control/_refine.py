@@ -176,29 +176,28 @@ def refine_through_rollouts(task: Task, model: AbstractModel, emulator: Abstract
     rng = np.random.default_rng([settings.seed, REFINE_WINDOWS_STREAM])
     steps = rollout.steps
     added: dict[str, tuple[list, list]] = {"train": ([], []), "validation": ([], [])}
-    rounds, started, count = [], time.perf_counter(), 0
+    rounds, started, count, total = [], time.perf_counter(), 0, 0
     for r in tqdm(range(settings.rounds), desc=f"refining {task.name} through rollouts", unit="round",
                   disable=not progress):
         t = time.perf_counter()
         goals = [task.goal_sampler(rng) for _ in range(settings.goals)]
         replays, met = _replays(task, model, emulator, goals, settings, rng)
-        before = sum(len(s) for part in added.values() for s in part[0])
+        before = total
         for states, controls in replays:
             part = added["validation" if count % 10 == 9 else "train"]
             cut_states, cut_controls = _cut_windows(states, controls, steps)
             part[0].append(cut_states)
             part[1].append(cut_controls)
-            count += 1
+            count, total = count + 1, total + len(cut_states)
         emulator, record = train_rollout(
             emulator, _with_windows(windows, *added["train"], settings.share),
             _with_windows(validation, *added["validation"], settings.share), max_epochs=settings.epochs,
             batch_size=rollout.batch_size, learning_rate=settings.learning_rate, seed=settings.seed + r,
             input_noise=rollout.input_noise, scale=rollout.scale, keep="last", progress=False)
-        total = sum(len(s) for part in added.values() for s in part[0])
         rounds.append({"goals": [np.asarray(g).tolist() for g in goals], "open_loop_met": met,
                        "windows_added": total - before, "initial_validation_loss": record["initial_validation_loss"],
                        "validation_loss": record["validation_loss"],
                        "seconds": time.perf_counter() - t})
     return emulator, {"settings": settings.to_json(), "rollout_steps": steps, "rounds": rounds,
-                      "windows": sum(len(s) for part in added.values() for s in part[0]),
+                      "windows": total,
                       "seconds": time.perf_counter() - started}

@@ -167,7 +167,7 @@ def _make_epoch(problem: Problem, optimizer, budget: Budget):
 
 
 def run(problem: Problem, params, optimizer: optax.GradientTransformation, budget: Budget, *, key: jax.Array,
-        select: Callable[[Any], float] | None = None, initial_is_candidate: bool = False,
+        select: Callable[[Any], float] | None = None, keep_last: bool = False, initial_is_candidate: bool = False,
         divergence: str = "raise", checkpoint: Checkpointer | None = None, resume: bool = False,
         progress: bool = True, desc: str = "training") -> LoopState:
     """Train `params` (the trainable pytree of arrays) on `problem` until the budget ends.
@@ -176,13 +176,16 @@ def run(problem: Problem, params, optimizer: optax.GradientTransformation, budge
       take extra arguments (`scale_by_budget`), and L-BFGS's line-search arguments where
       `problem.batch_size` is 0.
     - `select(params) -> float` (lower is better): keep the epoch it prefers instead of the
-      one of the lowest validation loss (scoring counts in the time budget).
+      one of the lowest validation loss (scoring counts in the time budget); `keep_last`:
+      keep the last epoch instead (with no `select`).
     - `divergence`: a non-finite loss raises a one-line `NeuroAnimatorError` ("raise") or
       ends training, keeping the best epoch so far ("stop").
     - `checkpoint`: written after every epoch; `resume=True` continues the run it holds.
 
     Returns the final `LoopState`; its `best_params` are the kept epoch's.
     """
+    if keep_last and select is not None:
+        raise ValueError("keep_last keeps the last epoch: give no select")
     if problem.batch_size != 0:
         optimizer = optax.with_extra_args_support(optimizer)
     if checkpoint is not None:
@@ -230,7 +233,7 @@ def run(problem: Problem, params, optimizer: optax.GradientTransformation, budge
             if select is not None:
                 p["scores"].append(float(select(params)))
                 criterion, best = p["scores"][-1], p["best_score"]
-            if criterion < best * (1 - budget.min_improvement):
+            if keep_last or criterion < best * (1 - budget.min_improvement):
                 p["best_epoch"], p["best_validation"] = epoch + 1, val
                 if select is not None:
                     p["best_score"] = criterion

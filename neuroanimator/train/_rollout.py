@@ -15,7 +15,6 @@ can pick the epoch by a score over long free runs instead.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 from pathlib import Path
 
 import equinox as eqx
@@ -120,11 +119,9 @@ def train_rollout(emulator: AbstractEmulator, windows: dict, validation: dict, *
     if keep == "last" and select is not None:
         raise NeuroAnimatorError("keep='last' keeps the last epoch: give no select")
     score = (lambda p: float(select(eqx.combine(p, static)))) if select is not None else None
-    if keep == "last":  # each epoch scores below the one before: the last is kept
-        epochs = itertools.count()
-        score = lambda p: -float(next(epochs))
     state = run(problem, params, adam_over_budget(learning_rate), Budget(max_epochs, max_seconds),
-                key=jax.random.PRNGKey(seed), select=score, initial_is_candidate=True, divergence="stop",
+                key=jax.random.PRNGKey(seed), select=score, keep_last=keep == "last", initial_is_candidate=True,
+                divergence="stop",
                 checkpoint=_checkpointer(checkpoint, static, {**(metadata or {}), "training": settings}, replace),
                 resume=resume,
                 progress=progress, desc=desc)
