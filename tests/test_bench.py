@@ -48,6 +48,7 @@ def test_table2_fields_and_ratio(options):
     batched = saved["batched"][1]
     assert batched["single_speedup"] == saved["rows"][1]["speedup"]
     assert saved["matmul_gflops"] > 0 and batched["gflops"] > 0
+    assert all(b["matmul_gflops"] == saved["matmul_gflops"] for b in saved["batched"])  # kept beside later runs' rows
     # the sweep: the emulator alone at N^50 for each batch size, its speed-up against the batched line's MuJoCo rate
     assert [(w["n"], w["trajectories"]) for w in saved["sweep"]] == [(50, 2), (50, 8)]
     mujoco_rate = batched["trajectories"] * batched["physical_steps"] / batched["physical_seconds"]

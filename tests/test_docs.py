@@ -87,7 +87,8 @@ def test_report_puts_each_run_in_its_own_table(tmp_path):
         "matmul_gflops": 200.0,
         "rows": [_timing("pendulum-passive", 50, earlier), _timing("dolphin", 50, latest),
                  _timing("dolphin", 50, latest, variant="regularisation")],
-        "batched": [_timing("pendulum-passive", 50, earlier, trajectories=1024, gflops=10.0, single_speedup=300.0)],
+        "batched": [_timing("pendulum-passive", 50, earlier, trajectories=1024, gflops=10.0, single_speedup=300.0,
+                            matmul_gflops=150.0)],
     }
     (tmp_path / "table2.json").write_text(json.dumps(result))
     (tmp_path / "NOTES.md").write_text("hand-written notes\n")
@@ -104,6 +105,7 @@ def test_report_puts_each_run_in_its_own_table(tmp_path):
             tables.setdefault(command, []).append(line)
     assert set(tables) == {earlier, latest}
     assert all("dolphin" not in row for row in tables[earlier]) and len(tables[earlier]) == 2  # one-trajectory, batched
+    assert "| 150 |" in tables[earlier][1] and "| 200 |" not in tables[earlier][1]  # its own run's matrix multiply
     assert all(row.startswith("| dolphin |") for row in tables[latest]) and len(tables[latest]) == 2
     assert report.index(f"Command: `{earlier}`") < report.index(f"Command: `{latest}`")
     assert not WORKING_NOTES.search(report)

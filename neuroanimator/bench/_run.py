@@ -113,11 +113,14 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
                 swept.append({"model": model_name, "n": head["n"], **timing, "matmul_gflops": matmul,
                               "speedup": timing["steps_per_second"] / mujoco_rate})
             bar.update(1)
+    # Each batched row keeps the matrix multiply's rate of its own run, beside rows kept from others.
+    matmul = matmul_gflops()
+    batched = [{**b, "matmul_gflops": matmul} for b in batched]
     result = {
         "command": options.command, "machine": machine_info(), "physical_steps": physical_steps,
         "dt": load_model(options.models[0]).dt, "repeats": repeats, "rows": _merged_rows(options, "table2", rows),
         "batched": _merged_rows(options, "table2", batched, "batched"),
-        "sweep": _merged_rows(options, "table2", swept, "sweep"), "matmul_gflops": matmul_gflops(),
+        "sweep": _merged_rows(options, "table2", swept, "sweep"), "matmul_gflops": matmul,
     }
     write_result(options, "table2", result)
     return result

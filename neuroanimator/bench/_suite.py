@@ -55,11 +55,13 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 }
 # N^25 takes twice the steps of N^50 for the same motion, so its one-step error compounds
 # twice as often: the passive N^25 gets 96 units, which it has the speed to spare for (Table 2).
+# The passive N^50 too: with 64 units, trained on an AMD EPYC, it drifted 2.7x as far over 60 s as
+# the N^25 (0.0438 against 0.0162), past the flatness target across super timesteps.
 # The active N^50 and N^100 had the largest errors and missed the Fig. 12 target at 150k
 # examples, so they get 300k; noise injection helps the active N^50 only (it did not help
 # N^100 and made the passive N^25 worse). The figures are in docs/design.md.
 _PER_SUPER_STEP: dict[str, dict[int, dict[str, Any]]] = {
-    "pendulum-passive": {25: {"hidden": 96}},
+    "pendulum-passive": {25: {"hidden": 96}, 50: {"hidden": 96}},
     "pendulum-active": {50: {"examples": 300_000, "input_noise": 0.03}, 100: {"examples": 300_000}},
 }
 _TRAINING = {"method": "adam", "activation": "sigmoid", "max_epochs": 300, "patience": 40}

@@ -62,7 +62,7 @@ def _table2_section(result: dict, relative) -> str:
                           f"met (ratio >= {BATCHED_RATIO:g})"],
                          [[b["model"], f"N^{b['n']}", b["physical_seconds"] * 1e3, b["emulator_seconds"] * 1e3,
                            b["compile_seconds"], b["speedup"], b["single_speedup"], b["speedup"] / b["single_speedup"],
-                           b["gflops"], matmul, b["speedup"] >= BATCHED_RATIO * b["single_speedup"]]
+                           b["gflops"], b.get("matmul_gflops", matmul), b["speedup"] >= BATCHED_RATIO * b["single_speedup"]]
                           for b in batched]), ""]
         if swept:
             caption = (f"Sweep: the emulator alone, {swept[0]['physical_steps']:,} physical steps per trajectory, "
