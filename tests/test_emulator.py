@@ -365,23 +365,20 @@ def test_an_ensemble_steps_by_the_mean_of_its_members_changes(lander, lander_emu
 
 def test_a_corrected_rollout_is_its_steps_one_by_one(lander_emulator, rng):
     """A corrected rollout (a `lax.scan`) is its steps taken one at a time, for a body turned
-    far from heading 0: XLA:CPU once turned each offset into the world wrongly inside the
-    scan (an in-place update that read entries it had already written), 0.12 m off in y
-    within 10 steps of a turned truck."""
-    from neuroanimator.physics import replaced
-
+    far from heading 0, and so is a plain one: XLA:CPU once turned each offset into the world
+    wrongly inside the scan (an in-place update that read entries it had already written),
+    0.12 m off in y within 10 steps of a turned truck."""
     s0 = np.zeros(13, np.float32)
     s0[2], s0[3:7] = 6.0, rotations.from_rotation_vector_numpy(np.array([0.05, -0.03, 2.0]))
     s0[7:10] = [1.0, -0.5, 0.2]
     u = jnp.asarray(rng.uniform(0.2, 0.8, (10, 4)), jnp.float32)
     offsets = jnp.asarray(rng.normal(0, 0.05, (10, 12)), jnp.float32)
-    rolled = np.asarray(lander_emulator.rollout(jnp.asarray(s0), u, offsets=offsets))
-    s, f, steps = jnp.asarray(s0), jnp.zeros(0, jnp.float32), []
-    for t in range(10):
-        s = lander_emulator.corrected(lander_emulator.step(s, u[t], f), offsets[t])
-        steps.append(np.asarray(s))
-    np.testing.assert_allclose(rolled, np.stack(steps), atol=2e-4)
-    # the pattern itself: entries replaced by values computed from others, inside a scan
-    v = jnp.asarray(rng.normal(size=(6, 4)), jnp.float32)
-    _, scanned = jax.lax.scan(lambda c, x: (c, replaced(x, [0, 1], jnp.stack([x[1], x[0]]))), 0.0, v)
-    np.testing.assert_array_equal(scanned, np.asarray(v)[:, [1, 0, 2, 3]])
+    f = jnp.zeros(0, jnp.float32)
+    for given in (offsets, None):
+        rolled = np.asarray(lander_emulator.rollout(jnp.asarray(s0), u, offsets=given))
+        s, steps = jnp.asarray(s0), []
+        for t in range(10):
+            s = lander_emulator.step(s, u[t], f)
+            s = s if given is None else lander_emulator.corrected(s, given[t])
+            steps.append(np.asarray(s))
+        np.testing.assert_allclose(rolled, np.stack(steps), atol=2e-4)

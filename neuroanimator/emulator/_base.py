@@ -120,6 +120,12 @@ class AbstractEmulator(eqx.Module):
     def corrected(self, predicted, offset):
         """A predicted state `(S,)` moved by `offset` `(D,)`: a `T_Delta` change in the `T_0`
         frame of `predicted`, so that it turns with the body when a plan turns it."""
+        # Inside a `lax.scan`, XLA:CPU (jaxlib 0.10) compiled the frame's turn of an offset
+        # (an in-place update of its entries by values computed from its other entries) as
+        # a kernel that writes some entries before reading them; behind a barrier the offset
+        # is an operand of its own and the turn is right (docs/design.md, "A miscompiled
+        # in-place update"). The network's output, the plain step's change, is behind one too.
+        offset = jax.lax.optimization_barrier(offset)
         return self._t_delta().inverse(predicted, self.frame.change_to_world(predicted, offset))
 
     def offsets(self, states, controls, forces=None):

@@ -21,7 +21,6 @@ from ._frames import NodeFrame as NodeFrame
 from ._frames import PlanarFrame as PlanarFrame
 from ._frames import TZero as TZero
 from ._frames import frame_from_json as frame_from_json
-from ._frames import replaced as replaced
 from ._inputs import INPUT_FAMILIES as INPUT_FAMILIES
 from ._inputs import check_input_families as check_input_families
 from ._inputs import smooth_random_inputs as smooth_random_inputs

@@ -29,19 +29,6 @@ import numpy as np
 from .. import rotations
 
 
-def replaced(vector, indices, values):
-    """`vector` `(n,)` with its entries at the static `indices` replaced by `values`, made
-    as a new array (a gather from the two) instead of updated in place. XLA:CPU (jaxlib
-    0.10) emits an in-place update whose new values read other entries of the same array,
-    such as a vector turned about z, as a kernel that writes some entries before it reads
-    them: inside a `lax.scan` a corrected rollout turned its offsets wrongly
-    (docs/design.md, "A miscompiled in-place update")."""
-    n = vector.shape[0]
-    take = np.arange(n)
-    take[np.asarray(indices, dtype=int)] = n + np.arange(len(indices))
-    return jnp.concatenate([vector, jnp.asarray(values, vector.dtype).reshape(-1)])[take]
-
-
 class AbstractFrame(eqx.Module):
     """A model's `T_0`: states and state changes into its local frame and back (one sample)."""
 
@@ -133,6 +120,7 @@ class LocalFrame(AbstractFrame):
     def __call__(self, state):
         heading = self._heading(state)
         p, q, v = self.position, self.quaternion, self.velocity
+        state = state.at[p : p + 2].set(0.0)
         local = rotations.multiply(rotations.about_z(-heading), state[q : q + 4])
         local = jnp.where(local[0] < 0, -local, local)  # q and -q: one orientation
         # Taking the heading off leaves the body x axis with no y component: 2 (x y + w z) = 0,
@@ -142,14 +130,13 @@ class LocalFrame(AbstractFrame):
         # product is kept.
         upright = local[0] > 0.5
         z = jnp.where(upright, -local[1] * local[2] / jnp.where(upright, local[0], 1.0), local[3])
-        values = jnp.concatenate([jnp.zeros(2, state.dtype), local[:3], z[None],
-                                  rotations.rotate_z(-heading, state[v : v + 3])])
-        return replaced(state, [p, p + 1, *range(q, q + 4), *range(v, v + 3)], values)
+        state = state.at[q : q + 4].set(local.at[3].set(z))
+        return state.at[v : v + 3].set(rotations.rotate_z(-heading, state[v : v + 3]))
 
     def _turn(self, change, angle):
         p, v = self.change_position, self.change_velocity
-        values = jnp.concatenate([rotations.rotate_z(angle, change[p : p + 3]), rotations.rotate_z(angle, change[v : v + 3])])
-        return replaced(change, [*range(p, p + 3), *range(v, v + 3)], values)
+        change = change.at[p : p + 3].set(rotations.rotate_z(angle, change[p : p + 3]))
+        return change.at[v : v + 3].set(rotations.rotate_z(angle, change[v : v + 3]))
 
     def change_to_local(self, state, change):
         return self._turn(change, -self._heading(state))
@@ -232,13 +219,13 @@ class PlanarFrame(AbstractFrame):
     change_slide_velocities: tuple[int, ...] = eqx.field(static=True, default=())
 
     def __call__(self, state):
-        state = replaced(state, self.slides, jnp.zeros(len(self.slides)))
+        state = state.at[jnp.asarray(self.slides, dtype=jnp.int32)].set(0.0)
         if self.heading < 0:
             return state
         angle = state[self.heading]
         vx, vy = self.slide_velocities
         turned = rotations.rotate_z(-angle, jnp.stack([state[vx], state[vy], 0.0 * angle]))
-        return replaced(state, [self.heading, vx, vy], jnp.stack([0.0 * angle, turned[0], turned[1]]))
+        return state.at[self.heading].set(0.0).at[vx].set(turned[0]).at[vy].set(turned[1])
 
     def _turn(self, state, change, sign: float):
         if self.heading < 0:
@@ -246,7 +233,7 @@ class PlanarFrame(AbstractFrame):
         angle = sign * state[self.heading]
         for x, y in (self.change_slides, self.change_slide_velocities):
             turned = rotations.rotate_z(angle, jnp.stack([change[x], change[y], 0.0 * angle]))
-            change = replaced(change, [x, y], turned[:2])
+            change = change.at[x].set(turned[0]).at[y].set(turned[1])
         return change
 
     def change_to_local(self, state, change):
