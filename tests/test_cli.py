@@ -257,7 +257,11 @@ def test_control_cli_bad_goal_writes_nothing(tmp_path, task, goal, message, caps
 
 
 @pytest.mark.parametrize("task, options, message", [
-    ("lander-land", ("--member", "m.npz"), "add --correct R or --ensemble"),
+    ("lander-land", ("--member", "m.npz"), "add --correct R, --ensemble or --each"),
+    ("lander-land", ("--ensemble", "--each"), "give one"),
+    ("truck-park", ("--checkpoint", "c.npz", "--each"), "add --member"),
+    ("truck-park", ("--refine", "1", "--each"), "--no-each"),
+    ("pendulum-reach", ("--each",), "has one of its own"),
     ("lander-land", ("--checkpoint", "c.npz", "--ensemble"), "add --member"),
     ("lander-land", ("--refine", "1", "--ensemble"), "--no-ensemble"),
     ("pendulum-reach", ("--ensemble",), "has one of its own"),

@@ -695,3 +695,50 @@ def test_correction_turns_to_the_other_emulators_while_the_goal_is_missed(traine
     assert first.corrected.members == 1 and first.corrected_plan is None
     with pytest.raises(ValueError, match="same task and goal"):
         solve(good, correct=2, members=[TaskProblem(task, active_model, untrained, [0.3, 0.0, 0.0])], progress=False)
+
+
+def test_a_plan_on_each_member_scores_every_animation_and_meets_on_all(trained, active_model):
+    """On `Members` the objective is the mean of the members' objectives, each on its own
+    emulated animation, in both Levenberg-Marquardt's residuals and the gradient methods'
+    value; the goal test sees every member's animation and a plan stops only once all meet;
+    closed loop and correction run on them as on one emulator."""
+    import equinox as eqx
+
+    from neuroanimator.control import compile_synthesis, solve
+    from neuroanimator.emulator import Members
+
+    emulator = trained[0]
+    last = lambda e: e.network.layers[-1].bias
+    other = eqx.tree_at(last, emulator, last(emulator) + 0.05)
+    members = Members.of([emulator, other])
+    task = get_task("pendulum-reach")
+    goal = np.array([0.3, 0.0, 0.0], np.float32)
+    alone = [TaskProblem(task, active_model, e, goal) for e in (emulator, other)]
+    problem = TaskProblem(task, active_model, members, goal)
+    v = np.random.default_rng(0).normal(0, 0.3, problem.controller.shape).astype(np.float32)
+    s0, start = np.asarray(problem.initial_state, np.float32), np.int32(0)
+    (value, states), (r, jac) = problem.compiled(v, s0, start, goal)
+    values = [float(p.compiled(v, s0, start, goal)[0][0]) for p in alone]
+    assert np.asarray(states).shape == (2, task.steps + 1, active_model.layout.state.size)
+    assert float(value) == pytest.approx(np.mean(values), rel=1e-5) and values[0] != pytest.approx(values[1], rel=1e-3)
+    assert float(0.5 * np.sum(np.asarray(r) ** 2)) == pytest.approx(float(value), rel=1e-5)
+    assert np.asarray(jac).shape == (np.asarray(r).size, v.size)
+    momentum, _ = compile_synthesis(members, problem.controller, problem.objective_of, "momentum", 3)
+    assert float(momentum(v, s0, start, goal)[0][0]) == pytest.approx(np.mean(values), rel=1e-5)
+    at_goal = np.zeros((task.steps + 1, active_model.layout.state.size))
+    at_goal[-1, :3] = goal
+    away = np.zeros_like(at_goal)
+    assert problem.met_on_emulator(at_goal, 0.5) and problem.met_on_emulator(np.stack([at_goal] * 2), 0.5)
+    assert not problem.met_on_emulator(np.stack([at_goal, away]), 0.5)  # the goal met on one member only
+    seen = []
+    result = problem.synthesise(success=lambda states: seen.append(np.asarray(states).shape) or False, iterations=3)
+    assert seen[0] == (2, task.steps + 1, active_model.layout.state.size) and not result.succeeded
+    assert result.states.shape == (task.steps + 1, active_model.layout.state.size)
+    np.testing.assert_allclose(result.states, result.member_states[0])
+    plan = solve(problem, replan_every=5, correct=2, progress=False)
+    assert plan.synthesis.member_states.shape[0] == 2
+    assert not plan.synthesis.succeeded or all(
+        task.met(problem.emulated_errors(problem.goal, s), 0.5) for s in plan.synthesis.member_states)
+    assert plan.closed_loop.iterations > plan.synthesis.iterations and 1 <= plan.corrected.replays <= 2
+    with pytest.raises(NeuroAnimatorError, match="no calibration"):
+        TaskProblem(task, active_model, members, goal, calibration=np.zeros((task.steps, 6)))

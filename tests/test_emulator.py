@@ -363,6 +363,52 @@ def test_an_ensemble_steps_by_the_mean_of_its_members_changes(lander, lander_emu
         Ensemble.of([lander_emulator]).hyperparameters()
 
 
+def test_members_emulate_each_animation_on_its_own(lander, lander_emulator, truck_emulator, rng):
+    """`Members`: a rollout (and the correction's offsets) gives each member's own, stacked;
+    members that differ only in their weights run as one `vmap` over them, others one after
+    another, to the same numbers; emulators of other models are refused; a task that asks
+    for it plans on them all, correction turning to each."""
+    import equinox as eqx
+
+    from neuroanimator.control import get_task, planning_emulators
+    from neuroanimator.emulator import Emulator, Members
+
+    last = lambda e: e.network.layers[-1].bias
+    other = eqx.tree_at(last, lander_emulator, last(lander_emulator) + 0.5)
+    wider = Emulator.create(lander.layout, lander_emulator.n, lander.dt, hidden=24, key=jax.random.PRNGKey(3))
+    s0 = np.zeros(13, np.float32)
+    s0[2], s0[3] = 6.0, 1.0
+    u = jnp.asarray(rng.uniform(0.2, 0.8, (6, 4)), jnp.float32)
+    for group in ([lander_emulator, other], [lander_emulator, wider]):
+        members = Members.of(group)
+        assert (members._stacked() is not None) == (group[1] is other)
+        states = np.asarray(members.rollout(jnp.asarray(s0), u))
+        assert states.shape == (2, 6, 13)
+        for state, e in zip(states, group):
+            np.testing.assert_allclose(state, e.rollout(jnp.asarray(s0), u), atol=1e-5)
+        assert np.max(np.abs(states[0] - states[1])) > 0.05  # two members that disagree
+        physical = jnp.asarray(np.concatenate([s0[None], states[0]]), jnp.float32)
+        offsets = members.offsets(physical, u)
+        assert offsets.shape == (2, 6, 12)
+        corrected = np.asarray(members.rollout(physical[0], u, offsets=offsets))
+        for i, e in enumerate(group):  # each member corrected by its own offsets
+            np.testing.assert_allclose(offsets[i], e.offsets(physical, u), atol=1e-6)
+            np.testing.assert_allclose(corrected[i], e.rollout(physical[0], u, offsets=offsets[i]), atol=1e-5)
+        # which reproduces the animation (float32 rounding grows through the steps, as any error does)
+        np.testing.assert_allclose(corrected[:, :2], np.stack([physical[1:3]] * 2), atol=1e-5)
+    task = get_task("lander-land")
+    each_task = dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, ensemble=False, calibrate=None,
+                                                                       each=True))
+    planner, fallbacks = planning_emulators(each_task, [lander_emulator, other])
+    assert isinstance(planner, Members) and planner.members == (lander_emulator, other)
+    assert fallbacks == [lander_emulator, other]
+    assert planning_emulators(each_task, [lander_emulator])[0] is lander_emulator
+    with pytest.raises(NeuroAnimatorError, match="one model at one super timestep"):
+        Members.of([lander_emulator, truck_emulator])
+    with pytest.raises(ValueError, match="not with ensemble"):
+        dataclasses.replace(task.emulator, each=True)
+
+
 def test_a_corrected_rollout_is_its_steps_one_by_one(lander_emulator, rng):
     """A corrected rollout (a `lax.scan`) is its steps taken one at a time, for a body turned
     far from heading 0, and so is a plain one: XLA:CPU once turned each offset into the world

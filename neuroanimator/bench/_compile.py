@@ -93,6 +93,7 @@ def time_task(task, *, repeats: int = 3, calls: int = 21, seed: int = 0) -> dict
     return {
         "task": task.name, "model": task.model, "n": task.n, "method": problem.method,
         "members": task.emulator.members, "ensemble": bool(task.emulator.ensemble and task.emulator.members > 1),
+        "each": bool(task.emulator.each and task.emulator.members > 1),
         "hidden": hidden, "corrected": corrected, "variables": int(np.prod(problem.controller.shape)), "operations": traced,
         "emitters": medians, "timings": timings, "first_compile_seconds": problem.compile_seconds,
         "budget_iterations": budget,

@@ -22,7 +22,7 @@ from ..control import (
     task_names,
     write_outputs,
 )
-from ..emulator import Ensemble
+from ..emulator import Ensemble, Members
 from ..physics import load_model
 from ..render import plot_convergence
 from ._machine import machine_info
@@ -118,8 +118,9 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
     results = {}
     for task in chosen:
         name = task.name
-        # the task's other emulators serve correction and its ensemble: without either, the first only
-        emulators = _emulators(options, task, None if correct or task.emulator.ensemble else range(1))
+        # the task's other emulators serve correction and its plans on several: without either, the first only
+        several = task.emulator.ensemble or task.emulator.each
+        emulators = _emulators(options, task, None if correct or several else range(1))
         record, model = emulators[0][1], load_model(task.model)
         emulator, others = planning_emulators(task, [e for e, _ in emulators])
         calibration, calibrated = task_calibration(task, model, emulator, [r["path"] for _, r in emulators],
@@ -144,6 +145,7 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         entry["emulator"]["members"] = [{k: r.get(k) for k in ("path", "validation_loss", "train_seconds")}
                                         for _, r in emulators]
         entry["emulator"]["ensemble"] = isinstance(emulator, Ensemble)
+        entry["emulator"]["each"] = isinstance(emulator, Members)
         if calibrated is not None:
             entry["emulator"]["calibration"] = {k: calibrated[k] for k in ("path", "replays", "seconds", "rms")}
             entry["emulator"]["calibration"]["goals_met"] = sum(g["met"] for g in calibrated["goals"])

@@ -225,7 +225,8 @@ def ensemble_emulators(options: BenchOptions, model_name: str, n: int) -> dict[s
         assert options.cache is not None  # BenchOptions.__post_init__ sets it
         emulators = task_emulators(task, options.cache, seed=options.seed, overrides=options.overrides,
                                    retrain=options.retrain, progress=options.progress, map=options.map)
-        ensemble, _ = planning_emulators(task, [e for e, _ in emulators])
+        ensemble, _ = planning_emulators(task, [e for e, _ in emulators], ensemble=True, each=False)
+        assert isinstance(ensemble, AbstractEmulator)  # the mean (`Ensemble`), not `Members`
         if task.emulator.regularise:  # as the task runs it: once after each mean step
             ensemble = ensemble.with_regulariser(load_model(model_name).regulariser())
         record = {**emulators[0][1], "members": [r["path"] for _, r in emulators]}

@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .._errors import NeuroAnimatorError
-from ..control import TaskProblem, calibrate, refine, refine_through_rollouts
+from ..control import Planner, TaskProblem, calibrate, refine, refine_through_rollouts
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
@@ -368,7 +368,7 @@ def task_emulators(task, cache_dir: str | Path, *, seed: int = 0, members: range
     return [task_emulator(task, cache_dir, seed=seed + k, **kwargs) for k in chosen]
 
 
-def task_calibration(task, model, emulator: AbstractEmulator, paths: Sequence[str], cache_dir: str | Path, *,
+def task_calibration(task, model, emulator: Planner, paths: Sequence[str], cache_dir: str | Path, *,
                      seed: int = 0, retrain: bool = False, progress: bool = True) -> tuple[Any, dict] | tuple[None, None]:
     """The calibration of `task`'s plans on `emulator`, the emulator it plans on, made of the
     checkpoints `paths` (`control.calibrate` with `task.emulator.calibrate`, its goals from

@@ -40,6 +40,7 @@ def add_parser(sub):
     generic = "; ".join(f"{f.name}: {f.description}, goal {f.goal}" for f in TASK_FACTORIES.values())
     ensembles = ", ".join(f"{t.name} {t.emulator.members} in all" for t in TASKS.values() if t.emulator.members > 1)
     averaged = ", ".join(t.name for t in TASKS.values() if t.emulator.members > 1 and t.emulator.ensemble)
+    apart = ", ".join(t.name for t in TASKS.values() if t.emulator.members > 1 and t.emulator.each)
     p = sub.add_parser("control", help="synthesise a controller by backpropagation through the emulator (paper sec. 4, 6)",
                        description="Find the controls that meet a task's goal on the emulator, replay them on the "
                                    "physical model, and write controller.npz, convergence.png, control.mp4 "
@@ -84,7 +85,7 @@ def add_parser(sub):
                    help="synthesis iterations per correction (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")
     p.add_argument("--member", action="append", default=None, metavar="CHECKPOINT",
-                   help="with --correct or --ensemble: another emulator of the model at the task's super timestep "
+                   help="with --correct, --ensemble or --each: another emulator of the model at the task's super timestep "
                         "(repeat for more), which the ensemble averages and correction turns to when the corrected "
                         "controller misses the goal, "
                         "synthesising and correcting its own plan; the best on physics is kept. Default: the "
@@ -96,6 +97,14 @@ def add_parser(sub):
                         "turns to each of them in turn where the mean's corrected controller misses. Default: "
                         "the task's (" + (averaged or "none averages") + ") for its own emulators, not for "
                         "--checkpoint's or a refined one")
+    p.add_argument("--each", action=argparse.BooleanOptionalAction, default=None,
+                   help="plan on every one of the emulators at once, each emulating the whole animation on its "
+                        "own: the objective is the mean of their objectives, and the plan must meet the goal on "
+                        "every one of them, so that it stays where they agree (the first and the --member ones, "
+                        "or the task's own where it has several); with --correct, each is corrected by the same "
+                        "replays, and correction then turns to each of them in turn. Default: the task's ("
+                        + (apart or "none plans so") + ") for its own emulators, not for --checkpoint's or a "
+                        "refined one")
     calibrated = ", ".join(t.name for t in TASKS.values() if t.emulator.calibrate is not None)
     p.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
                    help="plan on a calibrated emulator: before synthesis, plans for random goals of their own seed "
@@ -186,18 +195,30 @@ def _task(args):
     return task_for(args.task, model, seconds=args.seconds, n=n, joints=args.joints), checkpoint
 
 
-def _ensemble(task, args) -> bool:
-    """Whether to plan on the mean of the emulators (`--ensemble`; by default the task's
-    setting for its own emulators, not for --checkpoint's or a refined one)."""
-    if args.ensemble is not None:
-        if args.ensemble and args.refine:
-            raise NeuroAnimatorError("--ensemble with --refine: refinement fine-tunes one emulator; "
-                                     "add --no-ensemble or leave out --refine")
-        if args.ensemble and not args.member and (args.checkpoint or task.emulator.members == 1):
-            raise NeuroAnimatorError("--ensemble is the mean of several emulators: add --member CHECKPOINT"
+def _several(task, args, option: str, given: bool | None, default: bool, what: str) -> bool:
+    """Whether to plan on several emulators as `option` says (`given`; None: the task's
+    setting, `default`, for its own emulators, not for --checkpoint's or a refined one)."""
+    if given is not None:
+        if given and args.refine:
+            raise NeuroAnimatorError(f"{option} with --refine: refinement fine-tunes one emulator; "
+                                     f"add --no-{option[2:]} or leave out --refine")
+        if given and not args.member and (args.checkpoint or task.emulator.members == 1):
+            raise NeuroAnimatorError(f"{option} {what}: add --member CHECKPOINT"
                                      + ("" if args.checkpoint else f" ({task.name} has one of its own)"))
-        return args.ensemble
-    return task.emulator.ensemble and task.emulator.members > 1 and not args.checkpoint and not args.refine
+        return given
+    return default and task.emulator.members > 1 and not args.checkpoint and not args.refine
+
+
+def _plan_on(task, args) -> tuple[bool, bool]:
+    """Whether to plan on the mean of the emulators (`--ensemble`) and whether on each of them
+    kept apart (`--each`), by default as the task does for its own emulators."""
+    if args.ensemble and args.each:
+        raise NeuroAnimatorError("--ensemble and --each are two ways to plan on several emulators: give one")
+    each = _several(task, args, "--each", args.each, task.emulator.each and not args.ensemble,
+                    "plans on several emulators")
+    ensemble = _several(task, args, "--ensemble", args.ensemble, task.emulator.ensemble and not each,
+                        "is the mean of several emulators")
+    return ensemble, each
 
 
 def _members(task, model, args, ensemble: bool) -> tuple[list, list[str]]:
@@ -218,7 +239,7 @@ def _members(task, model, args, ensemble: bool) -> tuple[list, list[str]]:
         return members, list(args.member)
     if args.checkpoint or task.emulator.members == 1:
         return [], []
-    use = "planning on their mean" if ensemble else "for correction"
+    use = "planning on them" if ensemble else "for correction"
     print(f"  and its {task.emulator.members - 1} other emulator(s), {use}, from {args.cache}")
     found = task_emulators(task, Path(args.cache), seed=args.seed, members=range(1, task.emulator.members))
     return [e for e, _ in found], [r["path"] for _, r in found]
@@ -358,10 +379,10 @@ def run(args):
         raise NeuroAnimatorError("--data is the dataset that refinement adds to: add --refine R")
     if args.replan and not args.replan_every:
         raise NeuroAnimatorError("--replan is how the closed loop re-plans: add --replan-every K")
-    if args.member and not (args.correct or args.ensemble):
+    if args.member and not (args.correct or args.ensemble or args.each):
         raise NeuroAnimatorError("--member is an emulator that correction turns to or the ensemble averages: "
-                                 "add --correct R or --ensemble")
-    ensemble = _ensemble(task, args)
+                                 "add --correct R, --ensemble or --each")
+    ensemble, each = _plan_on(task, args)
     model, emulator, source, origin = _control_emulator(task, args, checkpoint)
     method = args.method or task.synthesis.method
     if not args.no_compilation_cache:
@@ -370,10 +391,11 @@ def run(args):
     if args.refine:
         emulator, refinement = _refine(task, model, emulator, origin, goal, args, out)
         source = {"emulator": str(out / "emulator.npz"), "refined_from": source["emulator"]}
-    others, other_paths = _members(task, model, args, ensemble)
-    planner, fallbacks = planning_emulators(task, [emulator, *others], ensemble)
+    others, other_paths = _members(task, model, args, ensemble or each)
+    planner, fallbacks = planning_emulators(task, [emulator, *others], ensemble, each)
     # the task's own emulators, planned on as the task plans (the calibration is of that planner)
-    own = not (args.checkpoint or args.member or args.refine) and args.ensemble in (None, task.emulator.ensemble)
+    own = not (args.checkpoint or args.member or args.refine) and (ensemble, each) == (
+        task.emulator.ensemble and task.emulator.members > 1, task.emulator.each and task.emulator.members > 1)
     calibration, calibrated = _calibration(task, model, planner, method, args, own, [source["emulator"], *other_paths])
     if calibrated is not None:
         met = sum(g["met"] for g in calibrated["goals"])
@@ -384,7 +406,7 @@ def run(args):
     members = [TaskProblem(task, model, e, goal, method) for e in fallbacks] if args.correct else []
     if others:
         source["members"] = args.member or "the task's other emulators"
-        source["ensemble"] = ensemble
+        source["ensemble"], source["each"] = ensemble, each
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
                    iterations=args.iterations, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, replan=args.replan, correct=args.correct,

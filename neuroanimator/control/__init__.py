@@ -35,6 +35,7 @@ from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
 from ._synthesis import REPLAN as REPLAN
 from ._synthesis import SYNTHESIS_COMPILER_OPTIONS as SYNTHESIS_COMPILER_OPTIONS
+from ._synthesis import Planner as Planner
 from ._synthesis import Synthesis as Synthesis
 from ._synthesis import SynthesisSettings as SynthesisSettings
 from ._synthesis import animation_function as animation_function

@@ -15,10 +15,18 @@ import numpy as np
 from .._checks import Range, check
 from .._errors import NeuroAnimatorError
 from ..data import Map, super_step_runs
-from ..emulator import AbstractEmulator, Ensemble
+from ..emulator import AbstractEmulator, Ensemble, Members
 from ..physics import AbstractModel, every_super_step, hold
 from ._controller import Controller
-from ._synthesis import ITERATIONS, Synthesis, SynthesisSettings, compile_synthesis, jacobian_mode, synthesise
+from ._synthesis import (
+    ITERATIONS,
+    Planner,
+    Synthesis,
+    SynthesisSettings,
+    compile_synthesis,
+    jacobian_mode,
+    synthesise,
+)
 from ._task import Task
 
 
@@ -70,12 +78,15 @@ def _rank(task: Task, replay: Replay) -> tuple[bool, float]:
 
 
 def planning_emulators(task: Task, emulators: Sequence[AbstractEmulator], ensemble: bool | None = None,
-                       ) -> tuple[AbstractEmulator, list[AbstractEmulator]]:
-    """The emulator a task plans on, and those its correction turns to after it
-    (`solve(members=)`), from the task's `emulators` (its own first): with `ensemble` (None:
-    the task's `EmulatorSettings.ensemble`) and more than one, their mean (`Ensemble`) and then
-    each of them; otherwise the first and then the others."""
+                       each: bool | None = None) -> tuple[Planner, list[AbstractEmulator]]:
+    """What a task plans on, and the emulators its correction turns to after it
+    (`solve(members=)`), from the task's `emulators` (its own first), where there is more
+    than one: with `each` (None: the task's `EmulatorSettings.each`) all of them kept apart
+    (`Members`), with `ensemble` (None: the task's `EmulatorSettings.ensemble`) their mean
+    (`Ensemble`), and then each of them; otherwise the first and then the others."""
     emulators = list(emulators)
+    if len(emulators) > 1 and (task.emulator.each if each is None else each):
+        return Members.of(emulators), emulators
     if (task.emulator.ensemble if ensemble is None else ensemble) and len(emulators) > 1:
         return Ensemble.of(emulators), emulators
     return emulators[0], emulators[1:]
@@ -93,7 +104,7 @@ class TaskProblem:
     `calibration` `(steps, D)` (`calibrate`'s): each emulated super step of every synthesis,
     re-plan and correction is corrected by it (`AbstractEmulator.offsets`' units)."""
 
-    base_emulator: AbstractEmulator  # as given; `emulator` adds the task's regularisation steps
+    base_emulator: Planner  # as given; `emulator` adds the task's regularisation steps
     controller: Controller
     compiled: Callable
     _score: Callable
@@ -101,7 +112,7 @@ class TaskProblem:
     _lazy: dict  # compiled on first use, shared with the problems made `like` this one
     calibration: np.ndarray | None
 
-    def __init__(self, task: Task, model: AbstractModel, emulator: AbstractEmulator, goal,
+    def __init__(self, task: Task, model: AbstractModel, emulator: Planner, goal,
                  method: str | None = None, like: TaskProblem | None = None, calibration=None):
         method = task.synthesis.method if method is None else method
         self.task, self.model, self.emulator = task, model, emulator
@@ -128,6 +139,8 @@ class TaskProblem:
             self.emulator = emulator.with_regulariser(model.regulariser())
         self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
         self.calibration = None
+        if calibration is not None and isinstance(emulator, Members):
+            raise NeuroAnimatorError(f"{task.name}: a plan on several emulators kept apart takes no calibration")
         if calibration is not None:
             self.calibration = np.asarray(calibration, np.float32)
             if self.calibration.shape != (task.steps, emulator.layout.change_size):
@@ -137,7 +150,9 @@ class TaskProblem:
                                                                 method, len(task.goal_names),
                                                                 corrected=calibration is not None)
         self._score = jax.jit(lambda states, controls, goal: self.objective_of(goal)(states, controls))
-        self.emulated_errors = task.emulated_check(model, self.emulator)
+        # On `Members`, `met_on_emulator` asks it of every member's animation.
+        self.emulated_errors = task.emulated_check(model, self.emulator.first if isinstance(self.emulator, Members)
+                                                   else self.emulator)
         self._lazy = {}
 
     def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
@@ -169,6 +184,13 @@ class TaskProblem:
         return Replay(np.asarray(controls), states, fine, self.score(states, controls), errors,
                       self.task.met(errors), seconds, iterations)
 
+    def met_on_emulator(self, states, margin: float) -> bool:
+        """Whether an emulated animation `(steps + 1, S)` meets the goal within `margin` of
+        the tolerances; on `Members`, every member's `(M, steps + 1, S)`."""
+        states = np.asarray(states)
+        return all(self.task.met(self.emulated_errors(self.goal, s), margin)
+                   for s in (states if states.ndim == 3 else states[None]))
+
     def settings(self, **overrides) -> SynthesisSettings:
         """The task's synthesis settings with this problem's method, and `overrides`
         (`learning_rate=`, `momentum=`, `iterations=`, ...; `None` values keep the task's)."""
@@ -178,11 +200,10 @@ class TaskProblem:
     def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, progress=False, **kwargs) -> Synthesis:
         """Synthesise from the initial state with the task's settings (or those given);
         `kwargs` go to `synthesise` (`success=` replaces the goal test)."""
-        task = self.task
         settings = self.settings(learning_rate=learning_rate, momentum=momentum, iterations=iterations)
 
         def goal_met(states):
-            return task.met(self.emulated_errors(self.goal, states), settings.emulator_margin)
+            return self.met_on_emulator(states, settings.emulator_margin)
 
         # A task without a goal state stops when its objective settles (`converged_below`), or
         # spends its budget (`stop_at_goal` False).
@@ -227,8 +248,7 @@ class TaskProblem:
         # "on-miss": a re-plan stops as soon as the remainder meets the goal on the emulator,
         # at once (its first iteration) where the plan it starts from does.
         on_miss = settings.replan == "on-miss" and _has_goal_state(self.task)
-        success = (lambda states: self.task.met(self.emulated_errors(self.goal, states), settings.emulator_margin)) \
-            if on_miss else None
+        success = (lambda states: self.met_on_emulator(states, settings.emulator_margin)) if on_miss else None
         controls = self.controls(variables)
         # One-time compilation is not timed: a simulator that compiles per shape (the
         # dolphin's) compiles its `every`-step rollout here, before the clock starts, and the
@@ -328,6 +348,7 @@ class TaskProblem:
                 step, promised = plan.variables - variables, plan.states
             else:  # a halved step: the corrected emulator's animation of it
                 promised = np.asarray(synthesis(variables + step, s0, start, goal, offsets)[0][1])
+                promised = promised[0] if promised.ndim == 3 else promised  # on `Members`: the first's
             trial = self.replay(self.controls(variables + step), 0.0, 0, promised)
             used += 1
             if rank(trial) < rank(best):

@@ -15,6 +15,10 @@ fixed) gives the gradient; the function is compiled once. Update rules:
   variable, batched), or (`jacobian="reverse"`) the rows of the terms that read the states
   in reverse mode (one backward pass per row, batched) and those of the controls alone
   (`effort`) without the emulator: fewer passes where the goal is a few final values.
+
+On several emulators kept apart (`emulator.Members`, beyond the paper) the objective is the mean
+of the members' objectives, each on its own emulated animation (its residuals those of every
+member, scaled by `1/sqrt(M)`), and a goal test asks the goal of every member's animation.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from tqdm.auto import tqdm
 
 from .._checks import NON_NEGATIVE, POSITIVE, Range, check_fields
 from .._errors import NeuroAnimatorError
-from ..emulator import AbstractEmulator
+from ..emulator import AbstractEmulator, Members
 from ._controller import Controller
 from ._objective import Objective
 
@@ -110,6 +114,8 @@ class Synthesis:
     compile_seconds: float
     succeeded: bool
     message: str
+    # On `Members`: every member's animation `(M, steps - start + 1, S)`; `states` is the first's.
+    member_states: np.ndarray | None = None
 
 
 def _objective_of(objective) -> Callable[[jnp.ndarray], Objective]:
@@ -122,20 +128,42 @@ def _shifted_controls(controller: Controller, variables, start):
     return jnp.roll(controller.controls(variables), -start, axis=0)
 
 
-def _emulate(emulator: AbstractEmulator, controller: Controller, variables, s0, start, offsets=None):
+Planner = AbstractEmulator | Members  # what synthesis plans on
+
+
+def _emulate(emulator: Planner, controller: Controller, variables, s0, start, offsets=None):
     """The controls from super step `start` on, shifted to the front, and the emulated
     animation from `s0` through the full-length rollout (each step corrected by `offsets`
-    `(steps, D)`, shifted with the controls, where given)."""
+    `(steps, D)`, shifted with the controls, where given): `(steps + 1, S)`, and on
+    `Members` one per member, `(M, steps + 1, S)` (the offsets `(M, steps, D)`)."""
     steps = controller.matrix.shape[0]
     forces = jnp.zeros((steps, emulator.layout.force.size), jnp.float32)
     controls = _shifted_controls(controller, variables, start)
     if offsets is not None:
-        offsets = jnp.roll(offsets, -start, axis=0)
+        offsets = jnp.roll(offsets, -start, axis=-2)
     s0 = jnp.asarray(s0, jnp.float32)
-    return controls, jnp.concatenate([s0[None], emulator.rollout(s0, controls, forces, offsets)])
+    states = emulator.rollout(s0, controls, forces, offsets)
+    first = jnp.broadcast_to(s0, states.shape[:-2] + (1, s0.size))
+    return controls, jnp.concatenate([first, states], axis=-2)
 
 
-def animation_function(emulator: AbstractEmulator, controller: Controller, objective, initial_state=None):
+def _score(objective: Objective, states, controls, end):
+    """The objective of one animation, or the mean of several `(M, steps + 1, S)`'."""
+    if states.ndim == 3:
+        return jnp.mean(jax.vmap(lambda s: objective(s, controls, end))(states))
+    return objective(states, controls, end)
+
+
+def _residuals(objective: Objective, states, controls, end, reads_states=None):
+    """The residuals of one animation, or of several `(M, steps + 1, S)` (each member's,
+    scaled by `1/sqrt(M)`: half their sum of squares is the mean objective)."""
+    if states is not None and states.ndim == 3:
+        r = jax.vmap(lambda s: objective.residuals(s, controls, end, reads_states))(states)
+        return jnp.ravel(r) / jnp.sqrt(states.shape[0])
+    return objective.residuals(states, controls, end, reads_states)
+
+
+def animation_function(emulator: Planner, controller: Controller, objective, initial_state=None):
     """`(variables, initial_state, start, goal[, offsets]) -> (J, states)`: emulate the
     animation of the controls from super step `start` on (from `initial_state` there), each
     step corrected by `offsets` where given (`AbstractEmulator.offsets`), and score it.
@@ -151,7 +179,7 @@ def animation_function(emulator: AbstractEmulator, controller: Controller, objec
 
     def animate(variables, s0, start, goal, offsets=None):
         controls, states = _emulate(emulator, controller, variables, s0, start, offsets)
-        return objective_of(goal)(states, controls, steps - start), states
+        return _score(objective_of(goal), states, controls, steps - start), states
 
     if initial_state is None:
         return animate
@@ -159,7 +187,7 @@ def animation_function(emulator: AbstractEmulator, controller: Controller, objec
     return lambda variables: animate(variables, jnp.asarray(initial_state, jnp.float32), 0, no_goal)
 
 
-def _residual_function(emulator: AbstractEmulator, controller: Controller, objective, jacobian: str = "forward"):
+def _residual_function(emulator: Planner, controller: Controller, objective, jacobian: str = "forward"):
     """`(variables, initial_state, start, goal[, offsets]) -> ((J, states), (r, dr/dvariables))`,
     the Jacobian flattened to `(residuals, variables)`, taken as `jacobian` says (`JACOBIANS`;
     in reverse mode the rows of the terms that read the states come first)."""
@@ -170,7 +198,7 @@ def _residual_function(emulator: AbstractEmulator, controller: Controller, objec
 
     def residuals(flat, s0, start, goal, offsets, reads_states=None):
         controls, states = _emulate(emulator, controller, flat.reshape(controller.shape), s0, start, offsets)
-        r = objective_of(goal).residuals(states, controls, steps - start, reads_states)
+        r = _residuals(objective_of(goal), states, controls, steps - start, reads_states)
         return r, (r, states)
 
     def of_controls(flat, start, goal):
@@ -196,7 +224,7 @@ def _residual_function(emulator: AbstractEmulator, controller: Controller, objec
     return evaluate
 
 
-def jacobian_mode(emulator: AbstractEmulator, controller: Controller, objective, goal_size: int = 0) -> str:
+def jacobian_mode(emulator: Planner, controller: Controller, objective, goal_size: int = 0) -> str:
     """The cheaper mode of Levenberg-Marquardt's Jacobian (`JACOBIANS`) for this problem:
     "reverse" where the terms that read the states have fewer than half as many residuals as
     there are variables (the truck's and the pendulum's final-state goals: 7 and 6 rows against
@@ -208,13 +236,13 @@ def jacobian_mode(emulator: AbstractEmulator, controller: Controller, objective,
         controls, states = _emulate(emulator, controller, jnp.zeros(controller.shape, jnp.float32),
                                     jnp.zeros(emulator.layout.state.size, jnp.float32), 0)
         objective_now = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
-        return objective_now.residuals(states, controls, steps, reads_states=True)
+        return _residuals(objective_now, states, controls, steps, reads_states=True)
 
     variables = controller.shape[0] * controller.shape[1]
     return "reverse" if 2 * jax.eval_shape(rows).shape[0] < variables else "forward"
 
 
-def synthesis_function(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
+def synthesis_function(emulator: Planner, controller: Controller, objective, method: str = "momentum",
                        goal_size: int = 0, corrected: bool = False, jacobian: str = "forward") -> tuple[Callable, tuple]:
     """The synthesis function that `compile_synthesis` compiles, uncompiled, and example
     arguments of its shapes (zeros)."""
@@ -228,11 +256,12 @@ def synthesis_function(emulator: AbstractEmulator, controller: Controller, objec
     args: tuple = (jnp.zeros(controller.shape, jnp.float32), jnp.zeros(emulator.layout.state.size, jnp.float32),
                    jnp.int32(0), jnp.zeros(goal_size, jnp.float32))
     if corrected:
-        args += (jnp.zeros((controller.matrix.shape[0], emulator.layout.change_size), jnp.float32),)
+        members = (len(emulator.members),) if isinstance(emulator, Members) else ()
+        args += (jnp.zeros(members + (controller.matrix.shape[0], emulator.layout.change_size), jnp.float32),)
     return function, args
 
 
-def compile_synthesis(emulator: AbstractEmulator, controller: Controller, objective, method: str = "momentum",
+def compile_synthesis(emulator: Planner, controller: Controller, objective, method: str = "momentum",
                       goal_size: int = 0, corrected: bool = False,
                       compiler_options: dict[str, str | bool] | None = None, jacobian: str = "forward"):
     """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
@@ -278,7 +307,7 @@ class _LevenbergMarquardt:
         return v + step.reshape(v.shape).astype(v.dtype)
 
 
-def synthesise(emulator: AbstractEmulator, controller: Controller,
+def synthesise(emulator: Planner, controller: Controller,
                objective: Objective | Callable[[jnp.ndarray], Objective], initial_state,
                settings: SynthesisSettings, *, success: Callable[[np.ndarray], bool] | None = None,
                initial_variables=None, start: int = 0, goal=None, compiled=None, offsets=None,
@@ -286,7 +315,8 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     """Find control variables minimising `objective` over the emulated animation from
     `initial_state`, by the update rule, rates and budget of `settings`.
 
-    `success(states) -> bool` stops the run as soon as the emulated animation meets the goal;
+    `success(states) -> bool` stops the run as soon as the emulated animation meets the goal
+    (on `Members`, `states` holds every member's, `(M, steps + 1, S)`);
     `settings.converged_below` (for objectives without a goal state) stops it once the best
     objective improved by less than that fraction of its magnitude over the last 3
     iterations. A NaN or infinite objective stops the run with a message and keeps the best
@@ -294,7 +324,8 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     remainder from super step `start` (`initial_state` is the state there); `compiled` reuses
     a `compile_synthesis` result. `objective` is an `Objective`, or a task's
     `goal -> Objective` with `goal` given. `offsets` `(steps, D)` correct each emulated step
-    (`AbstractEmulator.offsets`; a given `compiled` must be `corrected` then).
+    (`AbstractEmulator.offsets`, on `Members` `(M, steps, D)`; a given `compiled` must be
+    `corrected` then).
     """
     method, learning_rate, momentum = settings.method, settings.learning_rate, settings.momentum
     iterations, converged_below = settings.iterations, settings.converged_below
@@ -320,7 +351,7 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     with tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress) as bar:
         for i in range(iterations):
             (value, states), grad = value_and_grad(v, s0, start_index, goal, *extra)
-            value, states = float(value), np.asarray(states)[: end + 1]
+            value, states = float(value), np.asarray(states)[..., : end + 1, :]
             grad = jax.tree.map(np.asarray, grad)
             if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
                 message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
@@ -353,8 +384,10 @@ def synthesise(emulator: AbstractEmulator, controller: Controller,
     _, variables, states = best
     if states is None:
         raise NeuroAnimatorError(message)
+    states = np.asarray(states)
     return Synthesis(
         variables=np.asarray(variables), controls=np.asarray(controller.controls(variables)),
-        states=np.asarray(states), history=history, iterations=len(history), seconds=seconds,
+        states=states[0] if states.ndim == 3 else states, history=history, iterations=len(history), seconds=seconds,
         compile_seconds=compile_seconds, succeeded=succeeded, message=message,
+        member_states=states if states.ndim == 3 else None,
     )

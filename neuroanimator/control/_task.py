@@ -43,7 +43,10 @@ class EmulatorSettings:
     way from the seeds after its own (data and weights); correction turns to the next when one's
     corrected controller misses the goal (`solve(members=)`); `ensemble`: plan on the mean of
     the `members` emulators (`emulator.Ensemble`), correction turning to each of them in turn
-    where the mean's corrected controller misses; `calibrate`: correct each super step of the
+    where the mean's corrected controller misses; `each`: plan on every one of the `members`
+    kept apart instead (`emulator.Members`: the mean of their objectives, each on its own
+    emulated animation, the goal met on every one), correction correcting each by the same
+    replays and then turning to each of them in turn; `calibrate`: correct each super step of the
     plans by the planning emulator's mean error there along replays of plans for goals of its
     own (`control.calibrate`; None: not)."""
 
@@ -55,11 +58,14 @@ class EmulatorSettings:
     members: int = dataclasses.field(default=1, metadata=Range(1, 100, integer=True).field())
     ensemble: bool = False
     calibrate: CalibrateSettings | None = None
+    each: bool = False
 
     def __post_init__(self):
         check_fields(self)
         if self.refine_rollout is not None and self.rollout is None:
             raise ValueError("refine_rollout refines an emulator trained through rollouts: give rollout too")
+        if self.each and (self.ensemble or self.calibrate is not None):
+            raise ValueError("each plans on the members kept apart: not with ensemble (their mean) or calibrate")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,6 +31,7 @@ from ._emulator import InputMajorLinear as InputMajorLinear
 from ._emulator import input_major as input_major
 from ._ensemble import Ensemble as Ensemble
 from ._hierarchical import HierarchicalEmulator as HierarchicalEmulator
+from ._members import Members as Members
 from ._transforms import ROUNDING_SPAN as ROUNDING_SPAN
 from ._transforms import AngleEmbedding as AngleEmbedding
 from ._transforms import TDelta as TDelta

@@ -17,6 +17,7 @@ from .._errors import NeuroAnimatorError
 from ..physics import AbstractFrame, Layout
 from ._base import AbstractEmulator
 from ._emulator import Emulator
+from ._members import check_one_model
 
 
 def _same_static(a, b) -> bool:
@@ -49,14 +50,8 @@ class Ensemble(AbstractEmulator):
         """The ensemble of emulators of one model (layout, `N` and simulator timestep); the
         first member's regularisation steps, where it has them, follow each mean step."""
         members = tuple(members)
-        if not members:
-            raise NeuroAnimatorError("an ensemble needs at least one emulator")
+        check_one_model(members)
         first = members[0]
-        for m in members[1:]:
-            if m.layout.to_json() != first.layout.to_json() or m.n != first.n or abs(m.simulator_dt - first.simulator_dt) > 1e-12:
-                raise NeuroAnimatorError(
-                    f"an ensemble's emulators must emulate one model at one super timestep: got N^{first.n} "
-                    f"(dt {first.simulator_dt:g}) and N^{m.n} (dt {m.simulator_dt:g}), or other state layouts")
         return cls(members=tuple(m.with_regulariser(None) for m in members), frame=first.frame,
                    layout=first.layout, n=first.n, simulator_dt=first.simulator_dt, regulariser=first.regulariser)
 

@@ -9,7 +9,7 @@ def _compile_section(result: dict, relative) -> str:
     rows = []
     for r in result["rows"]:
         e, f = r["emitters"]["elemental"], r["emitters"]["fusion"]
-        emulator = (f"mean of {r['members']}" if r["ensemble"] else
+        emulator = (f"mean of {r['members']}" if r["ensemble"] else f"each of {r['members']}" if r.get("each") else
                     f"1 (of {r['members']})" if r["members"] > 1 else "1")
         rows.append([r["task"], emulator, r["hidden"], r["method"], r["variables"], f"{r['operations']:,}",
                      r["first_compile_seconds"], e["compile_seconds"], f["compile_seconds"], e["iteration_seconds"] * 1e3,

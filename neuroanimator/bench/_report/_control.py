@@ -37,7 +37,10 @@ def _control_section(result: dict, relative) -> str:
             "that one synthesises and corrects its own plan; the best is kept, its replays and seconds "
             "counting every emulator tried (`emulators tried`: how many goals needed 1, 2, ... of them). A task "
             "that plans on the mean of its emulators (`emulator.Ensemble`, each step the mean of their steps; "
-            "`emulator` below) plans, re-plans and corrects on the mean first, then turns to each emulator."),
+            "`emulator` below) plans, re-plans and corrects on the mean first, then turns to each emulator; "
+            "one that plans on each of its emulators (`emulator.Members`: the mean of their objectives, each "
+            "on its own emulated animation, the goal met on every one) plans, re-plans and corrects on all of "
+            "them at once first, each corrected by the same replays, then turns to each emulator."),
         "",
         _prose(
             "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
@@ -72,6 +75,7 @@ def _control_section(result: dict, relative) -> str:
             tried = g.get("emulators_tried")
             members = len(t.get("emulator", {}).get("members") or [None])
             planner = (f"mean of {members}" if t.get("emulator", {}).get("ensemble") else
+                       f"each of {members}" if t.get("emulator", {}).get("each") else
                        "one" if members == 1 else f"one ({members - 1} more for correction)")
             calibration = t.get("emulator", {}).get("calibration")
             if calibration:
