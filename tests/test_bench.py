@@ -256,6 +256,17 @@ def test_bench_compile_times_both_emitters_of_the_same_function(tmp_path):
         elemental["compile_seconds"] + row["budget_iterations"] * elemental["iteration_seconds"])
     report = (tmp_path / "B.md").read_text()
     assert "## Compiling a plan" in report and "| pendulum-reach | 1 | 96 |" in report
+    # a run for one task keeps the other tasks' rows, each under the command that made it
+    saved = json.loads((tmp_path / "compile.json").read_text())
+    other = {**row, "task": "dolphin-swim", "command": "neuroanimator bench compile --tasks dolphin-swim"}
+    (tmp_path / "compile.json").write_text(json.dumps({**saved, "rows": [other]}))
+    assert main(["bench", "compile", "--tasks", "pendulum-reach", "--repeats", "1", "--calls", "2",
+                 "--out", str(tmp_path), "--report", str(tmp_path / "B.md")]) == 0
+    rows = json.loads((tmp_path / "compile.json").read_text())["rows"]
+    assert [r["task"] for r in rows] == ["dolphin-swim", "pendulum-reach"] and rows[0]["command"] == other["command"]
+    report = (tmp_path / "B.md").read_text()
+    assert report.index("`neuroanimator bench compile --tasks dolphin-swim`") < report.index("| dolphin-swim |") < \
+        report.index("| pendulum-reach |")
     # the lander plans on the mean of three, one frame for all, with calibration offsets
     lander_task = get_task("lander-land")
     planner, calibration, hidden = task_skeleton(lander_task, load_model("lander"))

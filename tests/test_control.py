@@ -735,6 +735,7 @@ def test_a_plan_on_each_member_scores_every_animation_and_meets_on_all(trained, 
     assert seen[0] == (2, task.steps + 1, active_model.layout.state.size) and not result.succeeded
     assert result.states.shape == (task.steps + 1, active_model.layout.state.size)
     np.testing.assert_allclose(result.states, result.member_states[0])
+    assert problem.replanner is emulator  # closed-loop re-plans, from the measured state, on the first
     plan = solve(problem, replan_every=5, correct=2, progress=False)
     assert plan.synthesis.member_states.shape[0] == 2
     assert not plan.synthesis.succeeded or all(

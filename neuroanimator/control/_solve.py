@@ -260,7 +260,7 @@ class TaskProblem:
         for start in range(every, steps, every):
             _, fine = self.physics(controls[start - every : start], state)
             state = fine[-1]
-            plan = synthesise(self.emulator, self.controller, self.objective_of, state, settings,
+            plan = synthesise(self.replanner, self.controller, self.objective_of, state, settings,
                               initial_variables=variables, start=start, goal=self.goal, compiled=compiled,
                               offsets=self.calibration, success=success, progress=False)
             total += plan.iterations
@@ -277,13 +277,23 @@ class TaskProblem:
         Otherwise the first synthesis' function."""
         if "replan" not in self._lazy:
             compiled, seconds, goal_size = self.compiled, 0.0, len(self.task.goal_names)
-            if self.method == "levenberg-marquardt" and \
-                    jacobian_mode(self.emulator, self.controller, self.objective_of, goal_size) == "reverse":
-                compiled, seconds = compile_synthesis(self.emulator, self.controller, self.objective_of, self.method,
+            planner = self.replanner
+            reverse = self.method == "levenberg-marquardt" and \
+                jacobian_mode(planner, self.controller, self.objective_of, goal_size) == "reverse"
+            if reverse or planner is not self.emulator:
+                compiled, seconds = compile_synthesis(planner, self.controller, self.objective_of, self.method,
                                                       goal_size, corrected=self.calibration is not None,
-                                                      jacobian="reverse")
+                                                      jacobian="reverse" if reverse else "forward")
             self._lazy.update(replan=compiled, replan_seconds=seconds)
         return self._lazy["replan"]
+
+    @property
+    def replanner(self) -> Planner:
+        """What closed-loop re-plans run on: the emulator planned on, or on `Members` the
+        first of them. A re-plan starts from the measured physical state, which corrects the
+        drift that planning on each member guards an open-loop plan against, and one member
+        takes half the time of two (docs/design.md, "Planning on each emulator")."""
+        return self.emulator.first if isinstance(self.emulator, Members) else self.emulator
 
     @property
     def replan_compile_seconds(self) -> float:
