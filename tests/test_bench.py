@@ -70,7 +70,9 @@ def test_table2_fields_and_ratio(options):
     assert main(["bench", "report", "--out", str(folder), "--report", str(folder / "R.md")]) == 0
     gpu = (folder / "R.md").read_text().split("## On a GPU")[1]
     assert "### Table 2: speed" in gpu and "Sweep: the emulator alone" in gpu
-    assert "simulated physical steps per second at 8 trajectories (pendulum-passive; target 1e+10: **not met**)" in gpu
+    fastest = max(saved["sweep"], key=lambda w: w["steps_per_second"])  # which size: the timing's, not the test's
+    assert (f"simulated physical steps per second at {fastest['trajectories']} trajectories (pendulum-passive; "
+            "target 1e+10: **not met**)") in gpu
     assert "### Training time of the benchmark emulators\n\nNot measured" in gpu
     assert main(["bench", "report", "--out", str(folder / "missing")]) != 0
 
