@@ -23,7 +23,7 @@ from .._errors import NeuroAnimatorError
 from ..emulator import Emulator
 from ..physics import load_model
 from ._machine import machine_info
-from ._options import BenchOptions, earlier_result, write_result
+from ._options import BenchOptions, earlier_result, with_origin, write_result
 from ._suite import default_spec
 
 # `run_compile`'s counts, checked by it and used by `neuroanimator bench compile`.
@@ -114,8 +114,7 @@ def run_compile(options: BenchOptions, *, tasks: tuple[str, ...], repeats: int =
             for task in tqdm(chosen, desc="bench compile", unit="task", disable=not options.progress)]
     # the other tasks' rows of the earlier result are kept, each with the run that made it
     earlier = earlier_result(options, "compile")
-    kept = [{"command": earlier.get("command"), **({"machine": earlier["machine"]} if "machine" in earlier else {}), **r}
-            for r in earlier.get("rows", []) if r["task"] not in tasks]
+    kept = [with_origin(r, earlier) for r in earlier.get("rows", []) if r["task"] not in tasks]
     result = {"command": options.command, "machine": machine_info(), "repeats": repeats, "calls": calls,
               "target_seconds": TARGET_SECONDS, "rows": kept + [{"command": options.command, **r} for r in rows]}
     write_result(options, "compile", result)

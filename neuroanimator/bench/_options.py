@@ -112,3 +112,13 @@ def earlier_result(options: BenchOptions, name: str) -> dict:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def with_origin(row: dict, earlier: dict) -> dict:
+    """A row kept from an earlier result, with the command and machine that produced it
+    (the earlier result's, unless the row names its own command)."""
+    if "command" not in row:
+        row = {"command": earlier.get("command"), **row}
+    if "machine" not in row and row["command"] == earlier.get("command"):
+        row = {"machine": earlier.get("machine"), **row}
+    return row
+
+

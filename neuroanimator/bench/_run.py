@@ -16,7 +16,7 @@ from ..physics import DolphinModel, LocalFrame, load_model
 from ..render import pyplot, save_figure
 from . import _fig12, _table2
 from ._machine import machine_info, matmul_gflops
-from ._options import BenchOptions, earlier_result, variants, write_result
+from ._options import BenchOptions, earlier_result, variants, with_origin, write_result
 from ._suite import MODELS, task_emulator, task_emulators
 
 
@@ -24,21 +24,11 @@ def _bar(options: BenchOptions, total: int, desc: str):
     return tqdm(total=total, desc=desc, unit="emulator", disable=not options.progress, position=0)
 
 
-def _with_origin(row: dict, earlier: dict) -> dict:
-    """A row kept from an earlier result, with the command and machine that produced it
-    (the earlier result's, unless the row names its own command)."""
-    if "command" not in row:
-        row = {"command": earlier.get("command"), **row}
-    if "machine" not in row and row["command"] == earlier.get("command"):
-        row = {"machine": earlier.get("machine"), **row}
-    return row
-
-
 def _merged_rows(options: BenchOptions, name: str, rows: list[dict], key: str = "rows") -> list[dict]:
     """This run's rows after the earlier result's rows of the models not run now (each row
     keeps the command that produced it)."""
     earlier = earlier_result(options, name)
-    kept = [_with_origin(r, earlier) for r in earlier.get(key, []) if r["model"] not in options.models]
+    kept = [with_origin(r, earlier) for r in earlier.get(key, []) if r["model"] not in options.models]
     return kept + [{"command": options.command, **r} for r in rows]
 
 
@@ -367,12 +357,12 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
                 bar.update(1)
     earlier = earlier_result(options, "fig12")
     # The models not run now keep their earlier curves (each with the command that made it).
-    kept = {m: {n: _with_origin(v, earlier) for n, v in by_n.items()}
+    kept = {m: {n: with_origin(v, earlier) for n, v in by_n.items()}
             for m, by_n in earlier.get("models", {}).items() if m not in models}
     models = {**kept, **{m: {n: {"command": options.command, **v} for n, v in by_n.items()} for m, by_n in models.items()}}
-    floors = {**{m: _with_origin(v, earlier) for m, v in earlier.get("floor", {}).items() if m not in floors}, **floors}
+    floors = {**{m: with_origin(v, earlier) for m, v in earlier.get("floor", {}).items() if m not in floors}, **floors}
     if flight is None and "lander_flight" in earlier:
-        flight = _with_origin(earlier["lander_flight"], earlier)
+        flight = with_origin(earlier["lander_flight"], earlier)
     plot = plot_fig12(models, options.out / "fig12.png")
     groups_plot = plot_fig12_groups(models, floors, flight, options.out / "fig12_groups.png")
     result = {"command": options.command, "machine": machine_info(), "trials": trials, "seconds": seconds,

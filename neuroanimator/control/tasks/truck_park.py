@@ -80,7 +80,7 @@ TRUCK_PARK = Task(
     # windows of its own plans' replays (half the windows), 2 rounds: open loop, `bench
     # control`'s 20 random goals met 8 instead of 2 (docs/design.md, "Refinement through rollouts").
     # Plans are made on both at once, each emulating the drive on its own (`each`): on 40 goals
-    # of a stream of their own, open loop met 22 against 12 planned on the first alone and 13 on
+    # of a stream of their own, open loop met 21 against 12 planned on the first alone and 13 on
     # the mean of the two (docs/design.md, "Planning on each emulator").
     emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT,
                               refine_rollout=RefineSettings(rounds=2, goals=16, share=0.5, epochs=60), members=2,
