@@ -199,3 +199,44 @@ def test_control_travel_runs_end_to_end_with_a_baseline(crawler, crawler_file, c
     assert meta["n"] == 5 and arrays["controls"].shape == (40, 2)
     states = replay(crawler, arrays["initial_state"], arrays["controls"], meta["n"])
     assert states[-1, 0] - states[0, 0] == pytest.approx(summary["open_loop"]["errors"]["distance"], abs=1e-9)
+
+
+def test_control_members_plans_on_each_of_the_tasks_own_emulators(crawler, crawler_file, crawler_checkpoint,
+                                                                  tmp_path, capsys, monkeypatch):
+    """`--members 2 --each`: the task's own first emulator and one more from the next seed,
+    planned on together; the options that name emulators themselves are refused."""
+    from neuroanimator import bench
+    from neuroanimator.emulator import load_checkpoint
+
+    second = tmp_path / "second.npz"
+    train(generate(crawler, 5, 300, seed=1, progress=False), second,
+          TrainConfig(hidden=8, max_epochs=2, patience=2, seed=1), progress=False)
+    files = {0: crawler_checkpoint, 1: second}
+    asked = []
+
+    def own(task, cache, *, seed=0, **kwargs):  # the task's emulator of `seed`, as the cache would give it
+        asked.append(seed)
+        return load_checkpoint(files[seed])[0], {"path": str(files[seed])}
+
+    monkeypatch.setattr(bench, "task_emulator", own)
+    monkeypatch.setattr(bench, "task_emulators",
+                        lambda task, cache, *, seed=0, members=None, **kw: [own(task, cache, seed=seed + k)
+                                                                            for k in members])
+    out = tmp_path / "each"
+    base = ["control", "travel", "--model", str(crawler_file), "--seconds", "2", "--iterations", "4", "--no-video",
+            "--no-compilation-cache"]
+    assert main([*base, "--members", "2", "--each", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert asked == [0, 1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["emulator"] == str(crawler_checkpoint) and summary["each"] is True
+    assert summary["members"] == "the task's other emulators"
+
+    def error(*argv) -> str:
+        return _error(capsys, *base, *argv, "--out", str(tmp_path / "refused"))
+
+    assert "the others serve --each, --ensemble or --correct" in error("--members", "2")
+    assert "not with --checkpoint" in error("--members", "2", "--each", "--checkpoint", str(crawler_checkpoint))
+    assert "not with --member" in error("--members", "2", "--each", "--member", str(second))
+    assert "--members" in error("--members", "0")
+    assert not (tmp_path / "refused").exists()

@@ -25,6 +25,7 @@ def add_parser(sub):
         SOLVE_RANGES,
         TASK_FACTORIES,
         TASKS,
+        EmulatorSettings,
         RefineSettings,
         SynthesisSettings,
     )
@@ -91,6 +92,14 @@ def add_parser(sub):
                         "synthesising and correcting its own plan; the best on physics is kept. Default: the "
                         "task's other emulators where it has more than one (" + (ensembles or "none does") +
                         "; each trained on first use)")
+    p.add_argument("--members", type=field_argument(EmulatorSettings, "members", optional=True), default=None,
+                   metavar="K",
+                   help="how many of the task's own emulators to use: the first and K - 1 more, trained in --cache "
+                        "on first use from the seeds after --seed, which --correct turns to and --each or "
+                        "--ensemble plan on (default: the task's: " + (ensembles or "none has more than one") + "; one for "
+                        "the others). Planning on each of two made travel's plans keep more of their promise on "
+                        "physics (docs/design.md, Tasks for any model); not with --checkpoint or --member, "
+                        "which name the emulators themselves")
     p.add_argument("--ensemble", action=argparse.BooleanOptionalAction, default=None,
                    help="plan on the mean of the emulators (each step the mean of their steps): the first and "
                         "the --member ones, or the task's own where it has several; with --correct, correction "
@@ -193,6 +202,19 @@ def _task(args):
             raise NeuroAnimatorError(f"--n {n}: {args.checkpoint} has super timestep N^{checkpoint[0].n}")
         n = checkpoint[0].n
     return task_for(args.task, model, seconds=args.seconds, n=n, joints=args.joints), checkpoint
+
+
+def _with_members(task, args):
+    """The task with `--members` of its own emulators (as it is without the option); a
+    one-line error with the options that name the emulators instead."""
+    if args.members is None:
+        return task
+    for option, given in (("--checkpoint", args.checkpoint), ("--member", args.member), ("--refine", args.refine)):
+        if given:
+            raise NeuroAnimatorError(f"--members counts the task's own emulators: not with {option}"
+                                     + (", which names them" if option != "--refine" else
+                                        ", which fine-tunes one"))
+    return dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, members=args.members))
 
 
 def _several(task, args, option: str, given: bool | None, default: bool, what: str) -> bool:
@@ -382,7 +404,11 @@ def run(args):
     if args.member and not (args.correct or args.ensemble or args.each):
         raise NeuroAnimatorError("--member is an emulator that correction turns to or the ensemble averages: "
                                  "add --correct R, --ensemble or --each")
+    task = _with_members(task, args)
     ensemble, each = _plan_on(task, args)
+    if args.members and args.members > 1 and not (ensemble or each or args.correct):
+        raise NeuroAnimatorError(f"--members {args.members}: the others serve --each, --ensemble or --correct; "
+                                 "add one of them")
     model, emulator, source, origin = _control_emulator(task, args, checkpoint)
     method = args.method or task.synthesis.method
     if not args.no_compilation_cache:
