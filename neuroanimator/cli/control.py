@@ -98,7 +98,7 @@ def add_parser(sub):
                         "on first use from the seeds after --seed, which --correct turns to and --each or "
                         "--ensemble plan on (default: the task's: " + (ensembles or "none has more than one") + "; one for "
                         "the others). Planning on each of two made travel's plans keep more of their promise on "
-                        "physics (docs/design.md, Tasks for any model); not with --checkpoint or --member, "
+                        "physics (docs/design.md, Correcting the plan with physical replays); not with --checkpoint or --member, "
                         "which name the emulators themselves")
     p.add_argument("--ensemble", action=argparse.BooleanOptionalAction, default=None,
                    help="plan on the mean of the emulators (each step the mean of their steps): the first and "
@@ -209,11 +209,11 @@ def _with_members(task, args):
     one-line error with the options that name the emulators instead."""
     if args.members is None:
         return task
-    for option, given in (("--checkpoint", args.checkpoint), ("--member", args.member), ("--refine", args.refine)):
+    for option, given, why in (("--checkpoint", args.checkpoint, "which names them"),
+                               ("--member", args.member, "which names them"),
+                               ("--refine", args.refine, "which fine-tunes one")):
         if given:
-            raise NeuroAnimatorError(f"--members counts the task's own emulators: not with {option}"
-                                     + (", which names them" if option != "--refine" else
-                                        ", which fine-tunes one"))
+            raise NeuroAnimatorError(f"--members counts the task's own emulators: not with {option}, {why}")
     return dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, members=args.members))
 
 
