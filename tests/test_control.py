@@ -459,6 +459,33 @@ def test_lander_objective_wants_it_landed_before_the_end(lander):
     assert float(objective(jnp.asarray(late), controls)) > float(objective(jnp.asarray(early), controls))
 
 
+def test_lander_objective_wants_its_engines_off_once_landed(lander):
+    """Standing on the goal for the last 2 s, the lander on hover thrust or with an attitude
+    thruster on costs more than with its engines off; thrust earlier in the flight is priced
+    only by the effort term, as before."""
+    task = get_task("lander-land")
+    goal = np.array([2.0, 1.0, 0.0], np.float32)
+    objective = task.objective(lander, jnp.asarray(goal))
+    states = np.zeros((41, 13), np.float32)
+    states[:, 3] = 1.0
+    states[:, 2] = np.linspace(8.0, _lander_rest_height(lander), 41)
+    states[:, :2] = np.linspace(0, 1, 41)[:, None] * goal[:2]
+    states[30:, :3] = [goal[0], goal[1], _lander_rest_height(lander)]
+    states = jnp.asarray(states)
+
+    def cost(controls):
+        return float(objective(states, jnp.asarray(controls)))
+
+    off = np.zeros((40, 4), np.float32)
+    off[:30, 0] = 0.5
+    hover, roll, early = off.copy(), off.copy(), off.copy()
+    hover[36:, 0] = 0.5
+    roll[38, 1] = 1.0
+    early[10, 1] = 1.0
+    assert cost(hover) > cost(off) + 1.0 and cost(roll) > cost(off) + 1.0
+    assert cost(early) - cost(off) < 0.01
+
+
 def test_lander_landings_on_an_emulator_count_against_its_own_ground(lander, lander_emulator):
     """Synthesis judges an emulated landing against where that emulator stands (its ground
     sits off the real one), the physical replay against the real standing height."""

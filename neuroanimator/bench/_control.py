@@ -81,13 +81,17 @@ def fig14(options, emulator, model, *, iterations: int = 60,
     at 1.5x that rate (the paper's ratio), the best momentum run, and Levenberg-Marquardt."""
     task = get_task(FIG14_TASK)
     never = lambda states: False
-    problems = {m: TaskProblem(task, model, emulator, task.default_goal, m) for m in ("gradient-descent", "momentum")}
+    problems = {m: TaskProblem(task, model, emulator, task.default_goal, m)
+                for m in ("gradient-descent", "momentum", "levenberg-marquardt")}
+    # One run from the zero controller each, as the paper plots: a given start turns off the
+    # task's restarts, which a run that never meets its goal would otherwise go on to.
+    zero = np.zeros(problems["momentum"].controller.shape, np.float32)
 
-    def run(method, eta):
+    def run(method, eta=None):
         return problems[method].synthesise(learning_rate=eta, momentum=0.5, iterations=iterations,
-                                           success=never).history
+                                           success=never, initial_variables=zero).history
 
-    trials = {(m, eta): run(m, eta) for m in problems for eta in rates}
+    trials = {(m, eta): run(m, eta) for m in ("gradient-descent", "momentum") for eta in rates}
     lowest = lambda key: min(trials[key], default=np.inf)
     best_plain = min(rates, key=lambda e: lowest(("gradient-descent", e)))
     trials["momentum", 1.5 * best_plain] = run("momentum", 1.5 * best_plain)
@@ -96,8 +100,7 @@ def fig14(options, emulator, model, *, iterations: int = 60,
         f"gradient descent, best eta {best_plain:g}": trials["gradient-descent", best_plain],
         f"momentum, eta {1.5 * best_plain:g} (1.5x), alpha 0.5": trials["momentum", 1.5 * best_plain],
         f"momentum, best eta {best_momentum:g}, alpha 0.5": trials["momentum", best_momentum],
-        "Levenberg-Marquardt (ours)": TaskProblem(task, model, emulator, task.default_goal, "levenberg-marquardt")
-        .synthesise(iterations=iterations, success=never).history,
+        "Levenberg-Marquardt (ours)": run("levenberg-marquardt"),
     }
     path = plot_convergence(runs, options.out / "fig14.png",
                             title="Fig. 14: lander-land, objective on the emulator per iteration")

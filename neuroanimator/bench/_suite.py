@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import jax.numpy as jnp
 from tqdm.auto import tqdm
 
 from .. import _io
@@ -377,8 +378,10 @@ def task_calibration(task, model, emulator: Planner, paths: Sequence[str], cache
     if task.emulator.calibrate is None:
         return None, None
     settings = dataclasses.replace(task.emulator.calibrate, seed=seed)
+    # The offsets come from plans, so they depend on the objective's terms as well.
+    terms = task.objective(model, jnp.asarray(task.default_goal, jnp.float32))
     key = _key({"task": task.name, "emulators": [Path(p).name for p in paths], "method": task.synthesis.method,
-                "calibrate": settings.to_json()})
+                "calibrate": settings.to_json(), "objective": [list(terms.names), list(terms.weights)]})
     path = Path(cache_dir) / f"{cache_stem(model.name)}-N{task.n}-{task.name}-calibration-{key}.npz"
     if path.exists() and not retrain:
         try:

@@ -1,7 +1,7 @@
 """`lander-land`: the lander, hovering 8 m up at the origin, must touch down softly at a goal
-position and heading, upright, and stand there still for the last 2 s. Its objective prices
-the touchdown speed the lander would reach inside a super step (the emulator sees only the
-super steps, 0.5 s apart)."""
+position and heading, upright, and stand there still, its engines off, for the last 2 s. Its
+objective prices the touchdown speed the lander would reach inside a super step (the emulator
+sees only the super steps, 0.5 s apart)."""
 
 from __future__ import annotations
 
@@ -109,6 +109,22 @@ def _landed(residuals):
     return Squares(term)
 
 
+def _idle(low, high, scale):
+    """Engines off once landed: every control over the last `_LANDED_STEPS` super steps
+    small (RMS over them, in units of `scale` of its half range). A lander left standing on
+    hover thrust is nearly weightless on its legs, and the emulator, which sees contacts only
+    at the super steps, cannot tell it the attitude thrusts that tip it: closed loop, re-plans
+    from the landed state kept the main engine near hover and the attitude thrusters at full
+    and tipped the lander over on a leg (docs/design.md, "Engines off once landed")."""
+    half = 0.5 * (jnp.asarray(high) - jnp.asarray(low))
+    back = jnp.arange(1, _LANDED_STEPS + 1)
+
+    def residuals(states, controls, end):
+        return controls[end - back] / (half * scale) / jnp.sqrt(float(_LANDED_STEPS))
+
+    return Squares(residuals, reads_states=False)
+
+
 def _objective(model, goal):
     layout = model.layout
     p, q, v, w = layout.frame.root
@@ -122,6 +138,7 @@ def _objective(model, goal):
         rest=(1.0, _landed(lambda s: s[:, v:v + 6] / 0.1)),
         touchdown=(1.0, _soft_touchdown(model, rest, 0.3, 0.2)),
         steady=(1.0, _steady_attitude(q, w, 0.1, 0.3)),
+        idle=(1.0, _idle(layout.control.low, layout.control.high, 0.1)),
     )
 
 
@@ -176,6 +193,7 @@ LANDER_LAND = Task(
     # Far off, turned round.
     hard_goal=(-7.0, 6.0, -2.8),
     # Closed loop, 10 iterations a re-plan: on the calibrated mean, 18 of the 20 random goals
-    # met against 14 with 5 (on 20 goals of another seed, 19 and 19; docs/design.md, Calibration).
+    # met against 14 with 5 (on 20 goals of another seed, 19 and 19; docs/design.md, Calibration);
+    # with the engines off once landed, 20 of 20 on each of two streams of goals of their own.
     synthesis=SynthesisSettings(restarts=8, restart_scale=2.0, replan_iterations=10),
 )
