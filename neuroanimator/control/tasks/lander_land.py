@@ -192,8 +192,9 @@ LANDER_LAND = Task(
     # from 0.61 to 0.99, and it met 2 of 20 random goals closed loop (docs/design.md).
     # Far off, turned round.
     hard_goal=(-7.0, 6.0, -2.8),
-    # Closed loop, 10 iterations a re-plan: on the calibrated mean, 18 of the 20 random goals
-    # met against 14 with 5 (on 20 goals of another seed, 19 and 19; docs/design.md, Calibration);
-    # with the engines off once landed, 20 of 20 on each of two streams of goals of their own.
-    synthesis=SynthesisSettings(restarts=8, restart_scale=2.0, replan_iterations=10),
+    # Closed loop, 20 iterations a re-plan: with the engines off once landed, 20 of 20 random
+    # goals on each of two streams of goals of their own, as with 10, and the hard goal 0.39 m
+    # off, met (10: 0.72 m; 15: 0.53 m; docs/design.md, "Engines off once landed"). Before that
+    # term, 10 met 18 of 20 against 14 with 5 (docs/design.md, Calibration).
+    synthesis=SynthesisSettings(restarts=8, restart_scale=2.0, replan_iterations=20),
 )
