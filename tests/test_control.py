@@ -250,7 +250,7 @@ def test_task_settings_are_the_shipped_values():
     assert get_task("pendulum-reach").synthesis == dataclasses.replace(default, replan="on-miss")
     assert get_task("truck-park").synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0)
     assert get_task("lander-land").synthesis == dataclasses.replace(default, restarts=8, restart_scale=2.0,
-                                                                    replan_iterations=10)
+                                                                    replan_iterations=20)
     for name in ("pendulum-reach", "truck-park", "lander-land"):
         assert not get_task(name).emulator.regularise
     assert get_task("pendulum-reach").emulator.refine == get_task("truck-park").emulator.refine == RefineSettings()
