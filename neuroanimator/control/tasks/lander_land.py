@@ -113,7 +113,7 @@ def _idle(low, high, scale):
     """Engines off once landed: every control over the last `_LANDED_STEPS` super steps
     small (RMS over them, in units of `scale` of its half range). A lander left standing on
     hover thrust is nearly weightless on its legs, and the emulator, which sees contacts only
-    at the super steps, cannot tell it the attitude thrusts that tip it: closed loop, re-plans
+    at the super steps, does not predict how attitude thrust then tips it: closed loop, re-plans
     from the landed state kept the main engine near hover and the attitude thrusters at full
     and tipped the lander over on a leg (docs/design.md, "Engines off once landed")."""
     half = 0.5 * (jnp.asarray(high) - jnp.asarray(low))
