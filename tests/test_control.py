@@ -711,7 +711,11 @@ def test_correction_turns_to_the_other_emulators_while_the_goal_is_missed(traine
     both = solve(bad, correct=8, correct_iterations=5, members=[good], progress=False)
     kept = both.corrected
     assert kept.met and kept.member == 1 and kept.members == 2
-    assert kept.replays == alone.replays + member.replays and kept.seconds > member.seconds
+    # the cost counts both: replays and iterations add up exactly; the seconds (measured in
+    # this one run, not compared across runs) go beyond the first emulator's synthesis
+    assert kept.replays == alone.replays + member.replays
+    assert kept.iterations == alone.iterations + member.iterations
+    assert kept.seconds > both.synthesis.seconds > 0
     np.testing.assert_allclose(kept.controls, member.controls)
     np.testing.assert_allclose(kept.states, bad.physics(kept.controls)[0], atol=1e-9)
     assert both.corrected_plan is not None and not np.allclose(both.corrected_plan, both.synthesis.states)
