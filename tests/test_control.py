@@ -543,6 +543,38 @@ def test_dolphin_swim_synthesises_replays_and_compares_with_the_plan(dolphin, ti
     np.testing.assert_allclose(states, result.open_loop.states, atol=1e-9)
 
 
+def test_correction_without_a_goal_state_stops_once_its_replays_stop_improving(dolphin, tiny_emulator, monkeypatch):
+    """A task with no goal state (`dolphin-swim`) spends its correction's replays while they
+    improve: it stops after `REFUSALS` refused in a row, never before, and keeps the best."""
+    from neuroanimator.control import _solve
+
+    task = get_task("dolphin-swim")
+    problem = TaskProblem(task, dolphin, tiny_emulator, [0.3], task.synthesis.method)
+    scores, replay = [], TaskProblem.replay
+
+    def recorded(self, *args, **kwargs):
+        r = replay(self, *args, **kwargs)
+        scores.append(_solve._rank(task, r))  # met first, then the objective on physics
+        return r
+
+    monkeypatch.setattr(TaskProblem, "replay", recorded)
+    budget = 40
+    result = solve(problem, iterations=6, correct=budget, correct_iterations=3, progress=False)
+    # the plain open-loop replay is the correction's first; each later one is refused where it
+    # does no better than the best before it
+    assert result.corrected.replays == len(scores) and _solve._rank(task, result.corrected) == min(scores)
+    refused = [s >= min(scores[:i]) for i, s in enumerate(scores) if i > 0]
+    assert not all(refused) and any(refused[:-_solve.REFUSALS])  # a refusal, then a replay kept
+    runs, longest = 0, 0
+    for r in refused:
+        runs = runs + 1 if r else 0
+        longest = max(longest, runs)
+    assert longest <= _solve.REFUSALS
+    if len(scores) < budget:  # stopped early: the last REFUSALS were refused, and only they in a row
+        assert len(refused) >= _solve.REFUSALS and all(refused[-_solve.REFUSALS:])
+    assert len(scores) < budget  # the tiny emulator's plans stop improving well within 40 replays
+
+
 def test_refinement_adds_the_replays_transitions_and_never_the_benchmarks_goals(trained, small_dataset,
                                                                                 active_model, monkeypatch):
     """Each round synthesises for its goals on the emulator, replays the controller and its

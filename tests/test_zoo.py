@@ -111,10 +111,11 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     assert trip["met"] == (trip["shortfall"] <= 0.2)  # the task's own test: 80% of a plan that went somewhere
     assert trip["shortfall"] == pytest.approx(max(0.0, 1 - trip["open_loop"] / trip["planned"])) or (
         trip["shortfall"] == float("inf"))
-    # corrected with physical replays: travel has no goal state, so it spends all ten, and its
-    # baselines get ten times the corrected synthesis' time
+    # corrected with physical replays: travel has no goal state, so it spends up to ten while they
+    # improve (at least the plain replay and the refused run that ends it), and its baselines get
+    # ten times the corrected synthesis' time
     fixed = trip["corrected"]
-    assert fixed["replays"] == 10 and fixed["baseline_seconds"] == pytest.approx(10 * fixed["seconds"])
+    assert 1 + 3 <= fixed["replays"] <= 10 and fixed["baseline_seconds"] == pytest.approx(10 * fixed["seconds"])
     assert set(fixed["baselines"]) == set(trip["baselines"]) and fixed["seconds"] > trip["synthesis_seconds"]
     again = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False,
                     travel=False, **FAST)

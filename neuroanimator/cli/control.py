@@ -80,7 +80,8 @@ def add_parser(sub):
                    help="correct the open-loop controller with up to R replays of it on the physical model (the "
                         "model-bias correction of Abbeel et al. 2006): each replay's differences from the emulator's "
                         "steps are added to them, and synthesis goes on through the corrected emulator, until a "
-                        "replay meets the goal. The controller stays open loop; 0, the default: none, as in the "
+                        "replay meets the goal (a task without a goal state, such as travel: until 3 replays in "
+                        "a row do no better than the best). The controller stays open loop; 0, the default: none, as in the "
                         "paper. The controller written is the corrected one")
     p.add_argument("--correct-iterations", type=SOLVE_RANGES["correct_iterations"].argument(), default=5,
                    help="synthesis iterations per correction (default 5)")

@@ -64,6 +64,9 @@ class TaskResult:
 
 
 RESTART_SEED = 4242  # the fixed random starts of `SynthesisSettings.restarts`
+# A correction without a goal state stops after this many replays refused in a row: the
+# corrected emulator's step, its half and its quarter all did worse on physics than the best.
+REFUSALS = 3
 
 
 def _has_goal_state(task: Task) -> bool:
@@ -334,7 +337,9 @@ class TaskProblem:
         motion. A replay that does worse than the best so far (met first, then the objective
         on physics) is refused, and the step halved for the next. A task with a goal state
         stops once a replay meets it; one without (`travel`, `dolphin-swim`) spends its
-        replays. Each replay's errors are measured against the corrected emulator's animation
+        replays while they improve, stopping after `REFUSALS` refused in a row (the step
+        and its halves do no better along the corrected emulator's direction: the halves
+        only come back towards the best). Each replay's errors are measured against the corrected emulator's animation
         of its controls (the first: against `planned`). `first`: the replay of `variables`,
         where already made (it counts as one)."""
         synthesis, offsets_of = self._corrected_functions()
@@ -343,11 +348,11 @@ class TaskProblem:
         t = time.perf_counter()
         variables = np.asarray(variables, np.float32)
         best = first if first is not None else self.replay(self.controls(variables), 0.0, 0, planned)
-        used, total, step = 1, 0, None
+        used, total, step, refused = 1, 0, None, 0
         rank = lambda r: _rank(self.task, r)
         s0, start = np.asarray(self.initial_state, np.float32), np.int32(0)
         goal = np.asarray(self.goal, np.float32)
-        while used < replays and not (goal_state and best.met):
+        while used < replays and not (goal_state and best.met) and (goal_state or refused < REFUSALS):
             if step is None:  # synthesise along the best replay so far
                 offsets = np.asarray(offsets_of(np.asarray(best.states, np.float32),
                                                 np.asarray(best.controls, np.float32)))
@@ -362,9 +367,9 @@ class TaskProblem:
             trial = self.replay(self.controls(variables + step), 0.0, 0, promised)
             used += 1
             if rank(trial) < rank(best):
-                variables, best, step = variables + step, trial, None
+                variables, best, step, refused = variables + step, trial, None, 0
             else:
-                step = 0.5 * step
+                step, refused = 0.5 * step, refused + 1
         return dataclasses.replace(best, seconds=time.perf_counter() - t, iterations=total, replays=used,
                                    variables=variables)
 
