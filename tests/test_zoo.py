@@ -10,6 +10,7 @@ import pytest
 from neuroanimator.bench import BenchOptions, run_zoo
 from neuroanimator.bench._zoo import travel_row, valid_horizon
 from neuroanimator.cli import main
+from neuroanimator.control import REFUSALS
 from neuroanimator.data import generate, suggested_super_step
 from neuroanimator.physics import Layout, PlanarFrame, load_model, state_groups
 
@@ -115,7 +116,7 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     # improve (at least the plain replay and the refused run that ends it), and its baselines get
     # ten times the corrected synthesis' time
     fixed = trip["corrected"]
-    assert 1 + 3 <= fixed["replays"] <= 10 and fixed["baseline_seconds"] == pytest.approx(10 * fixed["seconds"])
+    assert 1 + REFUSALS <= fixed["replays"] <= 10 and fixed["baseline_seconds"] == pytest.approx(10 * fixed["seconds"])
     assert set(fixed["baselines"]) == set(trip["baselines"]) and fixed["seconds"] > trip["synthesis_seconds"]
     again = run_zoo(options, models=(str(walker_path),), trials=3, seconds=1.0, repeats=1, video=False,
                     travel=False, **FAST)

@@ -21,6 +21,7 @@ BASELINE_BUDGET = 10.0
 def add_parser(sub):
     from ..control import (
         METHODS,
+        REFUSALS,
         REPLAN,
         SOLVE_RANGES,
         TASK_FACTORIES,
@@ -80,9 +81,9 @@ def add_parser(sub):
                    help="correct the open-loop controller with up to R replays of it on the physical model (the "
                         "model-bias correction of Abbeel et al. 2006): each replay's differences from the emulator's "
                         "steps are added to them, and synthesis goes on through the corrected emulator, until a "
-                        "replay meets the goal (a task without a goal state, such as travel: until 3 replays in "
-                        "a row do no better than the best). The controller stays open loop; 0, the default: none, as in the "
-                        "paper. The controller written is the corrected one")
+                        f"replay meets the goal (a task without a goal state, such as travel: until {REFUSALS} "
+                        "replays in a row do no better than the best). The controller stays open loop; 0, the "
+                        "default: none, as in the paper. The controller written is the corrected one")
     p.add_argument("--correct-iterations", type=SOLVE_RANGES["correct_iterations"].argument(), default=5,
                    help="synthesis iterations per correction (default 5)")
     p.add_argument("--checkpoint", default=None, help="emulator checkpoint (default: the task's benchmark emulator)")

@@ -27,6 +27,7 @@ from ._refine_settings import RefineSettings as RefineSettings
 from ._replay import load_controller as load_controller
 from ._replay import replay as replay
 from ._replay import save_controller as save_controller
+from ._solve import REFUSALS as REFUSALS
 from ._solve import SOLVE_RANGES as SOLVE_RANGES
 from ._solve import TaskProblem as TaskProblem
 from ._solve import TaskResult as TaskResult

@@ -339,8 +339,8 @@ class TaskProblem:
         stops once a replay meets it; one without (`travel`, `dolphin-swim`) spends its
         replays while they improve, stopping after `REFUSALS` refused in a row (the step
         and its halves do no better along the corrected emulator's direction: the halves
-        only come back towards the best). Each replay's errors are measured against the corrected emulator's animation
-        of its controls (the first: against `planned`). `first`: the replay of `variables`,
+        only come back towards the best). Each replay's errors are measured against the
+        corrected emulator's animation of its controls (the first: against `planned`). `first`: the replay of `variables`,
         where already made (it counts as one)."""
         synthesis, offsets_of = self._corrected_functions()
         goal_state = _has_goal_state(self.task)
@@ -352,7 +352,7 @@ class TaskProblem:
         rank = lambda r: _rank(self.task, r)
         s0, start = np.asarray(self.initial_state, np.float32), np.int32(0)
         goal = np.asarray(self.goal, np.float32)
-        while used < replays and not (goal_state and best.met) and (goal_state or refused < REFUSALS):
+        while used < replays and not (best.met if goal_state else refused >= REFUSALS):
             if step is None:  # synthesise along the best replay so far
                 offsets = np.asarray(offsets_of(np.asarray(best.states, np.float32),
                                                 np.asarray(best.controls, np.float32)))

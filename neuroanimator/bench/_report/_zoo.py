@@ -88,10 +88,13 @@ def _travel_section(result: dict, relative) -> list[str]:
               f"[mp4]({relative(r['video'])})" if r.get("video") else None] for r in rows]), ""]
         corrected = [r for r in rows if r.get("corrected")]
         if corrected:
+            from ...control import REFUSALS
+
             text += [_prose(
                 f"Corrected with physical replays (`--correct {TRAVEL_CORRECT['correct']} --correct-iterations "
                 f"{TRAVEL_CORRECT['correct_iterations']}`; `travel` has no goal state, so it spends them while they "
-                "improve, stopping after 3 refused in a row, and keeps the best on physics): the plan the corrected emulator promised, what physics travelled replaying it "
+                f"improve, stopping after {REFUSALS} refused in a row, and keeps the best on physics): the plan the "
+                "corrected emulator promised, what physics travelled replaying it "
                 f"open loop, and the farthest baseline in {TRAVEL_BASELINE_FACTOR:g}x the corrected synthesis' time "
                 "(first synthesis and every replay)."), "", _table(
                 ["model", "replays", "seconds", "planned m", "physics open loop m", "kept", "met", "baseline s",
