@@ -173,7 +173,9 @@ def test_reverse_mode_jacobian_is_the_forward_one(trained):
     np.testing.assert_allclose(r_r, np.asarray(r)[order], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(jac_r, np.asarray(jac)[order], rtol=1e-3, atol=1e-4 * float(jnp.max(jnp.abs(jac))))
     assert float(value_r) == pytest.approx(float(value), rel=1e-5) and r_r.shape == (states_rows + 36,)
-    np.testing.assert_allclose(states_r, states)
+    # One animation, computed by two compiled programs: the same to float32 rounding (bitwise on
+    # some processors, not on others).
+    np.testing.assert_allclose(states_r, states, rtol=1e-5, atol=1e-6)
     assert jacobian_mode(emulator, controller, objective) == "reverse"  # 6 rows against 36 variables
     every_step = Objective.of(path=(1.0, Squares(lambda states, controls, end: states[1:, :3])))
     assert jacobian_mode(emulator, controller, every_step) == "forward"  # 36 rows against 36

@@ -110,8 +110,10 @@ def test_killed_and_resumed_run_loses_nothing_and_ends_as_an_unkilled_one(data, 
     folder.mkdir()
     ckpt = folder / "ckpt.npz"
     # Kill moments: one at a random time from the start (often before the first checkpoint, while
-    # the process imports and compiles), the others after a random epoch in each of equal parts of
-    # the run, plus a random fraction of an epoch (so that kills land in epochs and in writes).
+    # the process imports and compiles), or once the bar shows `bounds[0]` epochs where a fast
+    # machine gets there first (it may finish all of them within that time), the others after a
+    # random epoch in each of equal parts of the run, plus a random fraction of an epoch (so that
+    # kills land in epochs and in writes).
     bounds = np.linspace(3, MAX_EPOCHS * 0.85, KILLS).astype(int)
     targets = [None, *(rng.randrange(lo, hi) for lo, hi in itertools.pairwise(bounds))]
     seen = 0  # the most epochs seen in any version of the checkpoint so far
@@ -134,10 +136,12 @@ def test_killed_and_resumed_run_loses_nothing_and_ends_as_an_unkilled_one(data, 
                     if epoch is not None:
                         assert epoch >= seen, f"the checkpoint went back from {seen} to {epoch} epochs"
                         seen = epoch
-                if kill_at is None:
-                    shown = _shown(log)
-                    if shown and shown[1] >= target:
-                        kill_at = time.monotonic() + rng.uniform(0.0, 0.04)
+                shown = _shown(log)
+                if target is None:
+                    if shown and shown[1] >= bounds[0]:
+                        kill_at = min(kill_at, time.monotonic())
+                elif kill_at is None and shown and shown[1] >= target:
+                    kill_at = time.monotonic() + rng.uniform(0.0, 0.04)
                 if kill_at is not None and time.monotonic() >= kill_at:
                     os.kill(process.pid, signal.SIGKILL)
                     break
