@@ -572,9 +572,9 @@ def test_correction_without_a_goal_state_stops_once_its_replays_stop_improving(d
         runs = runs + 1 if r else 0
         longest = max(longest, runs)
     assert longest <= _solve.REFUSALS
-    if len(scores) < budget:  # stopped early: the last REFUSALS were refused, and only they in a row
-        assert len(refused) >= _solve.REFUSALS and all(refused[-_solve.REFUSALS:])
     assert len(scores) < budget  # the tiny emulator's plans stop improving well within 40 replays
+    # stopped early: the last REFUSALS were refused, and only they in a row
+    assert len(refused) >= _solve.REFUSALS and all(refused[-_solve.REFUSALS:])
 
 
 def test_refinement_adds_the_replays_transitions_and_never_the_benchmarks_goals(trained, small_dataset,
