@@ -14,10 +14,12 @@ from neuroanimator.cli import main
 from neuroanimator.control import (
     BASELINES,
     CALIBRATE_STREAM,
+    LIBRARY_STREAM,
     TASKS,
     CalibrateSettings,
     Controller,
     Objective,
+    PlanLibrary,
     RefineSettings,
     Squares,
     SynthesisSettings,
@@ -257,7 +259,7 @@ def test_task_settings_are_the_shipped_values():
         assert not get_task(name).emulator.regularise
     assert get_task("pendulum-reach").emulator.refine == get_task("truck-park").emulator.refine == RefineSettings()
     assert get_task("lander-land").emulator.refine is None
-    assert get_task("lander-land").emulator.calibrate == CalibrateSettings()
+    assert get_task("lander-land").emulator.calibrate == CalibrateSettings(library=500)
     assert all(get_task(n).emulator.calibrate is None for n in ("pendulum-reach", "truck-park", "dolphin-swim"))
     assert get_task("truck-park").hard_goal == (-6.0, 3.0, 3.1) and get_task("lander-land").hard_goal == (-7.0, 6.0, -2.8)
     dolphin = get_task("dolphin-swim")
@@ -392,6 +394,65 @@ def test_calibration_is_the_mean_error_along_replays_of_goals_of_its_own(trained
         calibrate(TaskProblem(task, active_model, trained[0], goals[0], calibration=one), progress=False)
     with pytest.raises(NeuroAnimatorError, match="calibration of shape"):
         TaskProblem(task, active_model, trained[0], goals[0], calibration=one[1:])
+
+
+def test_calibration_library_plans_from_the_corrected_plan_of_the_nearest_goal(trained, active_model):
+    """`CalibrateSettings.library`: plans for goals of the library's own stream, corrected with
+    physical replays, each kept with its last replay's offsets and its variables. A problem
+    given the library takes the entry nearest its goal: calibrated by that entry's offsets, its
+    emulator animates the entry's controls as the physics did, and synthesis starts from them."""
+    task = dataclasses.replace(get_task("pendulum-reach"), synthesis=SynthesisSettings(iterations=3),
+                               tolerances={"angle": 10.0, "speed": 10.0})  # every goal met: every entry kept
+    problem = TaskProblem(task, active_model, trained[0], task.default_goal)
+    library, record = calibrate(problem, CalibrateSettings(goals=1, seed=5, library=3, replays=2), progress=False)
+    mean, _ = calibrate(problem, CalibrateSettings(goals=1, seed=5), progress=False)
+    assert isinstance(library, PlanLibrary)
+    np.testing.assert_array_equal(library.mean, mean)  # the library's plans were made on the calibration
+    rng = np.random.default_rng([5, LIBRARY_STREAM])
+    np.testing.assert_array_equal(library.goals, [task.goal_sampler(rng) for _ in range(3)])
+    assert record["library"]["met"] == 3 and record["replays"] == 1 + record["library"]["replays"]
+    assert library.offsets.shape == (3, task.steps, trained[0].layout.change_size)
+    f32 = lambda x: np.asarray(x, np.float32)
+    for i, goal in enumerate(library.goals):
+        p = TaskProblem(task, active_model, trained[0], goal + 1e-3, calibration=library)
+        np.testing.assert_array_equal(p.calibration, library.offsets[i])
+        np.testing.assert_array_equal(p.start_variables, library.variables[i])
+        # the entry's replay, reproduced by the emulator its offsets correct
+        physical = p.replay(p.controls(library.variables[i]), 0.0, 0)
+        states = np.asarray(p.compiled(f32(library.variables[i]), f32(p.initial_state), np.int32(0), f32(goal),
+                                       library.offsets[i])[0][1])
+        np.testing.assert_allclose(states, physical.states, atol=1e-3)
+        # a problem made like another takes its own goal's entry; synthesis starts from its variables
+        like = TaskProblem(task, active_model, trained[0], goal, like=p if i else TaskProblem(
+            task, active_model, trained[0], library.goals[1], calibration=library))
+        np.testing.assert_array_equal(like.start_variables, library.variables[i])
+        assert like.synthesise(progress=False).history[0] == pytest.approx(
+            float(like.score(states, like.controls(library.variables[i]))), rel=1e-4)
+    # the cache's arrays give the same library, and a plain calibration gives none
+    again = PlanLibrary.from_arrays(library.arrays())
+    for name in ("mean", "goals", "offsets", "variables"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(library, name))
+    assert PlanLibrary.from_arrays({"offsets": mean}) is None
+    # nearest by the task's goal distance: by default, each goal value in units of its range
+    span = np.subtract(task.goal_high, task.goal_low)
+    np.testing.assert_allclose(task.goal_distances([[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]], [0.0, 0.0, 0.0]),
+                               [0.1 / span[0], 0.2 / span[1]])
+    with pytest.raises(NeuroAnimatorError, match="none of the calibration library's 2 goals"):
+        calibrate(TaskProblem(dataclasses.replace(task, tolerances={"angle": 0.0, "speed": 0.0}), active_model,
+                              trained[0], task.default_goal),
+                  CalibrateSettings(goals=1, library=2, replays=1), progress=False)
+
+
+def test_place_distance_counts_headings_wrapped():
+    from neuroanimator.control.tasks._rigid import place_distance
+
+    goals = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, np.pi - 0.1], [0.0, 0.0, 0.5]])
+    # 2 m a radian; pi - 0.1 and -pi + 0.1 are 0.2 rad apart, not 2 pi - 0.2
+    np.testing.assert_allclose(place_distance(goals, np.array([0.0, 0.0, -np.pi + 0.1])),
+                               [np.hypot(5.0, 2 * (np.pi - 0.1)), 0.4, 2 * (np.pi - 0.4)])
+    lander = get_task("lander-land")
+    np.testing.assert_allclose(lander.goal_distances(goals, [0.0, 0.0, 0.5]),
+                               place_distance(goals, np.array([0.0, 0.0, 0.5])))
 
 
 def test_baselines_run_on_physics_and_stop_at_the_target(trained, active_model):

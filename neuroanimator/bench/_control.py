@@ -152,6 +152,8 @@ def run_control(options, *, tasks=None, goals: int = 20, replan_every: int = 1, 
         if calibrated is not None:
             entry["emulator"]["calibration"] = {k: calibrated[k] for k in ("path", "replays", "seconds", "rms")}
             entry["emulator"]["calibration"]["goals_met"] = sum(g["met"] for g in calibrated["goals"])
+            if calibrated.get("library"):
+                entry["emulator"]["calibration"]["library"] = calibrated["library"]
         closing = problem.replan_settings(replan, replan_iterations)  # the closed loop's
         entry["replan"], entry["replan_iterations"] = closing.replan, closing.iterations
         entry["replan_compile_seconds"] = problem.replan_compile_seconds  # once, before the first closed loop

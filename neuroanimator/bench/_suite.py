@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 
 from .. import _io
 from .._errors import NeuroAnimatorError
-from ..control import Planner, TaskProblem, calibrate, refine, refine_through_rollouts
+from ..control import PlanLibrary, Planner, TaskProblem, calibrate, refine, refine_through_rollouts
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import load_model
@@ -386,12 +386,14 @@ def task_calibration(task, model, emulator: Planner, paths: Sequence[str], cache
     if path.exists() and not retrain:
         try:
             arrays, meta = _io.load(path, "calibration")
-            return arrays["offsets"], {**meta["calibration"], "cached": True, "path": str(path)}
+            library = PlanLibrary.from_arrays(arrays)
+            return (arrays["offsets"] if library is None else library), {**meta["calibration"], "cached": True,
+                                                                          "path": str(path)}
         except (NeuroAnimatorError, KeyError) as e:
             _warn_unreadable(path, e, "calibrating again")
     offsets, record = calibrate(TaskProblem(task, model, emulator, task.default_goal), settings, progress=progress)
     record = {**record, "trained_on": _trained_on()}
-    _io.save(path, "calibration", {"offsets": offsets},
+    _io.save(path, "calibration", offsets.arrays() if isinstance(offsets, PlanLibrary) else {"offsets": offsets},
              {"model": model.name, "model_hash": model.content_hash, "task": task.name, "emulators": list(paths),
               "seed": settings.seed, "calibration": record})
     return offsets, {**record, "cached": False, "path": str(path)}

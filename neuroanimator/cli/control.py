@@ -117,11 +117,16 @@ def add_parser(sub):
                         + (apart or "none plans so") + ") for its own emulators, not for --checkpoint's or a "
                         "refined one")
     calibrated = ", ".join(t.name for t in TASKS.values() if t.emulator.calibrate is not None)
+    libraries = ", ".join(f"{t.name}: {t.emulator.calibrate.library} goals" for t in TASKS.values()
+                          if t.emulator.calibrate is not None and t.emulator.calibrate.library)
     p.add_argument("--calibrate", action=argparse.BooleanOptionalAction, default=None,
                    help="plan on a calibrated emulator: before synthesis, plans for random goals of their own seed "
                         "stream are replayed on the physical model, and the emulator's error at each super step, "
-                        "averaged over the replays, corrects that step of every plan (cached in --cache for the "
-                        "task's own emulators, made anew for others). Default: the task's (" +
+                        "averaged over the replays, corrects that step of every plan; where the task keeps a "
+                        "calibration library (" + (libraries or "none does") + "), plans for many more goals are "
+                        "corrected with physical replays, and each plan starts from the one for the nearest goal, "
+                        "on the emulator corrected by its last replay (cached in --cache for the task's own "
+                        "emulators, made anew for others). Default: the task's (" +
                         (calibrated or "none calibrates") + ") for its own emulators, not for --checkpoint's, "
                         "--member's or a refined one")
     m = p.add_argument_group(
@@ -278,7 +283,9 @@ def _calibration(task, model, planner, method: str, args, own: bool, paths: list
     if not (args.calibrate if args.calibrate is not None else own and task.emulator.calibrate is not None):
         return None, None
     if own and task.emulator.calibrate is not None and method == task.synthesis.method:
-        print(f"  calibrated on {task.emulator.calibrate.goals} replays of its own goals, from {args.cache}")
+        library = task.emulator.calibrate.library
+        print(f"  calibrated on {task.emulator.calibrate.goals} replays of its own goals"
+              + (f" and a library of {library} corrected plans" if library else "") + f", from {args.cache}")
         return task_calibration(task, model, planner, paths, Path(args.cache), seed=args.seed)
     settings = dataclasses.replace(task.emulator.calibrate or CalibrateSettings(), seed=args.seed)
     offsets, record = calibrate(TaskProblem(task, model, planner, task.default_goal, method), settings)
@@ -427,8 +434,11 @@ def run(args):
     calibration, calibrated = _calibration(task, model, planner, method, args, own, [source["emulator"], *other_paths])
     if calibrated is not None:
         met = sum(g["met"] for g in calibrated["goals"])
-        print(f"  calibration: {met}/{len(calibrated['goals'])} of its goals met before it, "
-              f"{calibrated['seconds']:.1f} s{' (cached)' if calibrated.get('cached') else ''}")
+        library = calibrated.get("library")
+        print(f"  calibration: {met}/{len(calibrated['goals'])} of its goals met before it"
+              + (f", its library {library['met']}/{library['goals']} met corrected ({library['replays']} replays)"
+                 if library else "")
+              + f", {calibrated['seconds']:.1f} s{' (cached)' if calibrated.get('cached') else ''}")
         source["calibration"] = calibrated["path"] or f"made from {calibrated['replays']} replays"
     problem = TaskProblem(task, model, planner, goal, method, calibration=calibration)
     members = [TaskProblem(task, model, e, goal, method) for e in fallbacks] if args.correct else []

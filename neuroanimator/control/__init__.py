@@ -20,6 +20,7 @@ from ._outputs import write_outputs as write_outputs
 from ._refine import refine as refine
 from ._refine import refine_through_rollouts as refine_through_rollouts
 from ._refine_settings import CALIBRATE_STREAM as CALIBRATE_STREAM
+from ._refine_settings import LIBRARY_STREAM as LIBRARY_STREAM
 from ._refine_settings import REFINE_STREAM as REFINE_STREAM
 from ._refine_settings import REFINE_WINDOWS_STREAM as REFINE_WINDOWS_STREAM
 from ._refine_settings import CalibrateSettings as CalibrateSettings
@@ -29,6 +30,7 @@ from ._replay import replay as replay
 from ._replay import save_controller as save_controller
 from ._solve import REFUSALS as REFUSALS
 from ._solve import SOLVE_RANGES as SOLVE_RANGES
+from ._solve import PlanLibrary as PlanLibrary
 from ._solve import TaskProblem as TaskProblem
 from ._solve import TaskResult as TaskResult
 from ._solve import planning_emulators as planning_emulators

@@ -10,6 +10,7 @@ from .._checks import COUNT, NON_NEGATIVE, POSITIVE, SEED, Range, check_fields
 REFINE_STREAM = 31  # refinement goals and perturbations: `default_rng([seed, REFINE_STREAM])`
 REFINE_WINDOWS_STREAM = 41  # those of refinement through rollouts (`control.refine_through_rollouts`)
 CALIBRATE_STREAM = 37  # calibration goals: `default_rng([seed, CALIBRATE_STREAM])`
+LIBRARY_STREAM = 43  # the calibration library's goals: `default_rng([seed, LIBRARY_STREAM])`
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,10 +43,18 @@ class CalibrateSettings:
     """`goals` random goals (from their own seed stream, never the benchmark's), a controller
     synthesised on the emulator for each and replayed on the physical model; the emulator's
     error at each super step of the horizon, averaged over the replays, corrects that step of
-    every plan after it (`control.calibrate`)."""
+    every plan after it (`control.calibrate`).
+
+    `library` more goals (0: none; from a seed stream of their own), each planned on the
+    calibrated emulator and corrected with up to `replays` physical replays: a plan for a new
+    goal then starts from the controls of the library's plan nearest its goal (`Task.goal_distance`)
+    that met its own, on the emulator corrected by that plan's last replay
+    (`control.PlanLibrary`)."""
 
     goals: int = dataclasses.field(default=10, metadata=COUNT.field())
     seed: int = dataclasses.field(default=0, metadata=SEED.field())
+    library: int = dataclasses.field(default=0, metadata=Range(0, integer=True).field())
+    replays: int = dataclasses.field(default=10, metadata=COUNT.field())
 
     def __post_init__(self):
         check_fields(self)

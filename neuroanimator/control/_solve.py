@@ -49,6 +49,45 @@ class Replay:
     members: int = 1  # how many of them its synthesis tried
 
 
+@dataclasses.dataclass(frozen=True)
+class PlanLibrary:
+    """A calibration library (`control.calibrate` with `CalibrateSettings.library`): the shared
+    calibration `mean` `(steps, D)` its plans were made on, and for each goal `goals[i]` whose
+    corrected plan met it on the physical model, the offsets of that plan's last replay
+    `offsets[i]` `(steps, D)` and its control variables `variables[i]`. `TaskProblem` given a
+    library plans from the entry nearest its goal (`Task.goal_distances`)."""
+
+    mean: np.ndarray
+    goals: np.ndarray
+    offsets: np.ndarray
+    variables: np.ndarray
+
+    def __post_init__(self):
+        count = len(self.goals)
+        if not count or len(self.offsets) != count or len(self.variables) != count:
+            raise NeuroAnimatorError(f"a calibration library needs one offsets and variables entry per goal, got "
+                                     f"{count} goals, {len(self.offsets)} offsets, {len(self.variables)} variables")
+        if self.offsets.shape[1:] != self.mean.shape:
+            raise NeuroAnimatorError(f"a calibration library's offsets {self.offsets.shape[1:]} differ from its "
+                                     f"calibration's {self.mean.shape}")
+
+    def nearest(self, task: Task, goal) -> int:
+        """The index of the entry whose goal is nearest `goal`."""
+        return int(np.argmin(task.goal_distances(self.goals, goal)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {"offsets": self.mean, "library_goals": self.goals, "library_offsets": self.offsets,
+                "library_variables": self.variables}
+
+    @classmethod
+    def from_arrays(cls, arrays) -> PlanLibrary | None:
+        """The library `arrays()` saved, or None where they hold a plain calibration."""
+        if "library_goals" not in arrays:
+            return None
+        return cls(np.asarray(arrays["offsets"], np.float32), np.asarray(arrays["library_goals"], np.float64),
+                   np.asarray(arrays["library_offsets"], np.float32), np.asarray(arrays["library_variables"], np.float32))
+
+
 @dataclasses.dataclass
 class TaskResult:
     task: Task
@@ -105,7 +144,9 @@ class TaskProblem:
     problem's `compile_seconds` is then 0).
 
     `calibration` `(steps, D)` (`calibrate`'s): each emulated super step of every synthesis,
-    re-plan and correction is corrected by it (`AbstractEmulator.offsets`' units)."""
+    re-plan and correction is corrected by it (`AbstractEmulator.offsets`' units). A
+    `PlanLibrary` instead: the offsets of the entry nearest the goal correct them, and
+    synthesis starts from that entry's variables (`start_variables`)."""
 
     base_emulator: Planner  # as given; `emulator` adds the task's regularisation steps
     controller: Controller
@@ -114,6 +155,8 @@ class TaskProblem:
     emulated_errors: Callable[[np.ndarray, np.ndarray], dict[str, float]]  # `(goal, states) -> errors`
     _lazy: dict  # compiled on first use, shared with the problems made `like` this one
     calibration: np.ndarray | None
+    library: PlanLibrary | None
+    start_variables: np.ndarray | None  # where synthesis starts (the library's nearest plan); None: zeros
 
     def __init__(self, task: Task, model: AbstractModel, emulator: Planner, goal,
                  method: str | None = None, like: TaskProblem | None = None, calibration=None):
@@ -132,16 +175,19 @@ class TaskProblem:
                 raise ValueError("`like` must be a problem of the same task, model, emulator and method")
             if calibration is not None:
                 raise ValueError("a problem made `like` another has its calibration")
-            self.calibration = like.calibration
+            self.calibration, self.library, self.start_variables = like.calibration, like.library, None
             self.base_emulator, self.emulator, self.controller = like.base_emulator, like.emulator, like.controller
             self.compiled, self._score, self.compile_seconds = like.compiled, like._score, 0.0
             self.emulated_errors, self._lazy = like.emulated_errors, like._lazy
+            self._from_library()
             return
         self.base_emulator = emulator
         if task.emulator.regularise and emulator.regulariser is None:
             self.emulator = emulator.with_regulariser(model.regulariser())
         self.controller = Controller.create(task.control_group(model), task.steps, task.knots)
-        self.calibration = None
+        self.calibration, self.library, self.start_variables = None, None, None
+        if isinstance(calibration, PlanLibrary):
+            self.library, calibration = calibration, calibration.mean
         if calibration is not None and isinstance(emulator, Members):
             raise NeuroAnimatorError(f"{task.name}: a plan on several emulators kept apart takes no calibration")
         if calibration is not None:
@@ -157,6 +203,24 @@ class TaskProblem:
         self.emulated_errors = task.emulated_check(model, self.emulator.first if isinstance(self.emulator, Members)
                                                    else self.emulator)
         self._lazy = {}
+        self._from_library()
+
+    @property
+    def replan_calibration(self) -> np.ndarray | None:
+        """What corrects the closed loop's re-plans: the calibration, or with a library its
+        shared `mean` (a re-plan starts from the measured state, where the nearest plan's
+        offsets, measured along that plan's motion, no longer apply)."""
+        return self.calibration if self.library is None else self.library.mean
+
+    def _from_library(self):
+        """With a library: this goal's calibration and starting variables, its nearest entry's."""
+        if self.library is None:
+            return
+        if self.library.variables.shape[1:] != self.controller.shape:
+            raise NeuroAnimatorError(f"{self.task.name}: a calibration library of controllers {self.library.variables.shape[1:]} "
+                                     f"for a controller of {self.controller.shape} variables")
+        nearest = self.library.nearest(self.task, self.goal)
+        self.calibration, self.start_variables = self.library.offsets[nearest], self.library.variables[nearest]
 
     def physics(self, controls, initial_state=None) -> tuple[np.ndarray, np.ndarray]:
         """The physical animation of per-super-step controls: super-step states (with the
@@ -212,6 +276,8 @@ class TaskProblem:
         # spends its budget (`stop_at_goal` False).
         stops = settings.converged_below is None and settings.stop_at_goal
         success = kwargs.pop("success", goal_met if stops else None)
+        if self.start_variables is not None and "initial_variables" not in kwargs:
+            kwargs["initial_variables"] = self.start_variables
         run = lambda **more: synthesise(self.emulator, self.controller, self.objective_of, self.initial_state,
                                         settings, success=success, goal=self.goal, compiled=self.compiled,
                                         offsets=self.calibration, progress=progress, **kwargs, **more)
@@ -265,7 +331,7 @@ class TaskProblem:
             state = fine[-1]
             plan = synthesise(self.replanner, self.controller, self.objective_of, state, settings,
                               initial_variables=variables, start=start, goal=self.goal, compiled=compiled,
-                              offsets=self.calibration, success=success, progress=False)
+                              offsets=self.replan_calibration, success=success, progress=False)
             total += plan.iterations
             variables = plan.variables
             controls[start:] = self.controller.host_controls(variables)[start:]

@@ -118,6 +118,10 @@ class Task:
     # pursue (a heading across the only axis a root slides along); None: every goal in the
     # bounds is one.
     goal_check: Callable[[np.ndarray], None] | None = None
+    # (goals (L, G), goal (G,)) -> (L,): how far apart goals are, for the calibration library's
+    # nearest plan (`control.PlanLibrary`); None: the Euclidean distance with each goal value in
+    # units of its accepted range.
+    goal_distance: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
     synthesis: SynthesisSettings = dataclasses.field(default_factory=SynthesisSettings)
     emulator: EmulatorSettings = dataclasses.field(default_factory=EmulatorSettings)
 
@@ -173,6 +177,14 @@ class Task:
         if self.goal_check is not None:
             self.goal_check(goal)
         return goal
+
+    def goal_distances(self, goals, goal) -> np.ndarray:
+        """`(L,)`: how far each of `goals` `(L, G)` is from `goal` (`goal_distance`)."""
+        goals, goal = np.asarray(goals, np.float64), np.asarray(goal, np.float64)
+        if self.goal_distance is not None:
+            return np.asarray(self.goal_distance(goals, goal), np.float64)
+        span = np.asarray(self.goal_high, np.float64) - np.asarray(self.goal_low, np.float64)
+        return np.sqrt(np.sum(((goals - goal) / np.where(span > 0, span, 1.0)) ** 2, axis=-1))
 
     def met(self, errors: dict[str, float], margin: float = 1.0) -> bool:
         """Whether the errors are within the tolerances (scaled by `margin`)."""

@@ -43,3 +43,12 @@ def at_rest_term(indices, scale) -> Squares:
     """The final state's `indices` (velocities) against zero, in units of `scale`."""
     indices = jnp.asarray(indices)
     return Squares(lambda states, controls, end: states[end, indices] / scale)
+
+
+def place_distance(goals, goal, metres_per_radian: float = 2.0) -> np.ndarray:
+    """How far goals `(L, 3)` of a place and heading (x, y, heading) are from `goal`: the
+    distance between the places, with each radian of heading (wrapped) counted as
+    `metres_per_radian`."""
+    goals, goal = np.asarray(goals, np.float64), np.asarray(goal, np.float64)
+    turn = np.arctan2(np.sin(goals[:, 2] - goal[2]), np.cos(goals[:, 2] - goal[2]))
+    return np.sqrt(np.sum((goals[:, :2] - goal[:2]) ** 2, axis=-1) + (metres_per_radian * turn) ** 2)

@@ -14,11 +14,13 @@ from .._objective import Objective, Squares, _active, effort
 from .._refine_settings import CalibrateSettings
 from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
-from ._rigid import angle_error, heading_term, tilt_angle, up_tilt
+from ._rigid import angle_error, heading_term, place_distance, tilt_angle, up_tilt
 
 _START_HEIGHT = 8.0
 _TOUCHDOWN_BAND = 0.05  # m above the resting height: "touching down"
 _LANDED_STEPS = 4  # super steps (2 s) at the end that the lander must spend landed
+
+LIBRARY_GOALS = 500  # the calibration library's goals (docs/design.md, "A calibration library")
 
 _REST_HEIGHTS: dict[str, float] = {}
 
@@ -173,7 +175,7 @@ LANDER_LAND = Task(
     goal_sampler=_goal, initial_state=_start, objective=_objective, errors=_errors,
     tolerances={"position": 0.5, "touchdown_speed": 0.5, "tilt": 0.2, "height": 0.1}, paper_iterations=15,
     emulated_errors=_emulated_errors,
-    goal_markers=_markers, top_down=True,
+    goal_markers=_markers, top_down=True, goal_distance=place_distance,
     # Half the runs start low (`landing` starts: gentle touchdowns, standing under thrust);
     # robust normalisation and the Huber loss keep the rare hard impacts from drowning the
     # flight's small attitude changes.
@@ -187,7 +189,10 @@ LANDER_LAND = Task(
                               # plans corrected step by step by the mean's errors along 10 replays of
                               # plans for goals of their own: the lift it lacks through a descent
                               # (docs/design.md, "Calibration")
-                              calibrate=CalibrateSettings()),
+                              # and a library of corrected plans: each plan starts from the one
+                              # for the nearest goal, on the emulator corrected by its replay
+                              # (docs/design.md, "A calibration library")
+                              calibrate=CalibrateSettings(library=LIBRARY_GOALS)),
     # Not refined by data aggregation: three rounds on landings raised its in-flight error
     # from 0.61 to 0.99, and it met 2 of 20 random goals closed loop (docs/design.md).
     # Far off, turned round.
