@@ -51,9 +51,17 @@ def normalise(q):
     return q / jnp.linalg.norm(q)
 
 
+def _norm(v):
+    """`|v|` with a finite derivative at zero (the plain square root's is 0 times infinity
+    there: a NaN, which a corrected rollout's zero offset of a rotation met)."""
+    square = jnp.sum(v * v)
+    positive = square > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, square, 1.0)), 0.0)
+
+
 def from_rotation_vector(r):
     """The unit quaternion of rotation vector `r` (axis times angle), shape `(3,) -> (4,)`."""
-    angle = jnp.sqrt(jnp.sum(r * r))
+    angle = _norm(r)
     small = angle < _SMALL_ANGLE
     safe = jnp.where(small, 1.0, angle)
     scale = jnp.where(small, 0.5 - angle**2 / 48.0, jnp.sin(0.5 * safe) / safe)
@@ -64,7 +72,7 @@ def to_rotation_vector(q):
     """The rotation vector of unit quaternion `q`, angle in [0, pi] (q and -q alike)."""
     q = jnp.where(q[0] < 0, -q, q)
     v = q[1:]
-    s = jnp.sqrt(jnp.sum(v * v))
+    s = _norm(v)
     angle = 2.0 * jnp.arctan2(s, q[0])
     small = s < 0.5 * _SMALL_ANGLE
     safe = jnp.where(small, 1.0, s)

@@ -170,6 +170,29 @@ def test_spec_keys_record_new_settings_only_when_set():
     assert default_spec("lander", 50, loss="huber").data_key("h") == plain.data_key("h")
 
 
+def test_a_calibration_library_is_cached_beside_its_emulators(trained, tmp_path):
+    """`task_calibration` with `CalibrateSettings.library`: made once, then read back as the same
+    library; a problem given it plans from its nearest entry."""
+    from neuroanimator.bench import task_calibration
+    from neuroanimator.control import PlanLibrary, SynthesisSettings, TaskProblem
+
+    task = get_task("pendulum-reach")
+    task = dataclasses.replace(task, synthesis=SynthesisSettings(iterations=2), tolerances={"angle": 10.0, "speed": 10.0},
+                               emulator=dataclasses.replace(task.emulator, calibrate=CalibrateSettings(
+                                   goals=1, library=2, replays=1)))
+    model = load_model("pendulum-active")
+    made, record = task_calibration(task, model, trained[0], [str(trained[2])], tmp_path, progress=False)
+    cached, again = task_calibration(task, model, trained[0], [str(trained[2])], tmp_path, progress=False)
+    assert isinstance(made, PlanLibrary) and isinstance(cached, PlanLibrary)
+    assert not record["cached"] and again["cached"] and again["path"] == record["path"]
+    assert again["library"] == record["library"]
+    assert record["library"]["goals"] == record["library"]["met"] == 2
+    for name in ("mean", "goals", "offsets", "variables"):
+        np.testing.assert_array_equal(getattr(cached, name), getattr(made, name))
+    problem = TaskProblem(task, model, trained[0], cached.goals[1], calibration=cached)
+    np.testing.assert_array_equal(problem.start_variables, cached.variables[1])
+
+
 def test_bench_control_tiny(tmp_path, monkeypatch):
     """`bench control` on a task with two emulators that it plans on as their mean
     (`EmulatorSettings.ensemble`), correction turning to each of them in turn."""

@@ -260,7 +260,8 @@ def test_task_settings_are_the_shipped_values():
     assert get_task("pendulum-reach").emulator.refine == get_task("truck-park").emulator.refine == RefineSettings()
     assert get_task("lander-land").emulator.refine is None
     assert get_task("lander-land").emulator.calibrate == CalibrateSettings(library=500)
-    assert all(get_task(n).emulator.calibrate is None for n in ("pendulum-reach", "truck-park", "dolphin-swim"))
+    assert get_task("truck-park").emulator.calibrate == CalibrateSettings(goals=0, library=1000)
+    assert all(get_task(n).emulator.calibrate is None for n in ("pendulum-reach", "dolphin-swim"))
     assert get_task("truck-park").hard_goal == (-6.0, 3.0, 3.1) and get_task("lander-land").hard_goal == (-7.0, 6.0, -2.8)
     dolphin = get_task("dolphin-swim")
     assert dolphin.synthesis == SynthesisSettings("momentum", 10.0, 0.3, 20, 0.5, 0.01)
@@ -867,5 +868,10 @@ def test_a_plan_on_each_member_scores_every_animation_and_meets_on_all(trained, 
     assert not plan.synthesis.succeeded or all(
         task.met(problem.emulated_errors(problem.goal, s), 0.5) for s in plan.synthesis.member_states)
     assert plan.closed_loop.iterations > plan.synthesis.iterations and 1 <= plan.corrected.replays <= 2
-    with pytest.raises(NeuroAnimatorError, match="no calibration"):
+    # calibrated, one calibration per member: zeros change nothing
+    zero = TaskProblem(task, active_model, members, goal, calibration=np.zeros((2, task.steps, 6)))
+    again = zero.synthesise(iterations=3)
+    np.testing.assert_allclose(again.member_states, result.member_states, atol=1e-5)
+    assert zero.replan_calibration.shape == (task.steps, 6)  # the re-plans run on the first
+    with pytest.raises(NeuroAnimatorError, match="on each of 2 emulators kept apart"):
         TaskProblem(task, active_model, members, goal, calibration=np.zeros((task.steps, 6)))

@@ -18,6 +18,24 @@ def test_rotation_vector_compose_and_difference_round_trip():
         assert jnp.max(jnp.abs(rotations.difference(q, q1) - r)) < 1e-4 * max(1.0, float(jnp.linalg.norm(r)))
 
 
+def test_derivatives_at_no_rotation_are_finite_and_right():
+    """At a zero rotation vector (a corrected rollout's zero offset) and the identity, the
+    derivatives are the small-angle ones, not the NaN of a square root's derivative at 0."""
+    import jax
+
+    d = jax.jacobian(rotations.from_rotation_vector)(jnp.zeros(3, jnp.float32))
+    np.testing.assert_allclose(d, np.vstack([np.zeros((1, 3)), 0.5 * np.eye(3)]), atol=1e-7)
+    d = jax.jacobian(rotations.to_rotation_vector)(jnp.asarray([1.0, 0.0, 0.0, 0.0], jnp.float32))
+    np.testing.assert_allclose(d, np.hstack([np.zeros((3, 1)), 2.0 * np.eye(3)]), atol=1e-7)
+    # and away from it, the plain norm's
+    r = jnp.asarray([0.3, -0.2, 0.1], jnp.float32)
+    q = jnp.concatenate([jnp.cos(0.5 * jnp.linalg.norm(r))[None], jnp.sin(0.5 * jnp.linalg.norm(r)) * r / jnp.linalg.norm(r)])
+    np.testing.assert_allclose(jax.jacobian(rotations.from_rotation_vector)(r), jax.jacobian(
+        lambda r: jnp.concatenate([jnp.cos(0.5 * jnp.linalg.norm(r))[None],
+                                   jnp.sin(0.5 * jnp.linalg.norm(r)) * r / jnp.linalg.norm(r)]))(r), atol=1e-6)
+    np.testing.assert_allclose(rotations.from_rotation_vector(r), q, atol=1e-7)
+
+
 def test_centred_matrix_is_the_matrix_minus_identity_and_keeps_small_entries():
     rng = np.random.default_rng(3)
     for q in rng.normal(size=(20, 4)):

@@ -283,9 +283,10 @@ def _calibration(task, model, planner, method: str, args, own: bool, paths: list
     if not (args.calibrate if args.calibrate is not None else own and task.emulator.calibrate is not None):
         return None, None
     if own and task.emulator.calibrate is not None and method == task.synthesis.method:
-        library = task.emulator.calibrate.library
-        print(f"  calibrated on {task.emulator.calibrate.goals} replays of its own goals"
-              + (f" and a library of {library} corrected plans" if library else "") + f", from {args.cache}")
+        settings = task.emulator.calibrate
+        parts = ([f"{settings.goals} replays of its own goals"] if settings.goals else []) + \
+            ([f"a library of {settings.library} corrected plans"] if settings.library else [])
+        print(f"  calibrated on {' and '.join(parts)}, from {args.cache}")
         return task_calibration(task, model, planner, paths, Path(args.cache), seed=args.seed)
     settings = dataclasses.replace(task.emulator.calibrate or CalibrateSettings(), seed=args.seed)
     offsets, record = calibrate(TaskProblem(task, model, planner, task.default_goal, method), settings)
@@ -435,7 +436,8 @@ def run(args):
     if calibrated is not None:
         met = sum(g["met"] for g in calibrated["goals"])
         library = calibrated.get("library")
-        print(f"  calibration: {met}/{len(calibrated['goals'])} of its goals met before it"
+        print("  calibration: " + (f"{met}/{len(calibrated['goals'])} of its goals met before it"
+                                   if calibrated["goals"] else "no shared part")
               + (f", its library {library['met']}/{library['goals']} met corrected ({library['replays']} replays)"
                  if library else "")
               + f", {calibrated['seconds']:.1f} s{' (cached)' if calibrated.get('cached') else ''}")

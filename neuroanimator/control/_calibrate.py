@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 
 from .._errors import NeuroAnimatorError
 from ._refine_settings import CALIBRATE_STREAM, LIBRARY_STREAM, CalibrateSettings
-from ._solve import PlanLibrary, TaskProblem, solve
+from ._solve import PlanLibrary, TaskProblem, calibration_shape, solve
 
 
 def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *,
@@ -31,8 +31,8 @@ def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *
     """The calibration `(steps, D)` of `problem`'s task and emulator (the problem uncalibrated;
     its goal is not used; `settings` default `CalibrateSettings()`), and its record: the goals,
     each replay's errors and whether it met the goal, the seconds, and the calibration's root
-    mean square per change. With `settings.library`, the calibration is a `PlanLibrary` built
-    on it, and the record's `library` says how many of its goals were met and the replays and
+    mean square per change (zeros without goals). With `settings.library`, the calibration is a
+    `PlanLibrary` built on it, and the record's `library` says how many of its goals were met and the replays and
     seconds it took."""
     if problem.calibration is not None:
         raise NeuroAnimatorError("calibrate an uncalibrated problem: its calibration is the replays' errors")
@@ -48,7 +48,8 @@ def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *
         replay = p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
         offsets.append(p.replay_offsets(replay))
         rows.append({"goal": goal.tolist(), "met": bool(replay.met), "errors": replay.errors})
-    calibration = np.mean(offsets, axis=0).astype(np.float32)
+    calibration = (np.mean(offsets, axis=0) if offsets else np.zeros(calibration_shape(task, problem.base_emulator))
+                   ).astype(np.float32)
     record = {"settings": settings.to_json(), "goals": rows, "replays": settings.goals,
               "rms": np.sqrt(np.mean(calibration**2, axis=0)).tolist()}
     if not settings.library:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 from .._checks import COUNT, NON_NEGATIVE, POSITIVE, SEED, Range, check_fields
+from .._errors import NeuroAnimatorError
 
 REFINE_STREAM = 31  # refinement goals and perturbations: `default_rng([seed, REFINE_STREAM])`
 REFINE_WINDOWS_STREAM = 41  # those of refinement through rollouts (`control.refine_through_rollouts`)
@@ -43,7 +44,8 @@ class CalibrateSettings:
     """`goals` random goals (from their own seed stream, never the benchmark's), a controller
     synthesised on the emulator for each and replayed on the physical model; the emulator's
     error at each super step of the horizon, averaged over the replays, corrects that step of
-    every plan after it (`control.calibrate`).
+    every plan after it (`control.calibrate`); 0 goals: none (a task whose errors the goals do not
+    share, the truck's).
 
     `library` more goals (0: none; from a seed stream of their own), each planned on the
     calibrated emulator and corrected with up to `replays` physical replays: a plan for a new
@@ -51,13 +53,15 @@ class CalibrateSettings:
     that met its own, on the emulator corrected by that plan's last replay
     (`control.PlanLibrary`)."""
 
-    goals: int = dataclasses.field(default=10, metadata=COUNT.field())
+    goals: int = dataclasses.field(default=10, metadata=Range(0, integer=True).field())
     seed: int = dataclasses.field(default=0, metadata=SEED.field())
     library: int = dataclasses.field(default=0, metadata=Range(0, integer=True).field())
     replays: int = dataclasses.field(default=10, metadata=COUNT.field())
 
     def __post_init__(self):
         check_fields(self)
+        if not (self.goals or self.library):
+            raise NeuroAnimatorError("a calibration needs goals to average over or a library (both are 0)")
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)

@@ -49,12 +49,20 @@ class Replay:
     members: int = 1  # how many of them its synthesis tried
 
 
+def calibration_shape(task: Task, emulator: Planner) -> tuple[int, ...]:
+    """The shape of a calibration of `task`'s plans on `emulator`, as `AbstractEmulator.offsets`
+    gives it: `(steps, D)`, or on `Members` one per member, `(M, steps, D)`."""
+    shape = (task.steps, emulator.layout.change_size)
+    return (len(emulator.members), *shape) if isinstance(emulator, Members) else shape
+
+
 @dataclasses.dataclass(frozen=True)
 class PlanLibrary:
     """A calibration library (`control.calibrate` with `CalibrateSettings.library`): the shared
-    calibration `mean` `(steps, D)` its plans were made on, and for each goal `goals[i]` whose
+    calibration `mean` its plans were made on (`calibration_shape`; zeros where the task shares
+    none, `CalibrateSettings.goals` 0), and for each goal `goals[i]` whose
     corrected plan met it on the physical model, the offsets of that plan's last replay
-    `offsets[i]` `(steps, D)` and its control variables `variables[i]`. `TaskProblem` given a
+    `offsets[i]` (of the mean's shape) and its control variables `variables[i]`. `TaskProblem` given a
     library plans from the entry nearest its goal (`Task.goal_distances`)."""
 
     mean: np.ndarray
@@ -143,8 +151,9 @@ class TaskProblem:
     the same task, emulator and method, lends its compiled functions and calibration (this
     problem's `compile_seconds` is then 0).
 
-    `calibration` `(steps, D)` (`calibrate`'s): each emulated super step of every synthesis,
-    re-plan and correction is corrected by it (`AbstractEmulator.offsets`' units). A
+    `calibration` `(steps, D)` (`calibrate`'s; on `Members` one per member, `(M, steps, D)`):
+    each emulated super step of every synthesis, re-plan and correction is corrected by it
+    (`AbstractEmulator.offsets`' units). A
     `PlanLibrary` instead: the offsets of the entry nearest the goal correct them, and
     synthesis starts from that entry's variables (`start_variables`)."""
 
@@ -188,13 +197,13 @@ class TaskProblem:
         self.calibration, self.library, self.start_variables = None, None, None
         if isinstance(calibration, PlanLibrary):
             self.library, calibration = calibration, calibration.mean
-        if calibration is not None and isinstance(emulator, Members):
-            raise NeuroAnimatorError(f"{task.name}: a plan on several emulators kept apart takes no calibration")
         if calibration is not None:
             self.calibration = np.asarray(calibration, np.float32)
-            if self.calibration.shape != (task.steps, emulator.layout.change_size):
+            if self.calibration.shape != calibration_shape(task, emulator):
                 raise NeuroAnimatorError(f"{task.name}: a calibration of shape {self.calibration.shape} for "
-                                         f"{task.steps} steps of {emulator.layout.change_size} changes")
+                                         f"{task.steps} steps of {emulator.layout.change_size} changes"
+                                         + (f" on each of {len(emulator.members)} emulators kept apart"
+                                            if isinstance(emulator, Members) else ""))
         self.compiled, self.compile_seconds = compile_synthesis(self.emulator, self.controller, self.objective_of,
                                                                 method, len(task.goal_names),
                                                                 corrected=calibration is not None)
@@ -209,8 +218,12 @@ class TaskProblem:
     def replan_calibration(self) -> np.ndarray | None:
         """What corrects the closed loop's re-plans: the calibration, or with a library its
         shared `mean` (a re-plan starts from the measured state, where the nearest plan's
-        offsets, measured along that plan's motion, no longer apply)."""
-        return self.calibration if self.library is None else self.library.mean
+        offsets, measured along that plan's motion, no longer apply); on `Members`, the part of
+        it of the first, which the re-plans run on (`replanner`)."""
+        calibration = self.calibration if self.library is None else self.library.mean
+        if calibration is not None and self.replanner is not self.emulator:  # `Members`: the first's
+            return calibration[0]
+        return calibration
 
     def _from_library(self):
         """With a library: this goal's calibration and starting variables, its nearest entry's."""

@@ -64,8 +64,8 @@ class EmulatorSettings:
         check_fields(self)
         if self.refine_rollout is not None and self.rollout is None:
             raise ValueError("refine_rollout refines an emulator trained through rollouts: give rollout too")
-        if self.each and (self.ensemble or self.calibrate is not None):
-            raise ValueError("each plans on the members kept apart: not with ensemble (their mean) or calibrate")
+        if self.each and self.ensemble:
+            raise ValueError("each plans on the members kept apart: not with ensemble (their mean)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -79,7 +79,10 @@ def _control_section(result: dict, relative) -> str:
                        "one" if members == 1 else f"one ({members - 1} more for correction)")
             calibration = t.get("emulator", {}).get("calibration")
             if calibration:
-                planner += f", calibrated on {calibration['replays']} replays"
+                library = calibration.get("library")
+                shared = calibration["replays"] - (library["replays"] if library else 0)
+                planner += ((f", calibrated on {shared} replays" if shared else "")
+                            + (f", from a library of {library['met']} corrected plans" if library else ""))
             goal_rows.append([name, planner, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
                               g.get("max_replays"),
                               None if tried is None else " / ".join(str(k) for k in tried), g["closed_loop_met"],
@@ -125,9 +128,7 @@ def _control_section(result: dict, relative) -> str:
                        "seconds." for t in group if t.get("replan_compile_seconds"))
              + f" Baseline budget: {budget['evaluations']:,} evaluations or {budget['seconds']:g} s."
              + "".join(f" {t['name']}'s calibration, made once for the task and its emulators before any goal "
-                       f"({c['replays']} replays of plans for goals of its own, {c['seconds']:.1f} s"
-                       + (", none of them met" if c["goals_met"] == 0 else f", {c['goals_met']} met")
-                       + "), is not counted in the seconds, as training is not."
+                       + _calibration_text(c) + ", is not counted in the seconds, as training is not."
                        for t in group for c in [t.get("emulator", {}).get("calibration")] if c)),
             "",
             _table(["task", "iterations", "paper", "met", "seconds", "compile s", "with compile s",
@@ -180,3 +181,18 @@ def _fig14(fig: dict, relative) -> list[str]:
                [[k, v[0], v[min(10, len(v) - 1)], v[min(20, len(v) - 1)], min(v)] for k, v in fig["runs"].items()]),
         "",
     ]
+
+
+def _calibration_text(c: dict) -> str:
+    """What a task's calibration was made of, in parentheses: the shared part's replays, and
+    the library's goals, replays and goals met."""
+    library = c.get("library")
+    shared = c["replays"] - (library["replays"] if library else 0)
+    parts = []
+    if shared:
+        parts.append(f"{shared} replays of plans for goals of its own"
+                     + (", none of them met" if c["goals_met"] == 0 else f", {c['goals_met']} met"))
+    if library:
+        parts.append(f"a library of plans for {library['goals']:,} more goals of its own, corrected with "
+                     f"{library['replays']:,} replays, {library['met']:,} of them met and kept")
+    return "(" + "; ".join(parts) + f"; {c['seconds']:.1f} s)"

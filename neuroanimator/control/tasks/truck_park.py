@@ -9,10 +9,10 @@ from ...physics import TRUCK_REST_HEIGHT
 from ...render import Marker
 from ...rotations import yaw_numpy
 from .._objective import Objective, effort, goal_distance
-from .._refine_settings import RefineSettings
+from .._refine_settings import CalibrateSettings, RefineSettings
 from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task
-from ._rigid import angle_error, at_rest_term, heading_term
+from ._rigid import angle_error, at_rest_term, heading_term, place_distance
 
 # The truck's multi-step training (`RolloutConfig` fields and the windows' runs): 8-step windows
 # from 3,000 runs, 200 epochs, Adam at 3e-3 annealed over them, noise injection 0.1, errors
@@ -22,6 +22,7 @@ from ._rigid import angle_error, at_rest_term, heading_term
 # "The rollout stage's rate").
 TRUCK_ROLLOUT = {"steps": 8, "max_epochs": 200, "scale": "group", "input_noise": 0.1, "window_runs": 3000,
                  "learning_rate": 3e-3}
+LIBRARY_GOALS = 1000  # the calibration library's goals (docs/design.md, "A calibration library")
 
 
 def _start(model):
@@ -82,7 +83,11 @@ TRUCK_PARK = Task(
     # Plans are made on both at once, each emulating the drive on its own (`each`): on 40 goals
     # of a stream of their own, open loop met 21 against 12 planned on the first alone and 13 on
     # the mean of the two (docs/design.md, "Planning on each emulator").
+    # A calibration library of corrected plans, no shared calibration (the truck's errors are
+    # not shared by its goals): each plan starts from the corrected plan of the nearest goal, on
+    # the emulators corrected by its replay (docs/design.md, "A calibration library").
     emulator=EmulatorSettings(training={"hidden": 128}, refine=RefineSettings(), rollout=TRUCK_ROLLOUT,
                               refine_rollout=RefineSettings(rounds=2, goals=16, share=0.5, epochs=60), members=2,
-                              each=True),
+                              each=True, calibrate=CalibrateSettings(goals=0, library=LIBRARY_GOALS)),
+    goal_distance=place_distance,
 )
