@@ -29,11 +29,12 @@ from ._solve import PlanLibrary, TaskProblem, calibration_shape, solve
 def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *,
               progress: bool = True) -> tuple[np.ndarray | PlanLibrary, dict]:
     """The calibration `(steps, D)` of `problem`'s task and emulator (the problem uncalibrated;
-    its goal is not used; `settings` default `CalibrateSettings()`), and its record: the goals,
-    each replay's errors and whether it met the goal, the seconds, and the calibration's root
-    mean square per change (zeros without goals). With `settings.library`, the calibration is a
-    `PlanLibrary` built on it, and the record's `library` says how many of its goals were met and the replays and
-    seconds it took."""
+    its goal is not used; `settings` default `CalibrateSettings()`; on `Members` one per member,
+    `(M, steps, D)`), and its record: the goals, each replay's errors and whether it met the
+    goal, the seconds, and the calibration's root mean square per change (over the steps and
+    members; zeros without goals). With `settings.library`, the calibration is a `PlanLibrary`
+    built on it, and the record's `library` says how many of its goals were met, and the
+    replays and seconds it took."""
     if problem.calibration is not None:
         raise NeuroAnimatorError("calibrate an uncalibrated problem: its calibration is the replays' errors")
     settings = CalibrateSettings() if settings is None else settings
@@ -51,7 +52,7 @@ def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *
     calibration = (np.mean(offsets, axis=0) if offsets else np.zeros(calibration_shape(task, problem.base_emulator))
                    ).astype(np.float32)
     record = {"settings": settings.to_json(), "goals": rows, "replays": settings.goals,
-              "rms": np.sqrt(np.mean(calibration**2, axis=0)).tolist()}
+              "rms": np.sqrt(np.mean(calibration**2, axis=tuple(range(calibration.ndim - 1)))).tolist()}
     if not settings.library:
         return calibration, {**record, "seconds": time.perf_counter() - started}
     library, built = _library(problem, calibration, settings, progress)

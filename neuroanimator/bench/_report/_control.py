@@ -43,6 +43,16 @@ def _control_section(result: dict, relative) -> str:
             "them at once first, each corrected by the same replays, then turns to each emulator."),
         "",
         _prose(
+            "Calibrated: before any goal, the emulator's errors along physical replays of plans for goals of "
+            "the task's own seed stream correct every emulated step (`control --calibrate`): their mean at each "
+            "super step (`calibrated on R replays`), and where the task keeps a library (`from a library of K "
+            "corrected plans`), the plans for many more such goals, each corrected with up to 10 replays until "
+            "it met its goal. A plan for a benchmark goal then starts from the controls of the library's plan "
+            "for the nearest goal, on the emulator corrected by that plan's last replay; closed-loop re-plans "
+            "take the mean alone. No benchmark goal is replayed before its open-loop controller is fixed, and "
+            "the library's replays are paid once per task and emulators, like training, outside the seconds."),
+        "",
+        _prose(
             "The gradient-free baselines optimise the same objective and parametrisation on the physical model "
             "from the same start, each evaluation one whole physical animation, until they reach the lowest "
             "value one of BPTT's controllers reached on physics or their budget ends; they are timed on the way "
@@ -86,9 +96,7 @@ def _control_section(result: dict, relative) -> str:
             goal_rows.append([name, planner, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
                               g.get("max_replays"),
                               None if tried is None else " / ".join(str(k) for k in tried), g["closed_loop_met"],
-                              None if open_target is None else
-                              ("yes" if open_best >= open_target * g["count"] / 20 else "**no**")
-                              + (" (corrected)" if g["open_loop_met"] < open_best else ""),
+                              None if open_target is None else _open_target_met(g, open_best, open_target),
                               g["closed_loop_met"] >= p.CONTROL_MIN_SUCCESS * g["count"], g["median_iterations"],
                               g["max_iterations"], g["median_seconds"], g["median_compile_seconds"],
                               g["median_closed_loop_seconds"], g.get("median_corrected_seconds"),
@@ -196,3 +204,12 @@ def _calibration_text(c: dict) -> str:
         parts.append(f"a library of plans for {library['goals']:,} more goals of its own, corrected with "
                      f"{library['replays']:,} replays, {library['met']:,} of them met and kept")
     return "(" + "; ".join(parts) + f"; {c['seconds']:.1f} s)"
+
+
+def _open_target_met(goals: dict, best: int, target: int) -> str:
+    """Whether the random goals met open loop reach the target (scaled to their count): "yes"
+    where the plain plans do, "yes (corrected)" where only the corrected ones do."""
+    needed = target * goals["count"] / 20
+    if goals["open_loop_met"] >= needed:
+        return "yes"
+    return "yes (corrected)" if best >= needed else "**no**"
