@@ -297,6 +297,13 @@ def test_bench_compile_times_both_emitters_of_the_same_function(tmp_path):
     planner, calibration, hidden = task_skeleton(lander_task, load_model("lander"))
     assert isinstance(planner, Ensemble) and len(planner.members) == 3 and planner.shared_frame and hidden == 96
     assert calibration.shape == (lander_task.steps, planner.layout.change_size) and not calibration.any()
+    # the truck plans on each of two, from a library: one set of offsets per member
+    from neuroanimator.emulator import Members
+
+    truck_task, truck = get_task("truck-park"), load_model("truck")
+    each, zeros, _ = task_skeleton(truck_task, truck)
+    assert isinstance(each, Members) and zeros.shape == (2, truck_task.steps, each.layout.change_size)
+    assert TaskProblem(truck_task, truck, each, truck_task.default_goal, calibration=zeros).calibration is not None
     # either emitter, the same values and derivatives
     task = get_task("pendulum-reach")
     model = load_model(task.model)

@@ -47,10 +47,10 @@ def operations(jaxpr) -> int:
 
 
 def task_skeleton(task, model, seed: int = 0):
-    """The emulator `task` plans on, untrained, its calibration offsets (zeros; None where
-    the task is not calibrated) and the members' hidden units: `control.planning_emulators`
+    """The emulator `task` plans on, untrained, its calibration offsets (zeros, one set per
+    member on `Members`; None where the task is not calibrated) and the members' hidden units: `control.planning_emulators`
     of `members` emulators of the task's training settings."""
-    from ..control import planning_emulators
+    from ..control import calibration_shape, planning_emulators
 
     config = default_spec(task.model, task.n, seed=seed, **task.emulator.training).config
     members = [Emulator.create(model.layout, task.n, model.dt, hidden=config.hidden, depth=config.depth,
@@ -59,7 +59,7 @@ def task_skeleton(task, model, seed: int = 0):
     planner, _ = planning_emulators(task, members)
     calibration = None
     if task.emulator.calibrate is not None:
-        calibration = np.zeros((task.steps, planner.layout.change_size), np.float32)
+        calibration = np.zeros(calibration_shape(task, planner), np.float32)
     return planner, calibration, config.hidden
 
 

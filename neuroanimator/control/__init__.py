@@ -33,6 +33,7 @@ from ._solve import SOLVE_RANGES as SOLVE_RANGES
 from ._solve import PlanLibrary as PlanLibrary
 from ._solve import TaskProblem as TaskProblem
 from ._solve import TaskResult as TaskResult
+from ._solve import calibration_shape as calibration_shape
 from ._solve import planning_emulators as planning_emulators
 from ._solve import solve as solve
 from ._synthesis import METHODS as METHODS
