@@ -60,10 +60,10 @@ def calibration_shape(task: Task, emulator: Planner) -> tuple[int, ...]:
 class PlanLibrary:
     """A calibration library (`control.calibrate` with `CalibrateSettings.library`): the shared
     calibration `mean` its plans were made on (`calibration_shape`; zeros where the task shares
-    none, `CalibrateSettings.goals` 0), and for each goal `goals[i]` whose
-    corrected plan met it on the physical model, the offsets of that plan's last replay
-    `offsets[i]` (of the mean's shape) and its control variables `variables[i]`. `TaskProblem` given a
-    library plans from the entry nearest its goal (`Task.goal_distances`)."""
+    none, `CalibrateSettings.goals` 0), and for each goal `goals[i]` whose corrected plan met it
+    on the physical model, the offsets of that plan's last replay `offsets[i]` (of the mean's
+    shape) and its control variables `variables[i]`. `TaskProblem` given a library plans from
+    the entry nearest its goal (`Task.goal_distances`)."""
 
     mean: np.ndarray
     goals: np.ndarray
@@ -153,9 +153,9 @@ class TaskProblem:
 
     `calibration` `(steps, D)` (`calibrate`'s; on `Members` one per member, `(M, steps, D)`):
     each emulated super step of every synthesis, re-plan and correction is corrected by it
-    (`AbstractEmulator.offsets`' units). A
-    `PlanLibrary` instead: the offsets of the entry nearest the goal correct them, and
-    synthesis starts from that entry's variables (`start_variables`)."""
+    (`AbstractEmulator.offsets`' units). A `PlanLibrary` instead: the offsets of the entry
+    nearest the goal correct them, and synthesis starts from that entry's variables
+    (`start_variables`)."""
 
     base_emulator: Planner  # as given; `emulator` adds the task's regularisation steps
     controller: Controller
