@@ -48,8 +48,8 @@ def operations(jaxpr) -> int:
 
 def task_skeleton(task, model, seed: int = 0):
     """The emulator `task` plans on, untrained, its calibration offsets (zeros, one set per
-    member on `Members`; None where the task is not calibrated) and the members' hidden units: `control.planning_emulators`
-    of `members` emulators of the task's training settings."""
+    member on `Members`; None where the task is not calibrated) and the members' hidden
+    units: `control.planning_emulators` of `members` emulators of the task's training settings."""
     from ..control import calibration_shape, planning_emulators
 
     config = default_spec(task.model, task.n, seed=seed, **task.emulator.training).config

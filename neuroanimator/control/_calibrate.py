@@ -89,5 +89,3 @@ def _library(problem: TaskProblem, calibration: np.ndarray, settings: CalibrateS
                           np.asarray(variables, np.float32))
     return library, {"goals": settings.library, "met": len(goals), "replays": replays,
                      "seconds": time.perf_counter() - started}
-
-

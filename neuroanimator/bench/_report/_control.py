@@ -89,8 +89,7 @@ def _control_section(result: dict, relative) -> str:
                        "one" if members == 1 else f"one ({members - 1} more for correction)")
             calibration = t.get("emulator", {}).get("calibration")
             if calibration:
-                library = calibration.get("library")
-                shared = calibration["replays"] - (library["replays"] if library else 0)
+                library, shared = calibration.get("library"), _shared_replays(calibration)
                 planner += ((f", calibrated on {shared} replays" if shared else "")
                             + (f", from a library of {library['met']} corrected plans" if library else ""))
             goal_rows.append([name, planner, g["count"], g["open_loop_met"], g.get("corrected_met"), g.get("median_replays"),
@@ -191,11 +190,15 @@ def _fig14(fig: dict, relative) -> list[str]:
     ]
 
 
+def _shared_replays(c: dict) -> int:
+    """The replays of a calibration's shared part: all of them less its library's."""
+    return c["replays"] - (c["library"]["replays"] if c.get("library") else 0)
+
+
 def _calibration_text(c: dict) -> str:
     """What a task's calibration was made of, in parentheses: the shared part's replays, and
     the library's goals, replays and goals met."""
-    library = c.get("library")
-    shared = c["replays"] - (library["replays"] if library else 0)
+    library, shared = c.get("library"), _shared_replays(c)
     parts = []
     if shared:
         parts.append(f"{shared} replays of plans for goals of its own"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from ...rotations import wrap_angle_numpy
 from .._objective import Squares
 
 
@@ -50,5 +51,5 @@ def place_distance(goals, goal, metres_per_radian: float = 2.0) -> np.ndarray:
     distance between the places, with each radian of heading (wrapped) counted as
     `metres_per_radian`."""
     goals, goal = np.asarray(goals, np.float64), np.asarray(goal, np.float64)
-    turn = np.arctan2(np.sin(goals[:, 2] - goal[2]), np.cos(goals[:, 2] - goal[2]))
+    turn = wrap_angle_numpy(goals[:, 2] - goal[2])
     return np.sqrt(np.sum((goals[:, :2] - goal[:2]) ** 2, axis=-1) + (metres_per_radian * turn) ** 2)
