@@ -175,6 +175,14 @@ def test_existing_outputs_are_not_overwritten(dataset_file, trained):
     assert checkpoint.read_bytes() == before
 
 
+def test_a_ceiling_for_a_model_fixed_in_the_world_is_a_one_line_error(dataset_file, tmp_path):
+    out = tmp_path / "c.npz"
+    assert_one_line_error(run_cli("train", "--data", dataset_file, "--out", out, "--ceiling", 5),
+                          "a ceiling is for a free body's frame")
+    assert not out.exists()
+    assert_one_line_error(run_cli("train", "--data", dataset_file, "--out", out, "--ceiling", -1), "--ceiling")
+
+
 def test_generate_then_train_small(tmp_path):
     data, ckpt = tmp_path / "d.npz", tmp_path / "e.npz"
     result = run_cli("generate", "--model", "pendulum-passive", "--n", 25, "--examples", 2000, "--out", data)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from helpers import ROUND_TRIP_TOLERANCE
 
-from neuroanimator import rotations
+from neuroanimator import NeuroAnimatorError, rotations
 from neuroanimator.emulator import Emulator, TDelta
 from neuroanimator.physics import Layout, PlanarFrame, load_model
 
@@ -180,3 +180,29 @@ def test_videos_of_a_moving_root_follow_each_side():
             seen = [counts["chosen"][i][side] for i in (0, 1)]
             assert min(seen) > 150 and min(seen) > 0.7 * max(seen), counts
             assert max(counts["fixed"][i][side] for i in (0, 1)) < 0.2 * min(seen), counts
+
+
+def test_a_ceiling_holds_the_input_height_above_it(lander, tmp_path):
+    """With a ceiling, a free body above it emulates the same wherever it is up there (its
+    height moves by the emulated change alone), below it the height is an input as before; the
+    ceiling survives a checkpoint."""
+    from neuroanimator.emulator import load_checkpoint, save_checkpoint
+
+    key = jax.random.PRNGKey(0)
+    capped = Emulator.create(lander.layout, 50, lander.dt, hidden=8, ceiling=10.0, key=key)
+    plain = Emulator.create(lander.layout, 50, lander.dt, hidden=8, key=key)
+    s = jnp.asarray(lander.sample_initial_states(np.random.default_rng(4), 1)[0], jnp.float32)
+    u, f = jnp.asarray([0.6, 0.1, -0.1, 0.0]), jnp.zeros(0)
+    high, higher = s.at[2].set(20.0), s.at[2].set(35.0)
+    lift = jnp.zeros_like(s).at[2].set(15.0)
+    assert jnp.max(jnp.abs(capped.step(higher, u, f) - lift - capped.step(high, u, f))) < 1e-4
+    assert jnp.max(jnp.abs(plain.step(higher, u, f) - lift - plain.step(high, u, f))) > 1e-3  # uncapped: it differs
+    low = s.at[2].set(3.0)
+    assert jnp.max(jnp.abs(capped.step(low, u, f) - plain.step(low, u, f))) < 1e-6  # below it: unchanged
+    save_checkpoint(tmp_path / "c.npz", capped, {"model": "lander", "model_hash": lander.content_hash})
+    loaded, _, _ = load_checkpoint(tmp_path / "c.npz")
+    assert loaded.frame.ceiling == 10.0 and loaded.hyperparameters()["ceiling"] == 10.0
+    assert jnp.max(jnp.abs(loaded.step(higher, u, f) - capped.step(higher, u, f))) < 1e-6
+    with pytest.raises(NeuroAnimatorError, match="ceiling is for a free body"):
+        Emulator.create(load_model("pendulum-active").layout, 50, 0.01, hidden=8, ceiling=10.0, key=key)
+

@@ -66,6 +66,10 @@ def train_arguments(p, **defaults):
     g.add_argument("--input-noise", type=kind("input_noise"), default=d.input_noise,
                    help="train on input states perturbed by this many standard deviations of each variable's "
                         "one-step change, targets to the true next state (beyond the paper; default 0: off)")
+    g.add_argument("--ceiling", type=kind("ceiling"), default=None,
+                   help="a free body's height as the network sees it held at most this many metres: above the "
+                        "ground's reach within a super step its height changes nothing, and a body that climbs "
+                        "beyond the heights of its data stays within them (beyond the paper; default: none)")
     g.add_argument("--train-seed", type=kind("seed"), default=d.seed, help="seed for weights and mini-batch order")
 
 
@@ -77,7 +81,8 @@ def train_config(args):
         method=args.method, hidden=args.hidden, depth=args.depth, activation=args.activation,
         learning_rate=args.lr, momentum=args.momentum, batch_size=args.batch_size, max_epochs=args.max_epochs,
         patience=args.patience, max_seconds=args.max_seconds, normalisation=args.normalisation,
-        input_noise=args.input_noise, loss=args.loss, selection=args.selection, seed=args.train_seed,
+        input_noise=args.input_noise, loss=args.loss, selection=args.selection, ceiling=args.ceiling,
+        seed=args.train_seed,
     )
 
 

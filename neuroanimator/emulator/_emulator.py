@@ -12,6 +12,7 @@ operators (`training_pair`), so only the network is trained.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import equinox as eqx
@@ -19,7 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..physics import AbstractFrame, Layout, SpringRegulariser, TZero
+from .._errors import NeuroAnimatorError
+from ..physics import AbstractFrame, Layout, LocalFrame, SpringRegulariser, TZero
 from ._base import AbstractEmulator
 from ._transforms import AngleEmbedding, TDelta, TSigma
 
@@ -71,6 +73,17 @@ def input_major(network: eqx.nn.MLP) -> eqx.nn.MLP:
                        (layer, jnp.pad(second.weight, ((0, 0), (0, pad)))))
 
 
+def _frame(layout: Layout, local_frame: bool, ceiling: float | None) -> AbstractFrame:
+    """An emulator's `T_0`: the model's frame (with `ceiling`, a free body's), or the world."""
+    if not local_frame:
+        return TZero()
+    if ceiling is None:
+        return layout.frame
+    if not isinstance(layout.frame, LocalFrame):
+        raise NeuroAnimatorError(f"a ceiling is for a free body's frame, not a {layout.frame.kind} one")
+    return dataclasses.replace(layout.frame, ceiling=float(ceiling))
+
+
 class Emulator(AbstractEmulator):
     """A trained NeuroAnimator `N^n` (paper Fig. 6c): one network wrapped in the paper's
     operators, `T_0` (`frame`), the angle embedding, `T_sigma` and `T_Delta`."""
@@ -102,6 +115,7 @@ class Emulator(AbstractEmulator):
         activation: str = "sigmoid",
         local_frame: bool = True,
         centred_rotations: bool = True,
+        ceiling: float | None = None,
         key: jax.Array,
     ) -> Emulator:
         """An untrained emulator with identity normalisation (fit it with `fit_normalisation`).
@@ -111,7 +125,8 @@ class Emulator(AbstractEmulator):
         `T_0` is the model's local frame (`layout.frame`; `local_frame=False` keeps world
         coordinates, for comparison). `centred_rotations`: a quaternion enters as its rotation
         matrix minus the identity (`AngleEmbedding.centred`); False is the plain matrix of
-        emulators saved before, which their checkpoints rebuild.
+        emulators saved before, which their checkpoints rebuild. `ceiling`: a free body's
+        input height held at most this (`LocalFrame.ceiling`).
         """
         embed = AngleEmbedding(layout.state.size, layout.angle_indices, layout.quaternion_indices,
                                centred=centred_rotations)
@@ -123,7 +138,7 @@ class Emulator(AbstractEmulator):
         )
         return cls(
             network=network,
-            frame=layout.frame if local_frame else TZero(),
+            frame=_frame(layout, local_frame, ceiling),
             embed=embed,
             sigma_state=TSigma.identity(embed.size),
             sigma_force=TSigma.identity(layout.force.size),
@@ -146,6 +161,8 @@ class Emulator(AbstractEmulator):
                     "local_frame": not isinstance(self.frame, TZero)}
         if self.layout.quaternion_indices:
             recorded["centred_rotations"] = self.embed.centred
+        if isinstance(self.frame, LocalFrame) and self.frame.ceiling is not None:
+            recorded["ceiling"] = self.frame.ceiling
         return recorded
 
     def trainable(self):

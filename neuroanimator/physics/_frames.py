@@ -56,7 +56,9 @@ class AbstractFrame(eqx.Module):
         return states
 
     def to_json(self) -> dict:
-        fields = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        # A field left unset (None) is left out, so that layouts written before it was added
+        # compare equal (and keep their cache keys).
+        fields = {name: getattr(self, name) for name in self.__dataclass_fields__ if getattr(self, name) is not None}
         return {"kind": self.kind, **{k: list(v) if isinstance(v, tuple) else v for k, v in fields.items()}}
 
 
@@ -99,6 +101,10 @@ class LocalFrame(AbstractFrame):
       position (3), quaternion (4), linear velocity (3, world frame) and angular velocity
       (3, body frame); `change_position`, `change_velocity`: where the position and velocity
       changes sit in a state change (each quaternion's 4 entries become 3 there).
+    - `ceiling` (None: none): a height above which the ground is out of reach within a
+      super step, so that moving the body up or down changes nothing either: the network
+      sees any height above it as the ceiling itself (an option beyond the paper; a body
+      that climbs beyond the heights of its data is then still within them).
     """
 
     kind: ClassVar[str] = "free-body"
@@ -108,6 +114,7 @@ class LocalFrame(AbstractFrame):
     angular_velocity: int = eqx.field(static=True)
     change_position: int = eqx.field(static=True)
     change_velocity: int = eqx.field(static=True)
+    ceiling: float | None = eqx.field(static=True, default=None)
 
     @property
     def root(self) -> tuple[int, int, int, int]:
@@ -121,6 +128,8 @@ class LocalFrame(AbstractFrame):
         heading = self._heading(state)
         p, q, v = self.position, self.quaternion, self.velocity
         state = state.at[p : p + 2].set(0.0)
+        if self.ceiling is not None:
+            state = state.at[p + 2].set(jnp.minimum(state[p + 2], self.ceiling))
         local = rotations.multiply(rotations.about_z(-heading), state[q : q + 4])
         local = jnp.where(local[0] < 0, -local, local)  # q and -q: one orientation
         # Taking the heading off leaves the body x axis with no y component: 2 (x y + w z) = 0,

@@ -73,6 +73,10 @@ class TrainConfig:
     # T_0: emulate a free body in its local frame (paper sec. 3.2); False keeps world
     # coordinates, to measure what the frame buys. No effect on models fixed in the world.
     local_frame: bool = True
+    # A free body's input height held at most this many metres (`LocalFrame.ceiling`; None:
+    # none), an option beyond the paper: above the ground's reach within a super step the
+    # height changes nothing, and a body that climbs beyond its data's heights stays within them.
+    ceiling: float | None = dataclasses.field(default=None, metadata=Range(0, above=True, optional=True).field())
     # Which validation loss keeps the best epoch and stops training early (an option beyond
     # the paper): "variable", the training loss, each output in units of its own spread; or
     # "group", each output's error in its state group's unit (m, rad, m/s, rad/s: the root
@@ -148,11 +152,13 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
 
 def training_record(config: TrainConfig) -> dict:
     """`config` as checkpoints and cache keys record it: every field, except a field added
-    later at its default (`selection`), so that a run checkpointed before it resumes, and
-    keys made before it stay valid."""
+    later at its default (`selection`, `ceiling`), so that a run checkpointed before it
+    resumes, and keys made before it stay valid."""
     record = dataclasses.asdict(config)
     if record.get("selection") == "variable":
         del record["selection"]
+    if record.get("ceiling") is None:
+        record.pop("ceiling", None)
     return record
 
 
@@ -226,7 +232,7 @@ def train(
         emulator = Emulator.create(
             dataset.layout, dataset.n, dataset.metadata["dt"],
             hidden=config.hidden, depth=config.depth, activation=config.activation, local_frame=config.local_frame,
-            key=key,
+            ceiling=config.ceiling, key=key,
         )
         emulator = emulator.fit_normalisation(
             *(train_split[k] for k in ("states", "controls", "forces", "next_states")),
