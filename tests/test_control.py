@@ -268,7 +268,7 @@ def test_task_settings_are_the_shipped_values():
     assert dolphin.emulator.regularise and dolphin.emulator.training == {}
     assert get_task("lander-land").emulator.training == {
         "examples": 200_000, "hidden": 96, "rest_fraction": 0.3, "control_amplitude": (0.05, 1.0),
-        "starts": "landing", "normalisation": "robust", "loss": "huber"}
+        "starts": "landing", "normalisation": "robust", "loss": "huber", "ceiling": 10.0}
     assert [get_task(n).paper_iterations for n in task_names()] == [20, 15, 15, 20]
     with pytest.raises(NeuroAnimatorError, match="unknown synthesis method 'annealing'"):
         SynthesisSettings(method="annealing")

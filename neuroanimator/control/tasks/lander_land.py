@@ -179,9 +179,12 @@ LANDER_LAND = Task(
     # Half the runs start low (`landing` starts: gentle touchdowns, standing under thrust);
     # robust normalisation and the Huber loss keep the rare hard impacts from drowning the
     # flight's small attitude changes.
+    # Its height seen as at most 10 m (`LocalFrame.ceiling`): flights that climb beyond the data's
+    # heights stay within them; in flight the mean of three erred by 0.45 instead of 0.56
+    # (docs/design.md, "A ceiling for the lander's height").
     emulator=EmulatorSettings(training={"examples": 200_000, "hidden": 96, "rest_fraction": 0.3,
                                         "control_amplitude": (0.05, 1.0), "starts": "landing",
-                                        "normalisation": "robust", "loss": "huber"},
+                                        "normalisation": "robust", "loss": "huber", "ceiling": 10.0},
                               # three, from seeds 0-2, planned on as their mean: closed loop, each alone
                               # meets 7-12 of the 20 random goals and their mean 16; corrected, each alone
                               # 10-15 and the three in turn 19 (docs/design.md, "Several emulators")
