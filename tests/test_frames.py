@@ -205,4 +205,3 @@ def test_a_ceiling_holds_the_input_height_above_it(lander, tmp_path):
     assert jnp.max(jnp.abs(loaded.step(higher, u, f) - capped.step(higher, u, f))) < 1e-6
     with pytest.raises(NeuroAnimatorError, match="ceiling is for a free body"):
         Emulator.create(load_model("pendulum-active").layout, 50, 0.01, hidden=8, ceiling=10.0, key=key)
-

@@ -55,7 +55,8 @@ def task_skeleton(task, model, seed: int = 0):
     config = default_spec(task.model, task.n, seed=seed, **task.emulator.training).config
     members = [Emulator.create(model.layout, task.n, model.dt, hidden=config.hidden, depth=config.depth,
                                activation=config.activation, local_frame=config.local_frame,
-                               ceiling=config.ceiling, key=jax.random.PRNGKey(seed + i)) for i in range(task.emulator.members)]
+                               ceiling=config.ceiling, key=jax.random.PRNGKey(seed + i))
+               for i in range(task.emulator.members)]
     planner, _ = planning_emulators(task, members)
     calibration = None
     if task.emulator.calibrate is not None:
