@@ -10,7 +10,7 @@ import pytest
 from helpers import ROUND_TRIP_TOLERANCE
 
 from neuroanimator import NeuroAnimatorError, rotations
-from neuroanimator.emulator import Emulator, TDelta
+from neuroanimator.emulator import Emulator, TDelta, load_checkpoint, save_checkpoint
 from neuroanimator.physics import Layout, PlanarFrame, load_model
 
 # One compiled float32 step 100 m from the origin: positions carry ~1e-5 m of rounding each.
@@ -186,8 +186,6 @@ def test_a_ceiling_holds_the_input_height_above_it(lander, tmp_path):
     """With a ceiling, a free body above it emulates the same wherever it is up there (its
     height moves by the emulated change alone), below it the height is an input as before; the
     ceiling survives a checkpoint."""
-    from neuroanimator.emulator import load_checkpoint, save_checkpoint
-
     key = jax.random.PRNGKey(0)
     capped = Emulator.create(lander.layout, 50, lander.dt, hidden=8, ceiling=10.0, key=key)
     plain = Emulator.create(lander.layout, 50, lander.dt, hidden=8, key=key)

@@ -150,15 +150,19 @@ def validation_loss(emulator: Emulator, split: dict[str, np.ndarray]) -> float:
     return float(eqx.filter_jit(_loss)(params, static, x, y))
 
 
+# `TrainConfig` fields added after checkpoints and cache keys were first written, with their
+# defaults: `training_record` leaves them out where they are at those defaults.
+ADDED_LATER = {"selection": "variable", "ceiling": None}
+
+
 def training_record(config: TrainConfig) -> dict:
     """`config` as checkpoints and cache keys record it: every field, except a field added
-    later at its default (`selection`, `ceiling`), so that a run checkpointed before it
-    resumes, and keys made before it stay valid."""
+    later at its default (`ADDED_LATER`), so that a run checkpointed before it resumes, and
+    keys made before it stay valid."""
     record = dataclasses.asdict(config)
-    if record.get("selection") == "variable":
-        del record["selection"]
-    if record.get("ceiling") is None:
-        record.pop("ceiling", None)
+    for name, default in ADDED_LATER.items():
+        if record[name] == default:
+            del record[name]
     return record
 
 
