@@ -8,8 +8,10 @@ import pytest
 
 from neuroanimator.bench import BenchOptions, fig12_summary, run_fig12
 from neuroanimator.bench._fig12 import (
+    BEYOND_FAMILIES,
     FLIGHT_BANDS,
     VALID_THRESHOLDS,
+    family_controls,
     flight_trials,
     near_hover_controls,
     physics_floor,
@@ -120,3 +122,42 @@ def test_report_renders_without_the_new_keys(tmp_path):
     (out / "fig12.json").write_text(json.dumps(old))
     report = write_report(out, tmp_path / "R.md").read_text()
     assert "## Fig. 12" in report and "valid horizon" not in report
+
+
+def test_family_controls_are_the_family_within_the_range():
+    model = load_model("pendulum-active")
+    low, high = np.asarray(model.layout.control.low), np.asarray(model.layout.control.high)
+    bang = family_controls(model, 4, 2000, "bang-bang", 0)
+    assert bang.shape == (4, 2000, model.layout.control.size)
+    assert np.all(np.isclose(bang, low) | np.isclose(bang, high))  # always at an end of the range
+    switches = (np.diff(bang, axis=1) != 0).mean()
+    assert 0 < switches < 0.01  # held between switches 0.25-2 s (25-200 steps) apart
+    periodic = family_controls(model, 4, 2000, "periodic", 0)
+    assert np.all((periodic >= low - 1e-9) & (periodic <= high + 1e-9)) and not np.allclose(periodic, bang)
+    assert np.array_equal(family_controls(model, 4, 2000, "periodic", 0), periodic)  # seeded
+    assert not np.array_equal(family_controls(model, 4, 2000, "periodic", 1), periodic)
+
+
+def test_fig12_measures_every_variant_beyond_the_data(tmp_path):
+    """A model with controls: each variant and the floor under each family no data uses."""
+    options = BenchOptions(models=("pendulum-active",), super_steps=(25,), out=tmp_path / "out",
+                           cache=tmp_path / "cache", report=tmp_path / "BENCHMARKS.md",
+                           overrides={"examples": 2000, "max_epochs": 3}, command="test fig12", progress=False,
+                           multistep={"steps": 2, "max_epochs": 2, "window_runs": 6, "window_seconds": 3.0})
+    result = run_fig12(options, trials=3, seconds=3.0)
+    v = result["models"]["pendulum-active"]["25"]
+    assert list(v["beyond"]) == list(BEYOND_FAMILIES)
+    for measured in v["beyond"].values():
+        assert list(measured["variants"]) == list(v["variants"]) == ["one-step", "multi-step"]
+        for r in [*measured["variants"].values(), measured["floor"]]:
+            assert np.isfinite(r["mean_abs_error"]) and r["standard_error"] >= 0
+        one = measured["variants"]["one-step"]
+        assert 0 < measured["floor"]["mean_abs_error"] < one["mean_abs_error"]
+        assert one["mean_abs_error"] != v["mean_abs_error"]  # other controls than the release trials'
+    release = v["variants"]["one-step"]
+    per_trial_spread = release["standard_error"]
+    assert per_trial_spread is not None and per_trial_spread > 0
+    report = (tmp_path / "BENCHMARKS.md").read_text()
+    assert "### Beyond the data's controls" in report and "| release trials (as above) | bang-bang | periodic |" in report
+    assert "| standard error |" in report
+    assert "pendulum-active N^25 under bang-bang controls: one-step" in fig12_summary(result)

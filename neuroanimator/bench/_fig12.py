@@ -37,7 +37,12 @@ from ..rotations import normalise_numpy
 # Sub-streams `[seed, _STREAM, k]`: far-away moves, the floor's perturbation, the flight trials
 # and their floor's perturbation, each its own.
 _STREAM = 12
-_FAR, _FLOOR, _FLIGHT, _FLIGHT_FLOOR = 1, 2, 3, 4
+_FAR, _FLOOR, _FLIGHT, _FLIGHT_FLOOR, _BEYOND = 1, 2, 3, 4, 5
+
+# Input families beyond the data: no benchmark emulator's data and no release trial draws
+# them (the data and trials are smooth, the dolphin's its strokes). Each drives every variant
+# from the release trials' starts (`family_controls`).
+BEYOND_FAMILIES = ("bang-bang", "periodic")
 
 # The valid horizon's thresholds, by the unit that ends a `state_groups` label: positions 0.1 m,
 # orientations and joint angles 0.1 rad, linear velocities 0.2 m/s, angular and joint
@@ -154,12 +159,15 @@ def valid_horizon(error: np.ndarray, groups: dict[str, list[int]], step_seconds:
 def fidelity(layout: Layout, error: np.ndarray, step_seconds: float) -> dict:
     """A variant's (or the floor's) fidelity from its error `(trials, super_steps + 1,
     change_size)`: `mean_abs_error` (over trials, variables and the super steps after
-    `t = 0`), per `state_groups` group its mean (`groups`), its mean over trials and the
+    `t = 0`), its `standard_error` (of the per-trial means), per `state_groups` group its mean (`groups`), its mean over trials and the
     group's variables at every super step (`group_curves`) and its `valid_horizon`."""
     error = np.asarray(error)
     groups = state_groups(layout)
+    per_trial = error[:, 1:].mean(axis=(1, 2))
     return {
         "mean_abs_error": float(error[:, 1:].mean()),
+        # how far the mean could move on other trials of the same protocol (None: one trial)
+        "standard_error": float(per_trial.std(ddof=1) / np.sqrt(len(per_trial))) if len(per_trial) > 1 else None,
         "groups": {g: float(error[:, 1:, idx].mean()) for g, idx in groups.items()},
         "group_curves": {g: error[:, :, idx].mean(axis=(0, 2)).tolist() for g, idx in groups.items()},
         "valid_horizon": valid_horizon(error, groups, step_seconds),
@@ -174,6 +182,15 @@ def variant_fidelity(model: AbstractModel, emulator: AbstractEmulator, s0, u, f,
     to simulate them (`emulate.compare`)."""
     comparison = compare(model, emulator, s0, *super_step_inputs(u, f, emulator.n), physical=physical, map=map)
     return fidelity(model.layout, comparison.error, comparison.super_step_seconds), comparison.physical
+
+
+def family_controls(model: AbstractModel, trials: int, steps: int, family: str, seed: int) -> np.ndarray:
+    """Per-simulator-step controls `(trials, steps, control_size)` of one of `INPUT_FAMILIES`
+    over the whole control range (`smooth_random_inputs`: knots 0.25-2 s apart), from a seed
+    stream of the family's own (`BEYOND_FAMILIES` index)."""
+    index = BEYOND_FAMILIES.index(family) if family in BEYOND_FAMILIES else len(BEYOND_FAMILIES)
+    rng = np.random.default_rng([seed, _STREAM, _BEYOND, index])
+    return smooth_random_inputs(rng, model.layout.control, trials, steps, model.dt, families=(family,))
 
 
 def perturbed(layout: Layout, states: np.ndarray, scale: float, rng: np.random.Generator) -> np.ndarray:
@@ -271,6 +288,11 @@ def fig12_summary(result: dict) -> str:
         others = [v.get("variants", {}).get(label, {}).get("mean_abs_error") for label in labels]
         lines.append(f"{model:<18}{n:>5}{v['mean_abs_error']:>14.4f}" + "".join(cell(x, w) for x, w in zip(others, width))
                      + cell(floors.get(model, {}).get("mean_abs_error"), 10, ".2g"))
+    for model, n, v in rows:
+        for family, measured in v.get("beyond", {}).items():
+            parts = [f"{label} {r['mean_abs_error']:.4f}" for label, r in measured["variants"].items()]
+            lines.append(f"{model} N^{n} under {family} controls: " + ", ".join(parts)
+                         + f", floor {measured['floor']['mean_abs_error']:.2g}")
     flight = result.get("lander_flight")
     if flight:
         parts = [f"{label} {r['mean_abs_error']:.4f}" for label, r in flight["variants"].items()]

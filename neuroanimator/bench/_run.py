@@ -312,6 +312,27 @@ def _lander_flight(options: BenchOptions, emulators: dict, n: int, trials: int, 
             "n": n, "times": floor["times"], "floor": floor, "variants": measured}
 
 
+def _brief(fidelity: dict) -> dict:
+    return {k: fidelity[k] for k in ("mean_abs_error", "standard_error", "groups", "valid_horizon")}
+
+
+def _beyond_the_data(options: BenchOptions, model, emulators: dict, n: int, s0, f) -> dict:
+    """Every variant, and the physics' floor, from the release trials' starts under each of
+    the input families no data or trial uses (`_fig12.BEYOND_FAMILIES`), by family."""
+    out = {}
+    for family in _fig12.BEYOND_FAMILIES:
+        u = _fig12.family_controls(model, len(s0), f.shape[1], family, options.seed)
+        measured, reference = {}, None
+        for label, (emulator, _) in emulators.items():  # one physical run serves every variant
+            fidelity, reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference,
+                                                          map=options.map)
+            measured[label] = _brief(fidelity)
+        floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed), reference=reference,
+                                     map=options.map)
+        out[family] = {"variants": measured, "floor": _brief(floor)}
+    return out
+
+
 def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
               flight_seconds: float = _fig12.FLIGHT_SECONDS) -> dict:
     """Fig. 12 curves for every model and super timestep, and the plots.
@@ -321,7 +342,9 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
     started 1e-6 away, per model, at the first super timestep's steps). A free body (lander,
     truck) is also emulated from the same trials moved 100 m away and turned about the
     vertical, and by an emulator trained without `T_0` (world frame), near and far. With the
-    lander, its variants are also judged in flight (`trials` of `flight_seconds`)."""
+    lander, its variants are also judged in flight (`trials` of `flight_seconds`). A model with
+    controls has its variants at the super timestep nearest 50 measured beyond the data too,
+    under input families no data or trial uses (`beyond`)."""
     models: dict[str, dict[str, dict]] = {}
     floors: dict[str, dict] = {}
     flight = None
@@ -350,7 +373,11 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
                     floors[model_name] = {"command": options.command,
                                           **_fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed),
                                                                  reference=physical, map=options.map)}
-                if model_name == "lander" and str(n) == _nearest_50([str(k) for k in steps]):
+                nearest = str(n) == _nearest_50([str(k) for k in steps])
+                if nearest and model.layout.control.size:
+                    bar.set_postfix_str(f"{model_name} N^{n} beyond the data")
+                    result["beyond"] = _beyond_the_data(options, model, emulators, n, s0, f)
+                if model_name == "lander" and nearest:
                     bar.set_postfix_str("lander in flight")
                     flight = _lander_flight(options, emulators, n, trials, flight_seconds)
                 models[model_name][str(n)] = result

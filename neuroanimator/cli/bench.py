@@ -47,7 +47,8 @@ def add_parser(sub):
     helps = {
         "table2": "wall time of 20,000 physical steps on MuJoCo vs the emulator, one trajectory and a batch, and "
                   "the emulator's rate over batch sizes against the machine's matrix multiply",
-        "fig12": "emulation error over 60 s from releases up to horizontal, 30 trials, per super timestep",
+        "fig12": ("emulation error over 60 s from releases up to horizontal, 30 trials, per super timestep; "
+                  "also under control families beyond the data (bang-bang, periodic)"),
         "train": "wall time to sample data and train each benchmark emulator (as measured when trained; "
                  "--retrain measures again)",
         "dolphin": "the deformable dolphin: monolithic and hierarchical N^50 emulators trained for the same "

@@ -31,12 +31,52 @@ def _variant_rows(entries: list[dict], floor: dict | None, seconds: float) -> tu
     first = next(iter(entries[0]["variants"].values()))
     groups = list(first["valid_horizon"])
     floor_mean = floor["mean_abs_error"] if floor else None
-    rows = [[f"{label} N^{v['n']}", r["mean_abs_error"], floor_mean, *[r["valid_horizon"].get(g) for g in groups]]
+    rows = [[f"{label} N^{v['n']}", r["mean_abs_error"], r.get("standard_error"), floor_mean,
+             *[r["valid_horizon"].get(g) for g in groups]]
             for v in entries for label, r in v["variants"].items()]
     if floor:
-        rows.append([f"physics, {_fmt(floor['perturbation'])} apart", floor["mean_abs_error"], None,
-                     *[floor["valid_horizon"].get(g) for g in groups]])
-    return ["emulator", f"mean abs error (0-{seconds:g} s)", "physics floor", *[f"{_short(g)} s" for g in groups]], rows
+        rows.append([f"physics, {_fmt(floor['perturbation'])} apart", floor["mean_abs_error"],
+                     floor.get("standard_error"), None, *[floor["valid_horizon"].get(g) for g in groups]])
+    return ["emulator", f"mean abs error (0-{seconds:g} s)", "standard error", "physics floor",
+            *[f"{_short(g)} s" for g in groups]], rows
+
+
+def _with_error(r: dict) -> str:
+    """A mean abs error and its standard error over the trials, "0.151 +- 0.034"."""
+    se = r.get("standard_error")
+    return _fmt(r["mean_abs_error"]) + (f" +- {_fmt(se, 2)}" if se is not None else "")
+
+
+def _beyond_section(result: dict) -> list[str]:
+    """Every variant under the input families no data or trial uses, beside its error on the
+    release trials and the physics' floor under each family."""
+    items = [{"model": m, "n": n, **v} for m, by_n in result["models"].items() for n, v in by_n.items()
+             if v.get("beyond")]
+    if not items:
+        return []
+    families = list(items[0]["beyond"])
+    text = ["### Beyond the data's controls", "",
+            _prose("The same starts as the release trials above, under control families that neither the "
+                   "emulators' data nor those trials use, over the whole control range: "
+                   f"{' and '.join(families)} (`bang-bang` holds each control at an end of its range and "
+                   "switches at random times 0.25-2 s apart; `periodic` is a sinusoid per control with a period "
+                   "of 0.5-4 s), each from a seed stream of its own. Each cell is the mean abs error over the "
+                   "trials, variables and super steps, +- its standard error over the trials (how far the mean "
+                   "could move on another draw of trials), beside the physics' own floor under the same controls "
+                   "(started 1e-06 apart)."), ""]
+    for command, machine, group in _runs(result, items):
+        rows = []
+        for v in group:
+            for label, r in v["variants"].items():
+                rows.append([v["model"], f"{label} N^{v['n']}", _with_error(r),
+                             *[_with_error(v["beyond"][f]["variants"][label]) if label in v["beyond"][f]["variants"]
+                               else "-" for f in families]])
+            rows.append([v["model"], f"physics, {_fmt(result.get('floor_perturbation', 1e-6))} apart",
+                         _with_error(result["floor"][v["model"]]) if v["model"] in result.get("floor", {}) else "-",
+                         *[_with_error(v["beyond"][f]["floor"]) for f in families]])
+        text += [_run_header(command, machine), "",
+                 _table(["model", "emulator", "release trials (as above)", *families], rows), ""]
+    return text
 
 
 def _flight_section(result: dict) -> list[str]:
@@ -136,5 +176,6 @@ def _fig12_section(result: dict, relative) -> str:
             for model, measured in variant_tables:
                 header, table_rows = _variant_rows(measured, result.get("floor", {}).get(model), seconds)
                 text += [f"{model}, valid horizon per state group:", "", _table(header, table_rows), ""]
+    text += _beyond_section(result)
     text += _flight_section(result)
     return "\n".join(text)
