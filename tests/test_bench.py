@@ -317,3 +317,26 @@ def test_bench_compile_times_both_emitters_of_the_same_function(tmp_path):
     np.testing.assert_allclose(states, states_f, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(jacobian, jacobian_f, rtol=1e-4, atol=1e-5)
     assert float(value) == pytest.approx(float(value_f), rel=1e-5)
+
+
+def test_multistep_windows_take_families_of_their_own(tmp_path):
+    """`window_families` in a spec's rollout settings: the windows' controls come from those
+    families (here bang-bang alone: every control at an end of its range), cached apart from
+    the spec's own windows; an unknown family is a one-line error."""
+    from neuroanimator import NeuroAnimatorError
+    from neuroanimator.bench._suite import _cached_windows, _rollout_settings
+
+    model = load_model("pendulum-active")
+    spec = default_spec("pendulum-active", 25, **TINY)
+    rollout, plain = _rollout_settings({"steps": 2, "window_runs": 4, "window_seconds": 2.0}, 0)
+    assert plain == {"window_runs": 4, "window_seconds": 2.0}
+    _, own = _rollout_settings({"steps": 2, "window_runs": 4, "window_seconds": 2.0, "window_families": ["bang-bang"]}, 0)
+    assert own["control_families"] == ("bang-bang",)
+    smooth, _ = _cached_windows(spec, model, tmp_path, rollout, plain, retrain=False, progress=False, map=None)
+    bang, _ = _cached_windows(spec, model, tmp_path, rollout, own, retrain=False, progress=False, map=None)
+    assert len(list(tmp_path.glob("*-windows-*.npz"))) == 2
+    low, high = np.asarray(model.layout.control.low), np.asarray(model.layout.control.high)
+    at_ends = lambda u: np.isclose(u, low) | np.isclose(u, high)
+    assert at_ends(bang.arrays["window_controls"]).all() and not at_ends(smooth.arrays["window_controls"]).all()
+    with pytest.raises(NeuroAnimatorError, match="window_families"):
+        _rollout_settings({"steps": 2, "window_families": ["square"]}, 0)

@@ -13,7 +13,7 @@ from .._io import atomic_write_bytes
 from ..control.tasks.truck_park import TRUCK_ROLLOUT
 from ..data import Dataset, Map
 from ..emulator import AbstractEmulator
-from ..physics import AbstractModel, load_model, model_names
+from ..physics import INPUT_FAMILIES, AbstractModel, load_model, model_names
 from ._report import write_report
 from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS, cached_dataset, default_spec, trained_emulator
 
@@ -28,7 +28,14 @@ MULTISTEP = {"steps": 4, "max_epochs": 20, "learning_rate": 3e-3, "window_runs":
 # What a model's multi-step variant changes from `MULTISTEP`: the truck's is the one its parking
 # task's emulator ends with (errors per state group; with it the 20 s drift of the benchmark's
 # emulator from rest fell from 1.12 to 0.74 m, docs/design.md "Errors counted in metres and radians").
-MULTISTEP_PER_MODEL: dict[str, dict] = {"truck": TRUCK_ROLLOUT}
+# The active pendulum's windows run under all three control families, three times as many
+# for three times the epochs: its worst error over six control families fell from 0.063-0.096
+# to 0.039-0.046, its error on the smooth trials rose from 0.019-0.036 to 0.024-0.037
+# (docs/design.md, "Beyond the data's controls"; on the truck the same windows did worse).
+MULTISTEP_PER_MODEL: dict[str, dict] = {
+    "truck": TRUCK_ROLLOUT,
+    "pendulum-active": {"window_families": INPUT_FAMILIES, "window_runs": 1200, "max_epochs": 60},
+}
 
 
 @dataclasses.dataclass

@@ -23,7 +23,7 @@ from .._errors import NeuroAnimatorError
 from ..control import PlanLibrary, Planner, TaskProblem, calibrate, refine, refine_through_rollouts
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
-from ..physics import load_model
+from ..physics import check_input_families, load_model
 from ..train import RolloutConfig, TrainConfig, train, train_multistep, training_record
 from ._machine import machine_info
 
@@ -86,7 +86,8 @@ class EmulatorSpec:
     starts: str | None = None  # one of the model's named start distributions (ditto)
     control_families: tuple[str, ...] | None = None  # None: the model's own, else smooth (ditto)
     # Multi-step training after the one-step emulator (None: none): `RolloutConfig` fields and
-    # the windows' `window_runs`, `window_seconds` (see `data.generate`).
+    # the windows' `window_runs`, `window_seconds` (see `data.generate`) and `window_families`
+    # (their controls' families, where they differ from the spec's).
     rollout: dict[str, Any] | None = None
 
     def to_json(self) -> dict:
@@ -247,40 +248,47 @@ def trained_emulator(spec: EmulatorSpec, cache_dir: str | Path, *, retrain: bool
     return emulator, {**record, "cached": False, "path": str(path)}
 
 
-def _rollout_settings(settings: dict[str, Any], seed: int) -> tuple[RolloutConfig, int, float]:
+def _rollout_settings(settings: dict[str, Any], seed: int) -> tuple[RolloutConfig, dict[str, Any]]:
     """A spec's `rollout` dict as a `RolloutConfig` (seeded by the data seed) and its windows'
-    runs and seconds."""
+    settings: `window_runs`, `window_seconds` and, where the dict names them
+    (`window_families`), the windows' own `control_families` in place of the spec's."""
     settings = dict(settings)
-    window_runs, window_seconds = settings.pop("window_runs", 500), settings.pop("window_seconds", 10.0)
+    windows: dict[str, Any] = {"window_runs": settings.pop("window_runs", 500),
+                               "window_seconds": settings.pop("window_seconds", 10.0)}
+    families = settings.pop("window_families", None)
+    if families is not None:
+        windows["control_families"] = tuple(check_input_families(families, "window_families"))
     try:
-        return RolloutConfig(**{**settings, "seed": seed}), window_runs, window_seconds
+        return RolloutConfig(**{**settings, "seed": seed}), windows
     except TypeError as e:
         raise NeuroAnimatorError(f"unknown rollout settings: {e}") from None
 
 
-def _cached_windows(spec: EmulatorSpec, model, cache_dir: Path, rollout: RolloutConfig, window_runs: int,
-                    window_seconds: float, *, retrain: bool, progress: bool, map: Map | None) -> tuple[Dataset, float]:
-    """Windows of `rollout.steps` super steps from `spec`'s starts and controls, from the cache
-    (`<model>-N<n>-windows-<key>.npz`) or sampled now; and the seconds sampling took."""
+def _cached_windows(spec: EmulatorSpec, model, cache_dir: Path, rollout: RolloutConfig, windows: dict[str, Any], *,
+                    retrain: bool, progress: bool, map: Map | None) -> tuple[Dataset, float]:
+    """Windows of `rollout.steps` super steps from `spec`'s starts and controls (`windows`:
+    `_rollout_settings`' windows settings, whose `control_families` replace the spec's), from
+    the cache (`<model>-N<n>-windows-<key>.npz`) or sampled now; and the seconds sampling took."""
+    sampling = {**spec.sampling(), **windows}
     window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
-                   "windows": rollout.steps, "window_runs": window_runs, "window_seconds": window_seconds}
+                   "windows": rollout.steps, **{k: list(v) if isinstance(v, tuple) else v for k, v in windows.items()}}
     key = _key({**window_spec, "model_hash": model.cache_key})
     data_path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-windows-{key}.npz"
     return _cached_data(data_path, lambda: generate(
-        model, spec.n, 0, seed=spec.data_seed, **spec.sampling(), windows=rollout.steps, window_runs=window_runs,
-        window_seconds=window_seconds, progress=progress, map=map), retrain=retrain)
+        model, spec.n, 0, seed=spec.data_seed, **sampling, windows=rollout.steps, progress=progress, map=map),
+        retrain=retrain)
 
 
 def _through_rollouts(spec: EmulatorSpec, settings: dict[str, Any], model, cache_dir: Path, path: Path,
                       init: tuple[AbstractEmulator, dict], *, retrain: bool, progress: bool,
                       map: Map | None) -> tuple[AbstractEmulator, dict, dict]:
     """`init` (an emulator and its checkpoint metadata) trained on through rollouts (`settings`:
-    `RolloutConfig` fields and the windows' `window_runs`, `window_seconds`) on windows from
+    `RolloutConfig` fields and the windows' `window_runs`, `window_seconds`, `window_families`) on windows from
     `spec`'s starts; returns the emulator, its checkpoint metadata and the stage's record
     (`data_seconds`, `rollout_seconds`, losses, `rollout_epochs`)."""
-    rollout, window_runs, window_seconds = _rollout_settings(settings, spec.data_seed)
-    windows, data_seconds = _cached_windows(spec, model, cache_dir, rollout, window_runs, window_seconds,
-                                            retrain=retrain, progress=progress, map=map)
+    rollout, window_settings = _rollout_settings(settings, spec.data_seed)
+    windows, data_seconds = _cached_windows(spec, model, cache_dir, rollout, window_settings, retrain=retrain,
+                                            progress=progress, map=map)
     scratch = path.with_name(path.stem + ".training.npz")
     scratch.unlink(missing_ok=True)
     t = time.perf_counter()
@@ -423,9 +431,9 @@ def _refined_through_rollouts(task, spec: EmulatorSpec, model, emulator: Abstrac
     cached = _cached_checkpoint(path, retrain, "refining it again")
     if cached is not None:
         return cached
-    rollout, window_runs, window_seconds = _rollout_settings(task.emulator.rollout, spec.data_seed)
-    windows, _ = _cached_windows(spec, model, cache_dir, rollout, window_runs, window_seconds, retrain=False,
-                                 progress=progress, map=map)
+    rollout, window_settings = _rollout_settings(task.emulator.rollout, spec.data_seed)
+    windows, _ = _cached_windows(spec, model, cache_dir, rollout, window_settings, retrain=False, progress=progress,
+                                 map=map)
     refined, refinement = refine_through_rollouts(task, model, emulator, windows.windows("train", rollout.steps),
                                                   windows.windows("validation", rollout.steps), settings, rollout,
                                                   progress=progress)

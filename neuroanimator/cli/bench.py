@@ -207,7 +207,8 @@ def add_parser(sub):
         if name in ("fig12", "train"):
             b.add_argument("--no-multistep", action="store_true",
                            help="leave out the multi-step variant of each emulator (its one-step emulator trained on "
-                                "through 4-step rollouts on windows of physical runs; the truck's through 8-step "
+                                "through 4-step rollouts on windows of physical runs; the active pendulum's windows "
+                                "under smooth, bang-bang and periodic controls; the truck's through 8-step "
                                 "rollouts, its errors counted per state group)")
         if name in RAY_BENCHES:
             ray_arguments(b, RAY_BENCHES[name])
