@@ -86,11 +86,15 @@ def test_flight_trials_start_at_the_landing_start():
     assert u.shape == (3, 400, 4) and f.shape == (3, 400, 0)
 
 
+def _tiny_options(tmp_path, model: str, n: int) -> BenchOptions:
+    return BenchOptions(models=(model,), super_steps=(n,), out=tmp_path / "out", cache=tmp_path / "cache",
+                        report=tmp_path / "BENCHMARKS.md", overrides={"examples": 2000, "max_epochs": 3},
+                        command="test fig12", progress=False,
+                        multistep={"steps": 2, "max_epochs": 2, "window_runs": 6, "window_seconds": 3.0})
+
+
 def test_fig12_tiny_end_to_end(tmp_path):
-    options = BenchOptions(models=("pendulum-passive",), super_steps=(50,), out=tmp_path / "out",
-                           cache=tmp_path / "cache", report=tmp_path / "BENCHMARKS.md",
-                           overrides={"examples": 2000, "max_epochs": 3}, command="test fig12", progress=False,
-                           multistep={"steps": 2, "max_epochs": 2, "window_runs": 6, "window_seconds": 3.0})
+    options = _tiny_options(tmp_path, "pendulum-passive", 50)
     result = run_fig12(options, trials=3, seconds=5.0)
     saved = json.loads((options.out / "fig12.json").read_text())
     assert saved == json.loads(json.dumps(result))
@@ -140,10 +144,7 @@ def test_family_controls_are_the_family_within_the_range():
 
 def test_fig12_measures_every_variant_beyond_the_data(tmp_path):
     """A model with controls: each variant and the floor under each family no data uses."""
-    options = BenchOptions(models=("pendulum-active",), super_steps=(25,), out=tmp_path / "out",
-                           cache=tmp_path / "cache", report=tmp_path / "BENCHMARKS.md",
-                           overrides={"examples": 2000, "max_epochs": 3}, command="test fig12", progress=False,
-                           multistep={"steps": 2, "max_epochs": 2, "window_runs": 6, "window_seconds": 3.0})
+    options = _tiny_options(tmp_path, "pendulum-active", 25)
     result = run_fig12(options, trials=3, seconds=3.0)
     v = result["models"]["pendulum-active"]["25"]
     assert list(v["beyond"]) == list(BEYOND_FAMILIES)
