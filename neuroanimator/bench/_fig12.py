@@ -39,9 +39,10 @@ from ..rotations import normalise_numpy
 _STREAM = 12
 _FAR, _FLOOR, _FLIGHT, _FLIGHT_FLOOR, _BEYOND = 1, 2, 3, 4, 5
 
-# Input families beyond the data: no benchmark emulator's data and no release trial draws
-# them (the data and trials are smooth, the dolphin's its strokes). Each drives every variant
-# from the release trials' starts (`family_controls`).
+# Input families beyond the data: no benchmark emulator's one-step data and no release trial
+# draws them (the data and trials are smooth, the dolphin's its strokes; only the active
+# pendulum's multi-step windows hold them). Each drives every variant from the release
+# trials' starts (`family_controls`).
 BEYOND_FAMILIES = ("bang-bang", "periodic")
 
 # The valid horizon's thresholds, by the unit that ends a `state_groups` label: positions 0.1 m,

@@ -57,9 +57,10 @@ def _beyond_section(result: dict) -> list[str]:
     families = list(items[0]["beyond"])
     text = ["### Beyond the data's controls", "",
             _prose("The same starts as the release trials above, under control families that neither the "
-                   "emulators' data nor those trials use, over the whole control range: "
-                   f"{' and '.join(families)} (`bang-bang` holds each control at an end of its range and "
-                   "switches at random times 0.25-2 s apart; `periodic` is a sinusoid per control with a period "
+                   "one-step data nor those trials use (only the active pendulum's multi-step windows do), over "
+                   "the whole control range: "
+                   f"{' and '.join(families)} (`bang-bang` holds each control at an end of its range, the end drawn "
+                   "anew every 0.25-2 s, a spacing per trial; `periodic` is a sinusoid per control with a period "
                    "of 0.5-4 s), each from a seed stream of its own. Each cell is the mean abs error over the "
                    "trials, variables and super steps, +- its standard error over the trials (how far the mean "
                    "could move on another draw of trials), beside the physics' own floor under the same controls "
