@@ -54,7 +54,7 @@ def _beyond_section(result: dict) -> list[str]:
              if v.get("beyond")]
     if not items:
         return []
-    families = list(items[0]["beyond"])
+    families = list(dict.fromkeys(f for v in items for f in v["beyond"]))  # every run's, in order
     text = ["### Beyond the data's controls", "",
             _prose("The same starts as the release trials above, under control families that neither the "
                    "one-step data nor those trials use (only the active pendulum's multi-step windows do), over "
@@ -68,13 +68,15 @@ def _beyond_section(result: dict) -> list[str]:
     for command, machine, group in _runs(result, items):
         rows = []
         for v in group:
+            beyond = v["beyond"]
             for label, r in v["variants"].items():
                 rows.append([v["model"], f"{label} N^{v['n']}", _with_error(r),
-                             *[_with_error(v["beyond"][f]["variants"][label]) if label in v["beyond"][f]["variants"]
-                               else "-" for f in families]])
+                             *[_with_error(beyond[f]["variants"][label])
+                               if label in beyond.get(f, {}).get("variants", {}) else "-" for f in families]])
+            floor = result.get("floor", {}).get(v["model"])
             rows.append([v["model"], f"physics, {_fmt(result.get('floor_perturbation', 1e-6))} apart",
-                         _with_error(result["floor"][v["model"]]) if v["model"] in result.get("floor", {}) else "-",
-                         *[_with_error(v["beyond"][f]["floor"]) for f in families]])
+                         _with_error(floor) if floor else "-",
+                         *[_with_error(beyond[f]["floor"]) if f in beyond else "-" for f in families]])
         text += [_run_header(command, machine), "",
                  _table(["model", "emulator", "release trials (as above)", *families], rows), ""]
     return text
