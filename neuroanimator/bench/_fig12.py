@@ -160,8 +160,9 @@ def valid_horizon(error: np.ndarray, groups: dict[str, list[int]], step_seconds:
 def fidelity(layout: Layout, error: np.ndarray, step_seconds: float) -> dict:
     """A variant's (or the floor's) fidelity from its error `(trials, super_steps + 1,
     change_size)`: `mean_abs_error` (over trials, variables and the super steps after
-    `t = 0`), its `standard_error` (of the per-trial means), per `state_groups` group its mean (`groups`), its mean over trials and the
-    group's variables at every super step (`group_curves`) and its `valid_horizon`."""
+    `t = 0`), its `standard_error` (of the per-trial means), per `state_groups` group its
+    mean (`groups`), its mean over trials and the group's variables at every super step
+    (`group_curves`) and its `valid_horizon`."""
     error = np.asarray(error)
     groups = state_groups(layout)
     per_trial = error[:, 1:].mean(axis=(1, 2))

@@ -313,6 +313,7 @@ def _lander_flight(options: BenchOptions, emulators: dict, n: int, trials: int, 
 
 
 def _brief(fidelity: dict) -> dict:
+    """A `fidelity` without its curves (the beyond-the-data entries keep their summaries)."""
     return {k: fidelity[k] for k in ("mean_abs_error", "standard_error", "groups", "valid_horizon")}
 
 

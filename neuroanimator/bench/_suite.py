@@ -283,9 +283,9 @@ def _through_rollouts(spec: EmulatorSpec, settings: dict[str, Any], model, cache
                       init: tuple[AbstractEmulator, dict], *, retrain: bool, progress: bool,
                       map: Map | None) -> tuple[AbstractEmulator, dict, dict]:
     """`init` (an emulator and its checkpoint metadata) trained on through rollouts (`settings`:
-    `RolloutConfig` fields and the windows' `window_runs`, `window_seconds`, `window_families`) on windows from
-    `spec`'s starts; returns the emulator, its checkpoint metadata and the stage's record
-    (`data_seconds`, `rollout_seconds`, losses, `rollout_epochs`)."""
+    `RolloutConfig` fields and the windows' `window_runs`, `window_seconds`, `window_families`)
+    on windows from `spec`'s starts; returns the emulator, its checkpoint metadata and the
+    stage's record (`data_seconds`, `rollout_seconds`, losses, `rollout_epochs`)."""
     rollout, window_settings = _rollout_settings(settings, spec.data_seed)
     windows, data_seconds = _cached_windows(spec, model, cache_dir, rollout, window_settings, retrain=retrain,
                                             progress=progress, map=map)
