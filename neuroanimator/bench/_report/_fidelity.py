@@ -18,7 +18,9 @@ def _horizon_prose(result: dict, seconds: float) -> str:
     stated = ", ".join(f"{v:g} {unit}" for unit, v in thresholds.items())
     perturbation = result.get("floor_perturbation", 1e-6)
     return _prose(
-        "Per emulator variant and state group. Valid horizon: the median over the trials of the time until the "
+        "Per emulator variant and state group. Standard error: the standard deviation of the per-trial means "
+        "over the square root of the trials, how far the mean could move on another draw of trials. "
+        "Valid horizon: the median over the trials of the time until the "
         f"group's largest |error| first exceeds its threshold ({stated}, by the group's unit); a trial that never "
         f"does counts the full {seconds:g} s. The physics floor is the physical model against itself started "
         f"{perturbation:g} away (Gaussian on every state variable), measured the same way: what no emulator can "
