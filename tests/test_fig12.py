@@ -9,8 +9,10 @@ import pytest
 from neuroanimator.bench import BenchOptions, fig12_summary, run_fig12
 from neuroanimator.bench._fig12 import (
     BEYOND_FAMILIES,
+    BEYOND_STARTS,
     FLIGHT_BANDS,
     VALID_THRESHOLDS,
+    beyond_states,
     family_controls,
     flight_trials,
     near_hover_controls,
@@ -147,18 +149,31 @@ def test_fig12_measures_every_variant_beyond_the_data(tmp_path):
     options = _tiny_options(tmp_path, "pendulum-active", 25)
     result = run_fig12(options, trials=3, seconds=3.0)
     v = result["models"]["pendulum-active"]["25"]
-    assert list(v["beyond"]) == list(BEYOND_FAMILIES)
+    assert list(v["beyond"]) == [*BEYOND_FAMILIES, BEYOND_STARTS]
+    assert [m["beyond"] for m in v["beyond"].values()] == ["controls"] * len(BEYOND_FAMILIES) + ["starts"]
     for measured in v["beyond"].values():
         assert list(measured["variants"]) == list(v["variants"]) == ["one-step", "multi-step"]
         for r in [*measured["variants"].values(), measured["floor"]]:
             assert np.isfinite(r["mean_abs_error"]) and r["standard_error"] >= 0
         one = measured["variants"]["one-step"]
         assert 0 < measured["floor"]["mean_abs_error"] < one["mean_abs_error"]
-        assert one["mean_abs_error"] != v["mean_abs_error"]  # other controls than the release trials'
+        assert one["mean_abs_error"] != v["mean_abs_error"]  # other inputs than the release trials'
     release = v["variants"]["one-step"]
     per_trial_spread = release["standard_error"]
     assert per_trial_spread is not None and per_trial_spread > 0
     report = (tmp_path / "BENCHMARKS.md").read_text()
-    assert "### Beyond the data's controls" in report and "| release trials (as above) | bang-bang | periodic |" in report
-    assert "| standard error |" in report
+    assert "### Beyond the data" in report and "| release trials (as above) | bang-bang | periodic |" in report
+    assert "| standard error |" in report and f"| {BEYOND_STARTS} |" in report
     assert "pendulum-active N^25 under bang-bang controls: one-step" in fig12_summary(result)
+
+
+def test_beyond_states_release_hinges_anywhere_and_free_bodies_have_none():
+    model = load_model("pendulum-active")
+    k = model.layout.state.size // 2
+    starts = beyond_states(model, 200, 0)
+    assert starts.shape == (200, model.layout.state.size) and np.all(starts[:, k:] == 0)  # at rest
+    assert np.all(np.abs(starts[:, :k]) <= np.pi) and np.mean(np.abs(starts[:, :k]) > np.pi / 2) > 0.3
+    release = release_trials(model, 200, 1.0, 0)[0]
+    assert np.all(np.abs(release[:, :k]) <= np.pi / 2)  # the releases stop at horizontal
+    assert np.array_equal(beyond_states(model, 200, 0), starts) and not np.array_equal(beyond_states(model, 200, 1), starts)
+    assert beyond_states(load_model("truck"), 3, 0) is None and beyond_states(load_model("lander"), 3, 0) is None

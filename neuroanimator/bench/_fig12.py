@@ -44,6 +44,9 @@ _FAR, _FLOOR, _FLIGHT, _FLIGHT_FLOOR, _BEYOND = 1, 2, 3, 4, 5
 # pendulum's multi-step windows hold them). Each drives every variant from the release
 # trials' starts (`family_controls`).
 BEYOND_FAMILIES = ("bang-bang", "periodic")
+# And starts beyond the data: where the model has them (`sample_beyond_states`: the hinge
+# models released anywhere), under the release trials' controls.
+BEYOND_STARTS = "released anywhere"
 
 # The valid horizon's thresholds, by the unit that ends a `state_groups` label: positions 0.1 m,
 # orientations and joint angles 0.1 rad, linear velocities 0.2 m/s, angular and joint
@@ -195,6 +198,12 @@ def family_controls(model: AbstractModel, trials: int, steps: int, family: str, 
     return smooth_random_inputs(rng, model.layout.control, trials, steps, model.dt, families=(family,))
 
 
+def beyond_states(model: AbstractModel, trials: int, seed: int) -> np.ndarray | None:
+    """`trials` starts beyond the data (`AbstractModel.sample_beyond_states`), from a seed
+    stream of their own; None where the model has none."""
+    return model.sample_beyond_states(np.random.default_rng([seed, _STREAM, _BEYOND, len(BEYOND_FAMILIES)]), trials)
+
+
 def perturbed(layout: Layout, states: np.ndarray, scale: float, rng: np.random.Generator) -> np.ndarray:
     """States `(batch, S)` plus Gaussian noise of std `scale` on every variable, quaternions
     renormalised (`scale == 0`: the states unchanged)."""
@@ -293,8 +302,8 @@ def fig12_summary(result: dict) -> str:
     for model, n, v in rows:
         for family, measured in v.get("beyond", {}).items():
             parts = [f"{label} {r['mean_abs_error']:.4f}" for label, r in measured["variants"].items()]
-            lines.append(f"{model} N^{n} under {family} controls: " + ", ".join(parts)
-                         + f", floor {measured['floor']['mean_abs_error']:.2g}")
+            what = family if measured.get("beyond") == "starts" else f"under {family} controls"
+            lines.append(f"{model} N^{n} {what}: " + ", ".join(parts) + f", floor {measured['floor']['mean_abs_error']:.2g}")
     flight = result.get("lander_flight")
     if flight:
         parts = [f"{label} {r['mean_abs_error']:.4f}" for label, r in flight["variants"].items()]

@@ -317,20 +317,28 @@ def _brief(fidelity: dict) -> dict:
     return {k: fidelity[k] for k in ("mean_abs_error", "standard_error", "groups", "valid_horizon")}
 
 
-def _beyond_the_data(options: BenchOptions, model, emulators: dict, n: int, s0, f) -> dict:
+def _beyond_the_data(options: BenchOptions, model, emulators: dict, n: int, s0, u, f) -> dict:
     """Every variant, and the physics' floor, from the release trials' starts under each of
-    the input families no data or trial uses (`_fig12.BEYOND_FAMILIES`), by family."""
+    the input families no data or trial uses (`_fig12.BEYOND_FAMILIES`, for a model with
+    controls), and from starts beyond the data under the release trials' controls
+    (`_fig12.BEYOND_STARTS`, where the model has them), by family or `BEYOND_STARTS`."""
+    trials: list[tuple[str, str, np.ndarray, np.ndarray]] = []
+    if model.layout.control.size:
+        trials += [(family, "controls", s0, _fig12.family_controls(model, len(s0), f.shape[1], family, options.seed))
+                   for family in _fig12.BEYOND_FAMILIES]
+    starts = _fig12.beyond_states(model, len(s0), options.seed)
+    if starts is not None:
+        trials.append((_fig12.BEYOND_STARTS, "starts", starts, u))
     out = {}
-    for family in _fig12.BEYOND_FAMILIES:
-        u = _fig12.family_controls(model, len(s0), f.shape[1], family, options.seed)
+    for key, kind, starts, controls in trials:
         measured, reference = {}, None
         for label, (emulator, _) in emulators.items():  # one physical run serves every variant
-            fidelity, reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference,
+            fidelity, reference = _fig12.variant_fidelity(model, emulator, starts, controls, f, physical=reference,
                                                           map=options.map)
             measured[label] = _brief(fidelity)
-        floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed), reference=reference,
-                                     map=options.map)
-        out[family] = {"variants": measured, "floor": _brief(floor)}
+        floor = _fig12.physics_floor(model, starts, controls, f, n, _fig12.floor_rng(options.seed),
+                                     reference=reference, map=options.map)
+        out[key] = {"beyond": kind, "variants": measured, "floor": _brief(floor)}
     return out
 
 
@@ -343,9 +351,9 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
     started 1e-6 away, per model, at the first super timestep's steps). A free body (lander,
     truck) is also emulated from the same trials moved 100 m away and turned about the
     vertical, and by an emulator trained without `T_0` (world frame), near and far. With the
-    lander, its variants are also judged in flight (`trials` of `flight_seconds`). A model with
-    controls has its variants at the super timestep nearest 50 measured beyond the data too,
-    under input families no data or trial uses (`beyond`)."""
+    lander, its variants are also judged in flight (`trials` of `flight_seconds`). At the super
+    timestep nearest 50 the variants are measured beyond the data too (`beyond`): under input
+    families no data or trial uses, and from starts beyond the data where the model has them."""
     models: dict[str, dict[str, dict]] = {}
     floors: dict[str, dict] = {}
     flight = None
@@ -375,9 +383,11 @@ def run_fig12(options: BenchOptions, *, trials: int = 30, seconds: float = 60.0,
                                           **_fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed),
                                                                  reference=physical, map=options.map)}
                 nearest = str(n) == _nearest_50([str(k) for k in steps])
-                if nearest and model.layout.control.size:
+                if nearest:
                     bar.set_postfix_str(f"{model_name} N^{n} beyond the data")
-                    result["beyond"] = _beyond_the_data(options, model, emulators, n, s0, f)
+                    beyond = _beyond_the_data(options, model, emulators, n, s0, u, f)
+                    if beyond:
+                        result["beyond"] = beyond
                 if model_name == "lander" and nearest:
                     bar.set_postfix_str("lander in flight")
                     flight = _lander_flight(options, emulators, n, trials, flight_seconds)

@@ -80,6 +80,12 @@ class AbstractModel(abc.ABC):
         training runs start)."""
         return self.sample_initial_states(rng, count)
 
+    def sample_beyond_states(self, rng: np.random.Generator, count: int) -> np.ndarray | None:
+        """Where fidelity trials start beyond both the training runs' and the releases'
+        starts, within the model's limits, `(count, S)`; None (by default): the model has no
+        such distribution."""
+        return None
+
     def typical_controls(self, rng: np.random.Generator, batch: int, steps: int, dt: float,
                          **kwargs) -> np.ndarray:
         """Controls where animations and data come from, one every `dt` seconds:

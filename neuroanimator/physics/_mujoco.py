@@ -523,6 +523,14 @@ class MujocoModel(AbstractModel):
             return self.sample_initial_states(rng, count)
         return self.sample_initial_states(rng, count, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
 
+    def sample_beyond_states(self, rng: np.random.Generator, count: int) -> np.ndarray | None:
+        """A hinge model released at rest with each joint anywhere within a whole turn (its
+        range where limited), beyond the horizontal of its releases; None for a moving root
+        or a model with a sampler of its own (their starts are their samplers')."""
+        if self._moving_root or self._sampler is not None:
+            return None
+        return self.sample_initial_states(rng, count, angle_range=(-np.pi, np.pi), velocity_range=(0.0, 0.0))
+
     def rest_state(self) -> np.ndarray:
         """The model at rest in its pose, `(state_size,)`: the keyframe its moving root's runs
         start near (`neuroanimator:starts` `key=`, else the first keyframe, else `qpos0`),

@@ -57,16 +57,25 @@ def _beyond_section(result: dict) -> list[str]:
     if not items:
         return []
     families = list(dict.fromkeys(f for v in items for f in v["beyond"]))  # every run's, in order
-    text = ["### Beyond the data's controls", "",
-            _prose("The same starts as the release trials above, under control families that neither the "
-                   "one-step data nor those trials use (only the active pendulum's multi-step windows do), over "
-                   "the whole control range: "
-                   f"{' and '.join(families)} (`bang-bang` holds each control at an end of its range, the end drawn "
-                   "anew every 0.25-2 s, a spacing per trial; `periodic` is a sinusoid per control with a period "
-                   "of 0.5-4 s), each from a seed stream of its own. Each cell is the mean abs error over the "
-                   "trials, variables and super steps, +- its standard error over the trials (how far the mean "
-                   "could move on another draw of trials), beside the physics' own floor under the same controls "
-                   "(started 1e-06 apart)."), ""]
+    controls = [f for f in families if all(v["beyond"].get(f, {}).get("beyond", "controls") == "controls"
+                                           for v in items)]
+    starts = [f for f in families if f not in controls]
+    sentences = [
+        ("The same starts as the release trials above, under control families that neither the one-step data "
+        "nor those trials use (only the active pendulum's multi-step windows do), over the whole control range: "
+        f"{' and '.join(controls)} (`bang-bang` holds each control at an end of its range, the end drawn anew every "
+        "0.25-2 s, a spacing per trial; `periodic` is a sinusoid per control with a period of 0.5-4 s), each from "
+        "a seed stream of its own.")]
+    if starts:
+        sentences.append(
+            f"And `{' and '.join(starts)}`: from starts beyond the data, under the release trials' controls, where "
+            "the model has them (a hinge model released at rest with each joint anywhere within a whole turn, where "
+            "its data and releases start up to horizontal).")
+    sentences.append(
+        "Each cell is the mean abs error over the trials, variables and super steps, +- its standard error over "
+        "the trials (how far the mean could move on another draw of trials), beside the physics' own floor under "
+        "the same inputs (started 1e-06 apart).")
+    text = ["### Beyond the data", "", _prose(*sentences), ""]
     for command, machine, group in _runs(result, items):
         rows = []
         for v in group:
