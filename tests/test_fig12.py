@@ -167,7 +167,7 @@ def test_fig12_measures_every_variant_beyond_the_data(tmp_path):
     assert "pendulum-active N^25 under bang-bang controls: one-step" in fig12_summary(result)
 
 
-def test_beyond_states_release_hinges_anywhere_and_free_bodies_have_none():
+def test_beyond_states_release_hinges_anywhere_and_go_past_the_free_bodies_data():
     model = load_model("pendulum-active")
     k = model.layout.state.size // 2
     starts = beyond_states(model, 200, 0)
@@ -176,4 +176,14 @@ def test_beyond_states_release_hinges_anywhere_and_free_bodies_have_none():
     release = release_trials(model, 200, 1.0, 0)[0]
     assert np.all(np.abs(release[:, :k]) <= np.pi / 2)  # the releases stop at horizontal
     assert np.array_equal(beyond_states(model, 200, 0), starts) and not np.array_equal(beyond_states(model, 200, 1), starts)
-    assert beyond_states(load_model("truck"), 3, 0) is None and beyond_states(load_model("lander"), 3, 0) is None
+    truck = load_model("truck")
+    fast = beyond_states(truck, 200, 0)
+    speed = np.linalg.norm(fast[:, 8:10], axis=1)
+    assert np.all((speed >= 5.0) & (speed <= 7.0))  # the data roll at -2 to 5 m/s
+    assert np.abs(np.linalg.norm(truck.sample_initial_states(np.random.default_rng(0), 200)[:, 8:10], axis=1)).max() <= 5.0
+    lander = load_model("lander")
+    tilted = beyond_states(lander, 200, 0)
+    q = tilted[:, 3:7]
+    tilt = np.arccos(np.clip(1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1, 1))
+    assert np.all(tilt > 0.24) and np.all(np.abs(tilted[:, 10:13]) >= 0.3)  # the data: up to 0.25 rad, 0.3 rad/s
+    assert beyond_states(load_model("dolphin"), 3, 0) is None

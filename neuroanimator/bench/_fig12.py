@@ -45,8 +45,9 @@ _FAR, _FLOOR, _FLIGHT, _FLIGHT_FLOOR, _BEYOND = 1, 2, 3, 4, 5
 # trials' starts (`family_controls`).
 BEYOND_FAMILIES = ("bang-bang", "periodic")
 # And starts beyond the data: where the model has them (`sample_beyond_states`: the hinge
-# models released anywhere), under the release trials' controls.
-BEYOND_STARTS = "released anywhere"
+# models released anywhere, the lander tilted and turning, the truck faster), under the
+# release trials' controls.
+BEYOND_STARTS = "other starts"
 
 # The valid horizon's thresholds, by the unit that ends a `state_groups` label: positions 0.1 m,
 # orientations and joint angles 0.1 rad, linear velocities 0.2 m/s, angular and joint

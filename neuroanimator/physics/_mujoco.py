@@ -61,6 +61,7 @@ STATE_TEXT = "neuroanimator:state"
 STARTS_TEXT = "neuroanimator:starts"
 RUNS_TEXT = "neuroanimator:runs"
 RELEASE_ANGLE_RANGE = (-np.pi / 2, np.pi / 2)  # animations start anywhere up to horizontal
+BEYOND = "beyond"  # the named sampler of starts beyond a model's data (`sample_beyond_states`)
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 _QPOS = int(mujoco.mjtState.mjSTATE_QPOS)
 _QVEL = int(mujoco.mjtState.mjSTATE_QVEL)
@@ -524,9 +525,12 @@ class MujocoModel(AbstractModel):
         return self.sample_initial_states(rng, count, angle_range=RELEASE_ANGLE_RANGE, velocity_range=(0.0, 0.0))
 
     def sample_beyond_states(self, rng: np.random.Generator, count: int) -> np.ndarray | None:
-        """A hinge model released at rest with each joint anywhere within a whole turn (its
-        range where limited), beyond the horizontal of its releases; None for a moving root
-        or a model with a sampler of its own (their starts are their samplers')."""
+        """The model's named sampler `BEYOND` where it has one (the lander's, the truck's);
+        else a hinge model released at rest with each joint anywhere within a whole turn (its
+        range where limited), beyond the horizontal of its releases; else None (a moving root
+        or a model with a sampler of its own and no `BEYOND` one)."""
+        if BEYOND in self.samplers:
+            return self.samplers[BEYOND](self, rng, count)
         if self._moving_root or self._sampler is not None:
             return None
         return self.sample_initial_states(rng, count, angle_range=(-np.pi, np.pi), velocity_range=(0.0, 0.0))

@@ -15,8 +15,14 @@ import numpy as np
 from .._errors import NeuroAnimatorError
 from ._dolphin import DolphinModel
 from ._model import AbstractModel
-from ._mujoco import MujocoModel
-from ._rigid import lander_landing_states, lander_states, truck_states
+from ._mujoco import BEYOND, MujocoModel
+from ._rigid import (
+    lander_beyond_states,
+    lander_landing_states,
+    lander_states,
+    truck_beyond_states,
+    truck_states,
+)
 
 # Pendulum runs start where animations start (the Fig. 12 protocol: each joint anywhere up to
 # horizontal, nearly at rest); the swings that follow a release are in the runs, and the
@@ -49,8 +55,9 @@ register_mjcf("pendulum-passive", _asset("pendulum-passive.xml"), **_PENDULUM)
 register_mjcf("pendulum-active", _asset("pendulum-active.xml"), **_PENDULUM)
 register_mjcf("pendulum-force", _asset("pendulum-force.xml"), **_PENDULUM)
 register_mjcf("lander", _asset("lander.xml"), initial_state_sampler=lander_states,
-              samplers={"landing": lander_landing_states})
-register_mjcf("truck", _asset("truck.xml"), initial_state_sampler=truck_states)
+              samplers={"landing": lander_landing_states, BEYOND: lander_beyond_states})
+register_mjcf("truck", _asset("truck.xml"), initial_state_sampler=truck_states,
+              samplers={BEYOND: truck_beyond_states})
 register_model("dolphin", DolphinModel)
 
 

@@ -22,6 +22,20 @@ def lander_states(model: AbstractModel, rng: np.random.Generator, count: int) ->
     return np.concatenate([position, quaternion, velocity, angular], axis=1)
 
 
+def lander_beyond_states(model: AbstractModel, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Beyond the lander's data (`lander_states`) and fidelity trials: in flight as there, but
+    tilted 0.25-0.6 rad (the data: up to 0.25), drifting 1-3 m/s sideways (up to 1) and
+    turning at 0.3-1 rad/s about each axis (up to 0.3)."""
+    states = lander_states(model, rng, count)
+    tilt, direction = rng.uniform(0.25, 0.6, count), rng.uniform(-np.pi, np.pi, count)
+    states[:, 3:7] = euler_quaternions_numpy(rng.uniform(-np.pi, np.pi, count), tilt * np.cos(direction),
+                                             tilt * np.sin(direction))
+    drift, heading = rng.uniform(1.0, 3.0, count), rng.uniform(-np.pi, np.pi, count)
+    states[:, 7:9] = np.stack([drift * np.cos(heading), drift * np.sin(heading)], -1)
+    states[:, 10:13] = rng.choice([-1.0, 1.0], (count, 3)) * rng.uniform(0.3, 1.0, (count, 3))
+    return states
+
+
 LANDING_FRACTION = 0.5
 LANDER_REST_HEIGHT = 1.1  # root height of the lander upright on level ground (MuJoCo settles it at 1.09998)
 
@@ -63,3 +77,14 @@ def truck_states(model: AbstractModel, rng: np.random.Generator, count: int) -> 
     angular = np.zeros((count, 3))
     spin = np.repeat((speed / _TRUCK_WHEEL_RADIUS)[:, None], 4, axis=1)
     return np.concatenate([position, quaternion, steer[:, None], velocity, angular, np.zeros((count, 1)), spin], axis=1)
+
+
+def truck_beyond_states(model: AbstractModel, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Beyond the truck's data (`truck_states`) and fidelity trials: as there, but rolling
+    forward at 5-7 m/s (the data: -2 to 5)."""
+    states = truck_states(model, rng, count)
+    heading = 2 * np.arctan2(states[:, 6], states[:, 3])
+    speed = rng.uniform(5.0, 7.0, count)
+    states[:, 8:10] = np.stack([speed * np.cos(heading), speed * np.sin(heading)], -1)
+    states[:, 15:19] = (speed / _TRUCK_WHEEL_RADIUS)[:, None]
+    return states

@@ -69,8 +69,10 @@ def _beyond_section(result: dict) -> list[str]:
     if starts:
         sentences.append(
             f"And `{' and '.join(starts)}`: from starts beyond the data, under the release trials' controls, where "
-            "the model has them (a hinge model released at rest with each joint anywhere within a whole turn, where "
-            "its data and releases start up to horizontal).")
+            "the model has them: a hinge model released at rest with each joint anywhere within a whole turn (its data "
+            "and releases start up to horizontal), the lander tilted 0.25-0.6 rad, drifting at 1-3 m/s and turning "
+            "at 0.3-1 rad/s (its data up to 0.25 rad, 1 m/s, 0.3 rad/s), the truck rolling at 5-7 m/s (its data -2 "
+            "to 5 m/s).")
     sentences.append(
         "Each cell is the mean abs error over the trials, variables and super steps, +- its standard error over "
         "the trials (how far the mean could move on another draw of trials), beside the physics' own floor under "
