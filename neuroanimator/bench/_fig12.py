@@ -26,8 +26,10 @@ from ..data import Map, smooth_random_inputs, super_step_runs, typical_controls
 from ..emulate import compare, state_error
 from ..emulator import AbstractEmulator
 from ..physics import (
+    INPUT_FAMILIES,
     AbstractModel,
     Layout,
+    check_input_families,
     check_inputs,
     state_groups,
 )
@@ -193,8 +195,11 @@ def variant_fidelity(model: AbstractModel, emulator: AbstractEmulator, s0, u, f,
 def family_controls(model: AbstractModel, trials: int, steps: int, family: str, seed: int) -> np.ndarray:
     """Per-simulator-step controls `(trials, steps, control_size)` of one of `INPUT_FAMILIES`
     over the whole control range (`smooth_random_inputs`: knots 0.25-2 s apart), from a seed
-    stream of the family's own (`BEYOND_FAMILIES` index)."""
-    index = BEYOND_FAMILIES.index(family) if family in BEYOND_FAMILIES else len(BEYOND_FAMILIES)
+    stream of the family's own (its `BEYOND_FAMILIES` index; the other families' after the
+    index `beyond_states` takes)."""
+    (family,) = check_input_families((family,), "family_controls")
+    index = (BEYOND_FAMILIES.index(family) if family in BEYOND_FAMILIES
+             else len(BEYOND_FAMILIES) + 1 + INPUT_FAMILIES.index(family))
     rng = np.random.default_rng([seed, _STREAM, _BEYOND, index])
     return smooth_random_inputs(rng, model.layout.control, trials, steps, model.dt, families=(family,))
 

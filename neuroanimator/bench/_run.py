@@ -298,16 +298,24 @@ def _first_variant(options: BenchOptions, model, model_name: str, n: int, emulat
     return result, result.pop("error"), result.pop("physical")
 
 
+def _variants_and_floor(options: BenchOptions, model, emulators: dict, n: int, s0, u, f,
+                        floor_rng: np.random.Generator) -> tuple[dict, dict]:
+    """Every variant's `fidelity` on trials `s0, u, f` by label, and the physics' floor on
+    them (perturbed by `floor_rng`); one physical run serves every variant and the floor."""
+    measured, reference = {}, None
+    for label, (emulator, _) in emulators.items():
+        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference,
+                                                             map=options.map)
+    floor = _fig12.physics_floor(model, s0, u, f, n, floor_rng, reference=reference, map=options.map)
+    return measured, floor
+
+
 def _lander_flight(options: BenchOptions, emulators: dict, n: int, trials: int, seconds: float) -> dict:
     """Every lander variant and the physics' floor on the in-flight protocol."""
     model = load_model("lander")
     s0, u, f = _fig12.flight_trials(model, get_task(FLIGHT_TASK).initial_state(model), trials, seconds, options.seed)
-    measured, reference = {}, None
-    for label, (emulator, _) in emulators.items():  # one physical run serves every variant
-        measured[label], reference = _fig12.variant_fidelity(model, emulator, s0, u, f, physical=reference,
-                                                             map=options.map)
-    floor = _fig12.physics_floor(model, s0, u, f, n, _fig12.floor_rng(options.seed, flight=True), reference=reference,
-                                 map=options.map)
+    measured, floor = _variants_and_floor(options, model, emulators, n, s0, u, f,
+                                          _fig12.floor_rng(options.seed, flight=True))
     return {"command": options.command, "protocol": _fig12.FLIGHT_PROTOCOL, "trials": trials, "seconds": seconds,
             "n": n, "times": floor["times"], "floor": floor, "variants": measured}
 
@@ -326,19 +334,15 @@ def _beyond_the_data(options: BenchOptions, model, emulators: dict, n: int, s0, 
     if model.layout.control.size:
         trials += [(family, "controls", s0, _fig12.family_controls(model, len(s0), f.shape[1], family, options.seed))
                    for family in _fig12.BEYOND_FAMILIES]
-    starts = _fig12.beyond_states(model, len(s0), options.seed)
-    if starts is not None:
-        trials.append((_fig12.BEYOND_STARTS, "starts", starts, u))
+    other = _fig12.beyond_states(model, len(s0), options.seed)
+    if other is not None:
+        trials.append((_fig12.BEYOND_STARTS, "starts", other, u))
     out = {}
     for key, kind, starts, controls in trials:
-        measured, reference = {}, None
-        for label, (emulator, _) in emulators.items():  # one physical run serves every variant
-            fidelity, reference = _fig12.variant_fidelity(model, emulator, starts, controls, f, physical=reference,
-                                                          map=options.map)
-            measured[label] = _brief(fidelity)
-        floor = _fig12.physics_floor(model, starts, controls, f, n, _fig12.floor_rng(options.seed),
-                                     reference=reference, map=options.map)
-        out[key] = {"beyond": kind, "variants": measured, "floor": _brief(floor)}
+        measured, floor = _variants_and_floor(options, model, emulators, n, starts, controls, f,
+                                              _fig12.floor_rng(options.seed))
+        out[key] = {"beyond": kind, "variants": {label: _brief(r) for label, r in measured.items()},
+                    "floor": _brief(floor)}
     return out
 
 

@@ -271,7 +271,7 @@ def _cached_windows(spec: EmulatorSpec, model, cache_dir: Path, rollout: Rollout
     the cache (`<model>-N<n>-windows-<key>.npz`) or sampled now; and the seconds sampling took."""
     sampling = {**spec.sampling(), **windows}
     window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
-                   "windows": rollout.steps, **{k: list(v) if isinstance(v, tuple) else v for k, v in windows.items()}}
+                   "windows": rollout.steps, **windows}
     key = _key({**window_spec, "model_hash": model.cache_key})
     data_path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-windows-{key}.npz"
     return _cached_data(data_path, lambda: generate(

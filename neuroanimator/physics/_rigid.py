@@ -65,11 +65,12 @@ TRUCK_REST_HEIGHT = 0.5496  # chassis height when the truck stands on level grou
 _TRUCK_WHEEL_RADIUS = 0.3
 
 
-def truck_states(model: AbstractModel, rng: np.random.Generator, count: int) -> np.ndarray:
+def truck_states(model: AbstractModel, rng: np.random.Generator, count: int, *,
+                 speeds: tuple[float, float] = (-2.0, 5.0)) -> np.ndarray:
     """Truck runs start on its wheels anywhere within 5 m, any heading, rolling at -2 to
-    5 m/s (wheels turning with it), the steering anywhere within +-0.4 rad."""
+    5 m/s (`speeds`; wheels turning with it), the steering anywhere within +-0.4 rad."""
     heading = rng.uniform(-np.pi, np.pi, count)
-    speed = rng.uniform(-2.0, 5.0, count)
+    speed = rng.uniform(*speeds, count)
     position = np.stack([rng.uniform(-5, 5, count), rng.uniform(-5, 5, count), np.full(count, TRUCK_REST_HEIGHT)], -1)
     quaternion = euler_quaternions_numpy(heading, np.zeros(count), np.zeros(count))
     steer = rng.uniform(-0.4, 0.4, count)
@@ -82,9 +83,4 @@ def truck_states(model: AbstractModel, rng: np.random.Generator, count: int) -> 
 def truck_beyond_states(model: AbstractModel, rng: np.random.Generator, count: int) -> np.ndarray:
     """Beyond the truck's data (`truck_states`) and fidelity trials: as there, but rolling
     forward at 5-7 m/s (the data: -2 to 5)."""
-    states = truck_states(model, rng, count)
-    heading = 2 * np.arctan2(states[:, 6], states[:, 3])
-    speed = rng.uniform(5.0, 7.0, count)
-    states[:, 8:10] = np.stack([speed * np.cos(heading), speed * np.sin(heading)], -1)
-    states[:, 15:19] = (speed / _TRUCK_WHEEL_RADIUS)[:, None]
-    return states
+    return truck_states(model, rng, count, speeds=(5.0, 7.0))

@@ -57,9 +57,8 @@ def _beyond_section(result: dict) -> list[str]:
     if not items:
         return []
     families = list(dict.fromkeys(f for v in items for f in v["beyond"]))  # every run's, in order
-    controls = [f for f in families if all(v["beyond"].get(f, {}).get("beyond", "controls") == "controls"
-                                           for v in items)]
-    starts = [f for f in families if f not in controls]
+    starts = [f for f in families if any(v["beyond"].get(f, {}).get("beyond") == "starts" for v in items)]
+    controls = [f for f in families if f not in starts]
     sentences = [
         ("The same starts as the release trials above, under control families that neither the one-step data "
         "nor those trials use (only the active pendulum's multi-step windows do), over the whole control range: "
