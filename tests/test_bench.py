@@ -170,6 +170,21 @@ def test_spec_keys_record_new_settings_only_when_set():
     assert default_spec("lander", 50, loss="huber").data_key("h") == plain.data_key("h")
 
 
+def test_an_mjcf_file_keys_its_caches_by_its_resolved_path(tmp_path, monkeypatch):
+    """The same MJCF file named relatively, absolutely or through `..` finds the same data and
+    emulators; another folder's file of the same name and contents keeps its own (its assets
+    may differ); a registered model is keyed by its name as before."""
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "body.xml").write_text("<mujoco/>")
+    monkeypatch.chdir(tmp_path / "a")
+    names = ["body.xml", "./body.xml", str(tmp_path / "a" / "body.xml"), "../a/body.xml"]
+    keys = {(default_spec(n, 10).cache_key("h"), default_spec(n, 10).data_key("h")) for n in names}
+    assert len(keys) == 1
+    assert default_spec("../b/body.xml", 10).data_key("h") not in {k for _, k in keys}
+    assert default_spec("lander", 50).keyed() == default_spec("lander", 50).to_json()
+
+
 def test_a_calibration_library_is_cached_beside_its_emulators(trained, tmp_path):
     """`task_calibration` with `CalibrateSettings.library`: made once, then read back as the same
     library; a problem given it plans from its nearest entry."""

@@ -114,14 +114,25 @@ class EmulatorSpec:
                 "rest_fraction": self.rest_fraction, "control_amplitude": self.control_amplitude,
                 "control_families": self.control_families, "starts": self.starts}
 
+    def keyed(self) -> dict:
+        """`to_json` as cache keys take it: an MJCF file by its resolved path, so that the
+        same file named from another folder, relatively or absolutely, finds the same data and
+        emulators (a registered model by its name, as before)."""
+        return {**self.to_json(), "model": model_identity(self.model)}
+
     def cache_key(self, model_hash: str) -> str:
-        return _key({**self.to_json(), "model_hash": model_hash})
+        return _key({**self.keyed(), "model_hash": model_hash})
 
     def data_key(self, model_hash: str) -> str:
         """The key of the training data alone: emulators that differ only in training
         share their dataset."""
-        data = {k: v for k, v in self.to_json().items() if k != "training"}
+        data = {k: v for k, v in self.keyed().items() if k != "training"}
         return _key({**data, "model_hash": model_hash})
+
+
+def model_identity(model: str) -> str:
+    """A model as cache keys name it: an MJCF file's resolved path, a registered name as it is."""
+    return str(Path(model).resolve()) if model.lower().endswith(".xml") else model
 
 
 def _key(payload: dict) -> str:
@@ -270,7 +281,7 @@ def _cached_windows(spec: EmulatorSpec, model, cache_dir: Path, rollout: Rollout
     `_rollout_settings`' windows settings, whose `control_families` replace the spec's), from
     the cache (`<model>-N<n>-windows-<key>.npz`) or sampled now; and the seconds sampling took."""
     sampling = {**spec.sampling(), **windows}
-    window_spec = {**{k: v for k, v in spec.to_json().items() if k not in ("training", "rollout", "examples")},
+    window_spec = {**{k: v for k, v in spec.keyed().items() if k not in ("training", "rollout", "examples")},
                    "windows": rollout.steps, **windows}
     key = _key({**window_spec, "model_hash": model.cache_key})
     data_path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-windows-{key}.npz"
