@@ -36,6 +36,7 @@ _MATRIX_SCALE = np.array([[-2, -2], [2, -2], [2, 2], [2, 2], [-2, -2], [2, -2], 
                          np.float32)
 _CONJUGATE = np.array([1, -1, -1, -1], np.float32)
 _PERPENDICULAR = np.array([-1, 1], np.float32)  # `rotate_z`: (x, y) turned a quarter, (-y, x)
+_TURN_SIGN = np.array([-1, -1, 1, 1], np.float32)  # `turn_about_z`: (z, y, x, w) to (-z, -y, x, w)
 
 
 def multiply(a, b):
@@ -129,6 +130,15 @@ def about_z(angle):
     """The unit quaternion of a rotation by `angle` about the world z axis."""
     zero = jnp.zeros_like(angle)
     return jnp.stack([jnp.cos(0.5 * angle), zero, zero, jnp.sin(0.5 * angle)])
+
+
+def turn_about_z(angle, q):
+    """`multiply(about_z(angle), q)` written out: with `c, s` the cosine and sine of half the
+    angle, `(c w - s z, c x - s y, c y + s x, c z + s w)` (to float32 rounding). Batched,
+    the general product's gathered table made XLA transpose it in every step: the lander's
+    costliest kernel after its network (docs/design.md, Speed)."""
+    half = 0.5 * angle
+    return jnp.cos(half) * q + jnp.sin(half) * (_TURN_SIGN * q[::-1])
 
 
 def rotate_z(angle, v):

@@ -51,7 +51,8 @@ def test_centred_matrix_is_the_matrix_minus_identity_and_keeps_small_entries():
 
 def test_the_gathered_product_matrix_and_heading_are_the_written_out_formulas():
     """`multiply`, `to_matrix_centred`, `yaw` and `rotate_z` gather their terms (a few
-    operations to compile in place of dozens); the numbers are the formulas written out."""
+    operations to compile in place of dozens); the numbers are the formulas written out, and
+    `turn_about_z` is `multiply` by `about_z`."""
     rng = np.random.default_rng(5)
     for a, b in rng.normal(size=(20, 2, 4)):
         aw, ax, ay, az = a
@@ -70,3 +71,7 @@ def test_the_gathered_product_matrix_and_heading_are_the_written_out_formulas():
         turned = [np.cos(angle) * v[0] - np.sin(angle) * v[1], np.sin(angle) * v[0] + np.cos(angle) * v[1], v[2]]
         np.testing.assert_allclose(rotations.rotate_z(jnp.float32(angle), jnp.asarray(v, jnp.float32)), turned,
                                    rtol=1e-5, atol=1e-5)
+        # `turn_about_z` is the product by `about_z` written out
+        turn = rotations.multiply(rotations.about_z(jnp.float32(angle)), jnp.asarray(a, jnp.float32))
+        np.testing.assert_allclose(rotations.turn_about_z(jnp.float32(angle), jnp.asarray(a, jnp.float32)), turn,
+                                   rtol=0, atol=2e-7)
