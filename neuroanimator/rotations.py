@@ -21,8 +21,9 @@ _SMALL_ANGLE = 1e-4
 
 # `multiply` and `to_matrix_centred` gather their terms from constant index tables: a few
 # operations to trace and compile in place of dozens of scalar ones, for every rotation a step
-# takes, and as fast to run. The indices are unsigned, so that JAX adds no wrap-around of
-# negative ones. w x y z = 0 1 2 3.
+# takes, and as fast to run for one trajectory (batched, the product by a rotation about z is
+# faster written out: `turn_about_z`). The indices are unsigned, so that JAX adds no
+# wrap-around of negative ones. w x y z = 0 1 2 3.
 #
 # `multiply(a, b)` is `L(a) @ b`, entry (k, j) of the left-multiplication matrix `L(a)` being
 # `_PRODUCT_SIGN[k, j] * a[_PRODUCT_INDEX[k, j]]`.
