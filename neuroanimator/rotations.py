@@ -133,8 +133,9 @@ def about_z(angle):
     return jnp.stack([jnp.cos(0.5 * angle), zero, zero, jnp.sin(0.5 * angle)])
 
 
-def turn_about_z(angle, q):
-    """`multiply(about_z(angle), q)` written out: with `c, s` the cosine and sine of half the
+def turn_about_z(q, angle):
+    """Quaternion `q` turned by `angle` about the world z axis, `multiply(about_z(angle), q)`
+    written out as `turn_about_z_numpy` writes it: with `c, s` the cosine and sine of half the
     angle, `(c w - s z, c x - s y, c y + s x, c z + s w)` (to float32 rounding). Batched,
     the general product's gathered table made XLA transpose it in every step: the lander's
     costliest kernel after its network (docs/design.md, Speed)."""

@@ -73,5 +73,5 @@ def test_the_gathered_product_matrix_and_heading_are_the_written_out_formulas():
                                    rtol=1e-5, atol=1e-5)
         # `turn_about_z` is the product by `about_z` written out
         turn = rotations.multiply(rotations.about_z(jnp.float32(angle)), jnp.asarray(a, jnp.float32))
-        np.testing.assert_allclose(rotations.turn_about_z(jnp.float32(angle), jnp.asarray(a, jnp.float32)), turn,
+        np.testing.assert_allclose(rotations.turn_about_z(jnp.asarray(a, jnp.float32), jnp.float32(angle)), turn,
                                    rtol=0, atol=2e-7)

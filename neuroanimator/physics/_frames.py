@@ -130,7 +130,7 @@ class LocalFrame(AbstractFrame):
         state = state.at[p : p + 2].set(0.0)
         if self.ceiling is not None:
             state = state.at[p + 2].set(jnp.minimum(state[p + 2], self.ceiling))
-        local = rotations.turn_about_z(-heading, state[q : q + 4])
+        local = rotations.turn_about_z(state[q : q + 4], -heading)
         local = jnp.where(local[0] < 0, -local, local)  # q and -q: one orientation
         # Taking the heading off leaves the body x axis with no y component: 2 (x y + w z) = 0,
         # so z = -x y / w. Computed as the product it is, z is the difference of two products
