@@ -27,6 +27,7 @@ from neuroanimator.control import (
     actuator_work,
     animation_function,
     calibrate,
+    calibration_shape,
     effort,
     final_state,
     get_task,
@@ -764,6 +765,16 @@ def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, acti
     assert met.succeeded and met.iterations == 3
     again = problem.synthesise(success=lambda states: False)
     assert again.history == never.history  # the same starts every time
+    # A library's nearest plan is a first start, not a given one: where it misses, the
+    # restarts follow, on its goal's calibration.
+    shape, steps = problem.controller.shape, calibration_shape(task, emulator)
+    library = PlanLibrary(np.zeros(steps, np.float32), np.array([[0.4, 0.0, 0.0]]), np.zeros((1, *steps), np.float32),
+                          np.full((1, *shape), 0.5, np.float32))
+    planned = TaskProblem(task, active_model, emulator, (0.4, 0.0, 0.0), calibration=library)
+    from_library = planned.synthesise(success=lambda states: False)
+    first = planned.synthesise(success=lambda states: False, initial_variables=library.variables[0])
+    assert from_library.iterations == 8 and first.iterations == 2
+    assert min(from_library.history) <= min(min(first.history), min(never.history))  # the best run kept
 
 
 def test_correction_meets_with_physical_replays_what_the_emulator_alone_misses(trained, active_model, tmp_path):

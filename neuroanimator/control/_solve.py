@@ -279,7 +279,10 @@ class TaskProblem:
 
     def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, progress=False, **kwargs) -> Synthesis:
         """Synthesise from the initial state with the task's settings (or those given);
-        `kwargs` go to `synthesise` (`success=` replaces the goal test)."""
+        `kwargs` go to `synthesise` (`success=` replaces the goal test). The first run starts
+        from `initial_variables` where given (a single run), else from the library's nearest
+        plan or zeros; where that run misses the goal, the task's `restarts` follow, from
+        fixed random starts, and the best run is kept."""
         settings = self.settings(learning_rate=learning_rate, momentum=momentum, iterations=iterations)
 
         def goal_met(states):
@@ -289,19 +292,24 @@ class TaskProblem:
         # spends its budget (`stop_at_goal` False).
         stops = settings.converged_below is None and settings.stop_at_goal
         success = kwargs.pop("success", goal_met if stops else None)
-        if self.start_variables is not None and "initial_variables" not in kwargs:
-            kwargs["initial_variables"] = self.start_variables
-        run = lambda **more: synthesise(self.emulator, self.controller, self.objective_of, self.initial_state,
-                                        settings, success=success, goal=self.goal, compiled=self.compiled,
-                                        offsets=self.calibration, progress=progress, **kwargs, **more)
-        result = run()
-        if result.succeeded or not settings.restarts or "initial_variables" in kwargs:
+        # A given start is a single run (a warm start, a plotted run). The library's nearest
+        # plan is not: where the nearest goal's motion does not carry over (truck-park: a goal
+        # beside the start, the nearest one ahead), its run ends short of the goal and the
+        # random starts find one that meets it (docs/design.md, "A calibration library").
+        given = "initial_variables" in kwargs
+        first = kwargs.pop("initial_variables", self.start_variables)
+        run = lambda start: synthesise(self.emulator, self.controller, self.objective_of, self.initial_state,
+                                       settings, success=success, goal=self.goal, compiled=self.compiled,
+                                       offsets=self.calibration, progress=progress, initial_variables=start,
+                                       **kwargs)
+        result = run(first)
+        if result.succeeded or not settings.restarts or given:
             return result
         rng = np.random.default_rng(RESTART_SEED)
         best, spent, iterations = result, result.seconds, result.iterations
         for _ in range(settings.restarts):
             start = rng.normal(0.0, settings.restart_scale, self.controller.shape).astype(np.float32)
-            attempt = run(initial_variables=start)
+            attempt = run(start)
             spent, iterations = spent + attempt.seconds, iterations + attempt.iterations
             if attempt.succeeded or min(attempt.history, default=np.inf) < min(best.history, default=np.inf):
                 best = attempt
