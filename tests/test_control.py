@@ -43,6 +43,7 @@ from neuroanimator.control import (
     task_names,
     write_outputs,
 )
+from neuroanimator.control._solve import RESTART_SEED
 from neuroanimator.control.tasks.dolphin_swim import _muscle_work
 from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
 from neuroanimator.control.tasks.lander_land import _soft_touchdown
@@ -766,15 +767,22 @@ def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, acti
     again = problem.synthesise(success=lambda states: False)
     assert again.history == never.history  # the same starts every time
     # A library's nearest plan is a first start, not a given one: where it misses, the
-    # restarts follow, on its goal's calibration.
+    # restarts follow, on the library's shared calibration (zeros here), not the nearest
+    # entry's offsets.
     shape, steps = problem.controller.shape, calibration_shape(task, emulator)
-    library = PlanLibrary(np.zeros(steps, np.float32), np.array([[0.4, 0.0, 0.0]]), np.zeros((1, *steps), np.float32),
-                          np.full((1, *shape), 0.5, np.float32))
+    library = PlanLibrary(np.zeros(steps, np.float32), np.array([[0.4, 0.0, 0.0]]),
+                          np.full((1, *steps), 0.05, np.float32), np.full((1, *shape), 0.5, np.float32))
     planned = TaskProblem(task, active_model, emulator, (0.4, 0.0, 0.0), calibration=library)
     from_library = planned.synthesise(success=lambda states: False)
     first = planned.synthesise(success=lambda states: False, initial_variables=library.variables[0])
     assert from_library.iterations == 8 and first.iterations == 2
-    assert min(from_library.history) <= min(min(first.history), min(never.history))  # the best run kept
+    rng = np.random.default_rng(RESTART_SEED)
+    starts = [rng.normal(0.0, 1.5, shape).astype(np.float32) for _ in range(3)]
+    restarts = [problem.synthesise(success=lambda states: False, initial_variables=x).history for x in starts]
+    on_nearest = [planned.synthesise(success=lambda states: False, initial_variables=x).history for x in starts]
+    assert restarts != on_nearest  # the entry's offsets change the runs
+    best = min([first.history, *restarts], key=min)
+    assert from_library.history == pytest.approx(best, rel=1e-5)
 
 
 def test_correction_meets_with_physical_replays_what_the_emulator_alone_misses(trained, active_model, tmp_path):

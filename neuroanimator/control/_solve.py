@@ -282,7 +282,8 @@ class TaskProblem:
         `kwargs` go to `synthesise` (`success=` replaces the goal test). The first run starts
         from `initial_variables` where given (a single run), else from the library's nearest
         plan or zeros; where that run misses the goal, the task's `restarts` follow, from
-        fixed random starts, and the best run is kept."""
+        fixed random starts (with a library, on its shared calibration), and the best run is
+        kept."""
         settings = self.settings(learning_rate=learning_rate, momentum=momentum, iterations=iterations)
 
         def goal_met(states):
@@ -295,13 +296,17 @@ class TaskProblem:
         # A given start is a single run (a warm start, a plotted run). The library's nearest
         # plan is not: where the nearest goal's motion does not carry over (truck-park: a goal
         # beside the start, the nearest one ahead), its run ends short of the goal and the
-        # random starts find one that meets it (docs/design.md, "A calibration library").
+        # random starts find one that meets it. A random start moves away from the nearest
+        # plan's motion, along which its offsets were measured, so the restarts take the
+        # library's shared calibration, as closed-loop re-plans do (docs/design.md, "A
+        # calibration library").
         given = "initial_variables" in kwargs
         first = kwargs.pop("initial_variables", self.start_variables)
-        run = lambda start: synthesise(self.emulator, self.controller, self.objective_of, self.initial_state,
-                                       settings, success=success, goal=self.goal, compiled=self.compiled,
-                                       offsets=self.calibration, progress=progress, initial_variables=start,
-                                       **kwargs)
+        restart_offsets = self.calibration if self.library is None else self.library.mean
+        run = lambda start, offsets=self.calibration: synthesise(
+            self.emulator, self.controller, self.objective_of, self.initial_state, settings, success=success,
+            goal=self.goal, compiled=self.compiled, offsets=offsets, progress=progress, initial_variables=start,
+            **kwargs)
         result = run(first)
         if result.succeeded or not settings.restarts or given:
             return result
@@ -309,7 +314,7 @@ class TaskProblem:
         best, spent, iterations = result, result.seconds, result.iterations
         for _ in range(settings.restarts):
             start = rng.normal(0.0, settings.restart_scale, self.controller.shape).astype(np.float32)
-            attempt = run(start)
+            attempt = run(start, restart_offsets)
             spent, iterations = spent + attempt.seconds, iterations + attempt.iterations
             if attempt.succeeded or min(attempt.history, default=np.inf) < min(best.history, default=np.inf):
                 best = attempt
