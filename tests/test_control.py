@@ -777,7 +777,7 @@ def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, acti
     first = planned.synthesise(success=lambda states: False, initial_variables=library.variables[0])
     assert from_library.iterations == 8 and first.iterations == 2
     rng = np.random.default_rng(RESTART_SEED)
-    starts = [rng.normal(0.0, 1.5, shape).astype(np.float32) for _ in range(3)]
+    starts = [rng.normal(0.0, task.synthesis.restart_scale, shape).astype(np.float32) for _ in range(3)]
     restarts = [problem.synthesise(success=lambda states: False, initial_variables=x).history for x in starts]
     on_nearest = [planned.synthesise(success=lambda states: False, initial_variables=x).history for x in starts]
     assert restarts != on_nearest  # the entry's offsets change the runs

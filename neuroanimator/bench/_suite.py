@@ -130,9 +130,14 @@ class EmulatorSpec:
         return _key({**data, "model_hash": model_hash})
 
 
+def is_mjcf_file(model: str) -> bool:
+    """Whether a benchmark's model is named by an MJCF file (else: a registered name)."""
+    return model.lower().endswith(".xml")
+
+
 def model_identity(model: str) -> str:
     """A model as cache keys name it: an MJCF file's resolved path, a registered name as it is."""
-    return str(Path(model).resolve()) if model.lower().endswith(".xml") else model
+    return str(Path(model).resolve()) if is_mjcf_file(model) else model
 
 
 def _key(payload: dict) -> str:
@@ -214,7 +219,7 @@ def _check_current(emulator: AbstractEmulator) -> None:
 def cache_stem(model_name: str) -> str:
     """A model's name as the cache's file names begin: a registered name as it is, an MJCF
     file's by its stem (the key after it holds the file's contents)."""
-    return Path(model_name).stem if model_name.lower().endswith(".xml") else model_name
+    return Path(model_name).stem if is_mjcf_file(model_name) else model_name
 
 
 def _trained_on() -> dict:

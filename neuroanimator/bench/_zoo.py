@@ -42,7 +42,7 @@ from . import _fig12, _table2
 from ._fig12 import fidelity, release_trials, state_groups, super_step_inputs
 from ._machine import machine_info
 from ._options import BenchOptions, earlier_result, write_result
-from ._suite import default_spec, task_emulator, trained_emulator
+from ._suite import cache_stem, default_spec, is_mjcf_file, task_emulator, trained_emulator
 from ._zoo_settings import (
     JOINT_LIMIT_RAD,
     ROOT_LIMIT_M,
@@ -74,7 +74,7 @@ def gym_asset(name: str) -> Path:
 
 def zoo_model_path(name: str) -> str:
     """A zoo model's MJCF path: an MJCF file as given, else one of gymnasium's by name."""
-    return name if name.lower().endswith(".xml") else str(gym_asset(name))
+    return name if is_mjcf_file(name) else str(gym_asset(name))
 
 
 def source(path: str) -> str:
@@ -84,8 +84,8 @@ def source(path: str) -> str:
 
 
 def label(name: str) -> str:
-    """How the report names a model: a file by its stem."""
-    return Path(name).stem if name.lower().endswith(".xml") else name
+    """How the report names a model: as the cache's file names begin (a file by its stem)."""
+    return cache_stem(name)
 
 
 def _horizon_groups(layout: Layout) -> dict[str, tuple[list[int], float]]:
