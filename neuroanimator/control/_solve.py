@@ -215,12 +215,18 @@ class TaskProblem:
         self._from_library()
 
     @property
+    def shared_calibration(self) -> np.ndarray | None:
+        """The calibration for plans away from the library's nearest plan's motion, along which
+        its offsets were measured (closed-loop re-plans, restarts from random variables): the
+        calibration, or with a library its shared `mean`."""
+        return self.calibration if self.library is None else self.library.mean
+
+    @property
     def replan_calibration(self) -> np.ndarray | None:
-        """What corrects the closed loop's re-plans: the calibration, or with a library its
-        shared `mean` (a re-plan starts from the measured state, where the nearest plan's
-        offsets, measured along that plan's motion, no longer apply); on `Members`, the part of
-        it of the first, which the re-plans run on (`replanner`)."""
-        calibration = self.calibration if self.library is None else self.library.mean
+        """What corrects the closed loop's re-plans: the `shared_calibration` (a re-plan starts
+        from the measured state); on `Members`, the part of it of the first, which the re-plans
+        run on (`replanner`)."""
+        calibration = self.shared_calibration
         if calibration is not None and self.replanner is not self.emulator:  # `Members`: the first's
             return calibration[0]
         return calibration
@@ -296,13 +302,10 @@ class TaskProblem:
         # A given start is a single run (a warm start, a plotted run). The library's nearest
         # plan is not: where the nearest goal's motion does not carry over (truck-park: a goal
         # beside the start, the nearest one ahead), its run ends short of the goal and the
-        # random starts find one that meets it. A random start moves away from the nearest
-        # plan's motion, along which its offsets were measured, so the restarts take the
-        # library's shared calibration, as closed-loop re-plans do (docs/design.md, "A
-        # calibration library").
+        # random starts find one that meets it, on the `shared_calibration` (docs/design.md,
+        # "A calibration library").
         given = "initial_variables" in kwargs
         first = kwargs.pop("initial_variables", self.start_variables)
-        restart_offsets = self.calibration if self.library is None else self.library.mean
         run = lambda start, offsets=self.calibration: synthesise(
             self.emulator, self.controller, self.objective_of, self.initial_state, settings, success=success,
             goal=self.goal, compiled=self.compiled, offsets=offsets, progress=progress, initial_variables=start,
@@ -314,7 +317,7 @@ class TaskProblem:
         best, spent, iterations = result, result.seconds, result.iterations
         for _ in range(settings.restarts):
             start = rng.normal(0.0, settings.restart_scale, self.controller.shape).astype(np.float32)
-            attempt = run(start, restart_offsets)
+            attempt = run(start, self.shared_calibration)
             spent, iterations = spent + attempt.seconds, iterations + attempt.iterations
             if attempt.succeeded or min(attempt.history, default=np.inf) < min(best.history, default=np.inf):
                 best = attempt
