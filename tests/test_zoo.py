@@ -10,7 +10,8 @@ import pytest
 from neuroanimator.bench import BenchOptions, run_zoo
 from neuroanimator.bench._zoo import travel_row, valid_horizon
 from neuroanimator.cli import main
-from neuroanimator.control import REFUSALS
+from neuroanimator.control import REFUSALS, RefineSettings
+from neuroanimator.control.tasks import travel
 from neuroanimator.data import generate, suggested_super_step
 from neuroanimator.physics import Layout, PlanarFrame, load_model, state_groups
 
@@ -84,7 +85,11 @@ def test_valid_horizon_watches_the_root_and_the_joint_angles(walker_path):
 FAST = {"physical_steps": 1000, "batch": 8, "batch_physical_steps": 100}
 
 
-def test_zoo_tiny_end_to_end(walker_path, tmp_path):
+def test_zoo_tiny_end_to_end(walker_path, tmp_path, monkeypatch):
+    # travel's emulator stages through rollouts, at a test's size
+    monkeypatch.setattr(travel, "ROLLOUT", {"steps": 2, "max_epochs": 1, "window_runs": 4, "window_seconds": 2.0,
+                                            "scale": "group"})
+    monkeypatch.setattr(travel, "REFINE_ROLLOUT", RefineSettings(rounds=1, goals=1, perturbed=1, epochs=1))
     options = BenchOptions(models=(), out=tmp_path, report=tmp_path / "BENCHMARKS.md", command="test zoo",
                            progress=False, overrides={"examples": 400, "hidden": 8, "max_epochs": 2})
     model = load_model(str(walker_path))
@@ -105,6 +110,9 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path):
     (trip,) = result["travel"]
     assert trip["model"] == "walker2link" and trip["n"] == 10 and trip["seconds"] == pytest.approx(0.5)
     assert trip["emulator_seconds"] > 0 and trip["synthesis_seconds"] > 0 and not trip["cached"]
+    # its task emulator was refined one step at a time, then through rollouts on its plans' replays
+    assert len(list((tmp_path / "cache").glob("walker2link-N10-travel-refined-*.npz"))) == 2
+    assert len(list((tmp_path / "cache").glob("walker2link-N10-travel-refined-rollouts-*.npz"))) == 1
     assert trip["baseline_seconds"] == pytest.approx(10 * trip["synthesis_seconds"])
     assert set(trip["baselines"]) == {"simulated-annealing", "nelder-mead", "cma-es"}
     reached = {b: r["errors"]["distance"] for b, r in trip["baselines"].items()}

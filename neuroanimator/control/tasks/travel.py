@@ -14,7 +14,8 @@ kept), and the goal check is on the physical replay: the distance travelled at l
 the distance the plan (its emulated animation) promised. The distance is linear, not a sum of
 squares, so the task uses Adam, whose steps do not depend on the objective's scale, which
 differs from body to body. Plans drive the body where random controls rarely take it
-(running), so the emulator trained on first use is refined there by data aggregation."""
+(running), so the emulator trained on first use is refined there by data aggregation, and then
+through rollouts on windows of its own plans' replays."""
 
 from __future__ import annotations
 
@@ -45,6 +46,16 @@ SHORTFALL = 0.2  # the physical replay travels at least 80% of the plan's distan
 _OFF_AXIS = np.pi / 3  # a root along one axis: headings at most this far off it
 # Three rounds of two random headings each (docs/design.md, Tasks for any model).
 REFINE = RefineSettings(rounds=3, goals=2)
+# Then one epoch through 8-step windows of random runs (errors per state group), and two rounds
+# of refinement through rollouts, half the windows cut from the replays of plans for four random
+# headings (`EmulatorSettings.refine_rollout`, as for truck-park). Over four headings of
+# gymnasium's models, open loop, the plans kept 91% of their promise on the swimmer (66% without),
+# 90% on the hopper (60%) and 64% on half_cheetah (63%), and physics went 1.23 m, 1.42 m and
+# 3.56 m (0.98, 1.65 and 4.06 m); the sampling and training take about 7 minutes instead of 1-1.5
+# (docs/design.md, "Refinement through rollouts for travel").
+ROLLOUT = {"steps": 8, "max_epochs": 1, "scale": "group", "input_noise": 0.05, "window_runs": 1000,
+           "learning_rate": 1e-3}
+REFINE_ROLLOUT = RefineSettings(rounds=2, goals=4, share=0.5, epochs=30)
 
 
 def _direction(heading, xp=np):
@@ -109,7 +120,8 @@ def build(model, *, seconds: float = SECONDS, n: int | None = None) -> Task:
         tolerances={"shortfall": SHORTFALL}, goal_check=check_heading, goal_markers=markers,
         knots=max(1, min(steps, round(seconds / KNOT_SECONDS))), seconds=seconds, n=n, dt=model.dt,
         synthesis=SynthesisSettings(method="adam", learning_rate=0.1, iterations=100, stop_at_goal=False),
-        emulator=EmulatorSettings(training=dict(TRAINING), refine=REFINE),
+        emulator=EmulatorSettings(training=dict(TRAINING), refine=REFINE, rollout=dict(ROLLOUT),
+                                  refine_rollout=REFINE_ROLLOUT),
     )
 
 
