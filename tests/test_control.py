@@ -44,6 +44,7 @@ from neuroanimator.control import (
     write_outputs,
 )
 from neuroanimator.control._solve import RESTART_SEED
+from neuroanimator.control._synthesis import STARTS_SEED
 from neuroanimator.control.tasks.dolphin_swim import _muscle_work
 from neuroanimator.control.tasks.lander_land import _rest_height as _lander_rest_height
 from neuroanimator.control.tasks.lander_land import _soft_touchdown
@@ -783,6 +784,36 @@ def test_restarts_try_fixed_random_starts_when_the_first_run_fails(trained, acti
     assert restarts != on_nearest  # the entry's offsets change the runs
     best = min([first.history, *restarts], key=min)
     assert from_library.history == pytest.approx(best, rel=1e-5)
+
+
+def test_starts_side_by_side_descend_each_as_alone_and_keep_the_best(trained, active_model, capsys, tmp_path):
+    """`starts` runs side by side in one `vmap`ped synthesis: the first from zeros, the others
+    from `STARTS_SEED`'s random variables; each descends as it would alone (element-wise
+    update rules), the best iterate of any is kept, and Levenberg-Marquardt refuses."""
+    emulator, _, _ = trained
+    task = dataclasses.replace(get_task("pendulum-reach"), name="pendulum-reach-starts",
+                               synthesis=SynthesisSettings(method="adam", learning_rate=0.05, iterations=6))
+    problem = TaskProblem(task, active_model, emulator, (0.4, 0.0, 0.0))
+    never = lambda states: False
+    side = problem.synthesise(starts=3, success=never)
+    assert side.starts == 3 and side.iterations == 6 and "best of 3 starts" in side.message
+    rng = np.random.default_rng(STARTS_SEED)
+    firsts = [np.zeros(problem.controller.shape, np.float32),
+              *rng.normal(0.0, task.synthesis.restart_scale, (2, *problem.controller.shape)).astype(np.float32)]
+    alone = [problem.synthesise(success=never, initial_variables=x) for x in firsts]
+    # each iteration's value is the best start's, as the three runs alone give it
+    np.testing.assert_allclose(side.history, np.min([a.history for a in alone], axis=0), rtol=1e-4, atol=1e-6)
+    best = min(alone, key=lambda a: min(a.history))
+    np.testing.assert_allclose(side.variables, best.variables, rtol=1e-3, atol=1e-5)
+    assert problem.synthesise(starts=3, success=never).history == side.history  # the same starts every time
+    with pytest.raises(NeuroAnimatorError, match="element-wise update rule"):
+        SynthesisSettings(method="levenberg-marquardt", starts=2)
+    # refused before any emulator is trained, nothing written
+    assert main(["control", "pendulum-reach", "--starts", "2", "--out", str(tmp_path / "out"),
+                 "--cache", str(tmp_path / "cache")]) != 0
+    err = capsys.readouterr().err
+    assert "element-wise update rule" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 
 def test_correction_meets_with_physical_replays_what_the_emulator_alone_misses(trained, active_model, tmp_path):

@@ -442,7 +442,8 @@ def _refined_through_rollouts(task, spec: EmulatorSpec, model, emulator: Abstrac
                               map: Map | None) -> tuple[AbstractEmulator, dict]:
     """`task_emulator`'s last stage (`control.refine_through_rollouts`) on the windows of the
     rollout stage, cached by the task, the file it starts from and the settings."""
-    key = _key({"task": task.name, "base": Path(record["path"]).name, "refine": settings.to_json(), "keep": "last"})
+    key = _key({"task": task.name, "base": Path(record["path"]).name, "refine": settings.to_json(), "keep": "last",
+                **_planned_with(task)})
     path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-refined-rollouts-{key}.npz"
     cached = _cached_checkpoint(path, retrain, "refining it again")
     if cached is not None:
@@ -461,11 +462,19 @@ def _refined_through_rollouts(task, spec: EmulatorSpec, model, emulator: Abstrac
     return refined, {**refined_record, "cached": False, "path": str(path)}
 
 
+def _planned_with(task) -> dict:
+    """What of the task's synthesis the refinement stages' plans depend on beyond the task's
+    name, for their cache keys: its starts side by side where more than one (the keys of
+    tasks with one start stay as they were)."""
+    return {"starts": task.synthesis.starts} if task.synthesis.starts > 1 else {}
+
+
 def _refined(task, spec: EmulatorSpec, model, emulator: AbstractEmulator, record: dict, settings, cache_dir: Path, *,
              retrain: bool, progress: bool, map: Map | None) -> tuple[AbstractEmulator, dict]:
     """`task_emulator`'s refinement stage (`control.refine`), cached by the task, the file it
     starts from and the settings."""
-    key = _key({"task": task.name, "base": Path(record["path"]).name, "refine": settings.to_json()})
+    key = _key({"task": task.name, "base": Path(record["path"]).name, "refine": settings.to_json(),
+                **_planned_with(task)})
     path = cache_dir / f"{cache_stem(model.name)}-N{spec.n}-{task.name}-refined-{key}.npz"
     cached = _cached_checkpoint(path, retrain, "refining it again")
     if cached is not None:

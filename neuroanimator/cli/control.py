@@ -65,6 +65,10 @@ def add_parser(sub):
                    help="momentum alpha (paper: 0.5; default: the task's, 0.5 except dolphin-swim's 0.3)")
     p.add_argument("--iterations", type=synthesis("iterations"), default=None,
                    help="iteration budget (default: the task's, 30; dolphin-swim 20, travel 100)")
+    p.add_argument("--starts", type=synthesis("starts"), default=None,
+                   help="synthesise from this many starts side by side, in one batched (vmapped) synthesis: the "
+                        "first from the usual start, the others from fixed random variables, the best on the "
+                        "emulator kept; for gradient-descent, momentum and adam (default: the task's, 1; travel 6)")
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper). A task whose goal is a few final values "
@@ -414,6 +418,8 @@ def run(args):
     if args.member and not (args.correct or args.ensemble or args.each):
         raise NeuroAnimatorError("--member is an emulator that correction turns to or the ensemble averages: "
                                  "add --correct R, --ensemble or --each")
+    if args.starts is not None:  # before any emulator is trained: an update rule that cannot take them
+        dataclasses.replace(task.synthesis, method=args.method or task.synthesis.method, starts=args.starts)
     task = _with_members(task, args)
     ensemble, each = _plan_on(task, args)
     if args.members and args.members > 1 and not (ensemble or each or args.correct):
@@ -448,7 +454,7 @@ def run(args):
         source["members"] = args.member or "the task's other emulators"
         source["ensemble"], source["each"] = ensemble, each
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
-                   iterations=args.iterations, replan_every=args.replan_every,
+                   iterations=args.iterations, starts=args.starts, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, replan=args.replan, correct=args.correct,
                    correct_iterations=args.correct_iterations, members=members, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, gltf=args.gltf,

@@ -29,7 +29,8 @@ def result_summary(result: TaskResult) -> dict:
     return {
         "task": result.task.name, "model": result.task.model, "goal": dict(zip(result.task.goal_names, result.goal.tolist())),
         "tolerances": result.task.tolerances,
-        "synthesis": {"iterations": s.iterations, "seconds": s.seconds, "compile_seconds": s.compile_seconds,
+        "synthesis": {"iterations": s.iterations, "starts": s.starts, "seconds": s.seconds,
+                      "compile_seconds": s.compile_seconds,
                       "succeeded_on_emulator": s.succeeded, "message": s.message,
                       "objective": s.history[-1] if s.history else None, "history": s.history},
         "emulator_errors": result.emulator_errors,

@@ -283,14 +283,16 @@ class TaskProblem:
         return dataclasses.replace(self.task.synthesis, method=self.method,
                                    **{k: v for k, v in overrides.items() if v is not None})
 
-    def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, progress=False, **kwargs) -> Synthesis:
+    def synthesise(self, *, learning_rate=None, momentum=None, iterations=None, starts=None, progress=False,
+                   **kwargs) -> Synthesis:
         """Synthesise from the initial state with the task's settings (or those given);
         `kwargs` go to `synthesise` (`success=` replaces the goal test). The first run starts
         from `initial_variables` where given (a single run), else from the library's nearest
-        plan or zeros; where that run misses the goal, the task's `restarts` follow, from
-        fixed random starts (with a library, on its shared calibration), and the best run is
-        kept."""
-        settings = self.settings(learning_rate=learning_rate, momentum=momentum, iterations=iterations)
+        plan or zeros (with `starts` > 1, that many side by side, the others from random
+        variables: `SynthesisSettings.starts`; None: the task's); where that run misses the
+        goal, the task's `restarts` follow, from fixed random starts (with a library, on its
+        shared calibration), and the best run is kept."""
+        settings = self.settings(learning_rate=learning_rate, momentum=momentum, iterations=iterations, starts=starts)
 
         def goal_met(states):
             return self.met_on_emulator(states, settings.emulator_margin)
@@ -306,11 +308,13 @@ class TaskProblem:
         # "A calibration library").
         given = "initial_variables" in kwargs
         first = kwargs.pop("initial_variables", self.start_variables)
-        run = lambda start, offsets=self.calibration: synthesise(
+        single = dataclasses.replace(settings, starts=1)
+        run = lambda start, offsets=self.calibration, settings=single, compiled=self.compiled: synthesise(
             self.emulator, self.controller, self.objective_of, self.initial_state, settings, success=success,
-            goal=self.goal, compiled=self.compiled, offsets=offsets, progress=progress, initial_variables=start,
+            goal=self.goal, compiled=compiled, offsets=offsets, progress=progress, initial_variables=start,
             **kwargs)
-        result = run(first)
+        result = run(first, settings=settings, compiled=self._side_by_side(settings.starts)) \
+            if settings.starts > 1 else run(first)
         if result.succeeded or not settings.restarts or given:
             return result
         rng = np.random.default_rng(RESTART_SEED)
@@ -326,12 +330,24 @@ class TaskProblem:
         return dataclasses.replace(best, seconds=spent, iterations=iterations,
                                    message=best.message + f" ({iterations} iterations over the starts)")
 
+    def _side_by_side(self, starts: int):
+        """The synthesis function of `starts` starts side by side (`SynthesisSettings.starts`),
+        compiled on first use; its compile time adds to `compile_seconds`."""
+        key = ("starts", starts)
+        if key not in self._lazy:
+            self._lazy[key], seconds = compile_synthesis(self.emulator, self.controller, self.objective_of,
+                                                         self.method, len(self.task.goal_names),
+                                                         corrected=self.calibration is not None, starts=starts)
+            self.compile_seconds += seconds
+        return self._lazy[key]
+
     def replan_settings(self, replan: str | None = None, iterations: int | None = None) -> SynthesisSettings:
         """A closed-loop re-plan's settings: the task's, with the rule `replan` and a budget of
-        `iterations` (None: the task's `replan` and `replan_iterations`), and no convergence
-        test."""
+        `iterations` (None: the task's `replan` and `replan_iterations`), no convergence test,
+        and one start (a re-plan warm-starts from the plan)."""
         task_settings = self.settings(replan=replan, replan_iterations=iterations)
-        return dataclasses.replace(task_settings, iterations=task_settings.replan_iterations, converged_below=None)
+        return dataclasses.replace(task_settings, iterations=task_settings.replan_iterations, converged_below=None,
+                                   starts=1)
 
     def closed_loop(self, variables, every: int, iterations: int | None = None, planned=None,
                     replan: str | None = None) -> Replay:
@@ -439,7 +455,8 @@ class TaskProblem:
         where already made (it counts as one)."""
         synthesis, offsets_of = self._corrected_functions()
         goal_state = _has_goal_state(self.task)
-        settings = dataclasses.replace(self.settings(iterations=iterations), converged_below=None, restarts=0)
+        settings = dataclasses.replace(self.settings(iterations=iterations), converged_below=None, restarts=0,
+                                       starts=1)
         t = time.perf_counter()
         variables = np.asarray(variables, np.float32)
         best = first if first is not None else self.replay(self.controls(variables), 0.0, 0, planned)
@@ -502,11 +519,12 @@ def _corrected_by_members(problem: TaskProblem, first: Replay, members: Sequence
 
 
 def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum: float | None = None,
-          iterations: int | None = None, replan_every: int = 0, replan_iterations: int | None = None,
-          replan: str | None = None,
+          iterations: int | None = None, starts: int | None = None, replan_every: int = 0,
+          replan_iterations: int | None = None, replan: str | None = None,
           correct: int = 0, correct_iterations: int = 5, members: Sequence[TaskProblem] = (),
           progress: bool = True) -> TaskResult:
-    """Synthesise on the emulator, replay on physics open loop, (with `replan_every`) closed
+    """Synthesise on the emulator (from `starts` starts side by side, None: the task's;
+    `SynthesisSettings.starts`), replay on physics open loop, (with `replan_every`) closed
     loop (re-planned by the rule `replan` with `replan_iterations` a re-plan, None: the task's),
     and (with `correct`) open loop again after correcting the synthesis with up to `correct`
     physical replays (`TaskProblem.corrected`, `correct_iterations` a round).
@@ -517,7 +535,7 @@ def solve(problem: TaskProblem, *, learning_rate: float | None = None, momentum:
           **({} if replan_iterations is None else {"replan_iterations": replan_iterations}))
     task = problem.task
     result = problem.synthesise(learning_rate=learning_rate, momentum=momentum, iterations=iterations,
-                                progress=progress)
+                                starts=starts, progress=progress)
     result.compile_seconds = problem.compile_seconds
     emulator_errors = problem.emulated_errors(problem.goal, result.states)
     open_loop = problem.replay(result.controls, result.seconds, result.iterations, result.states)

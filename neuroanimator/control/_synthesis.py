@@ -45,6 +45,7 @@ JACOBIANS = ("forward", "reverse")  # how Levenberg-Marquardt's Jacobian is take
 
 
 ITERATIONS = Range(1, 10**6, integer=True)  # an iteration budget
+STARTS_SEED = 4243  # the fixed random variables of `SynthesisSettings.starts`
 
 # XLA:CPU's options for the synthesis function. Its fusion emitters (the default) take each
 # kernel through MLIR before LLVM; the elemental emitters before them compile the same kernels
@@ -88,6 +89,12 @@ class SynthesisSettings:
     # `restart_scale`; the same starts for every goal), and the best is kept.
     restarts: int = dataclasses.field(default=0, metadata=Range(0, 1000, integer=True).field())
     restart_scale: float = dataclasses.field(default=1.5, metadata=POSITIVE.field())
+    # Starts side by side: `starts` runs in one batched synthesis (the value and gradient
+    # `vmap`ped over the variables), the first from the usual start (zeros, or the variables
+    # given), the others from fixed random variables (normal, `restart_scale`; `STARTS_SEED`);
+    # the best iterate of any is kept. The update rules of gradient-descent, momentum and adam
+    # act on each variable alone, so each start descends as it would alone.
+    starts: int = dataclasses.field(default=1, metadata=Range(1, 256, integer=True).field())
     stop_at_goal: bool = True
     replan: str = "always"
     replan_iterations: int = dataclasses.field(default=5, metadata=ITERATIONS.field())
@@ -98,6 +105,9 @@ class SynthesisSettings:
             raise NeuroAnimatorError(f"unknown synthesis method {self.method!r}: use one of {', '.join(METHODS)}")
         if self.replan not in REPLAN:
             raise NeuroAnimatorError(f"unknown re-planning rule {self.replan!r}: use one of {', '.join(REPLAN)}")
+        if self.starts > 1 and self.method == "levenberg-marquardt":
+            raise NeuroAnimatorError("starts side by side need an element-wise update rule (gradient-descent, "
+                                     "momentum or adam), not levenberg-marquardt")
 
 
 @dataclasses.dataclass
@@ -116,6 +126,7 @@ class Synthesis:
     message: str
     # On `Members`: every member's animation `(M, steps - start + 1, S)`; `states` is the first's.
     member_states: np.ndarray | None = None
+    starts: int = 1  # side by side (`SynthesisSettings.starts`)
 
 
 def _objective_of(objective) -> Callable[[jnp.ndarray], Objective]:
@@ -243,9 +254,10 @@ def jacobian_mode(emulator: Planner, controller: Controller, objective, goal_siz
 
 
 def synthesis_function(emulator: Planner, controller: Controller, objective, method: str = "momentum",
-                       goal_size: int = 0, corrected: bool = False, jacobian: str = "forward") -> tuple[Callable, tuple]:
+                       goal_size: int = 0, corrected: bool = False, jacobian: str = "forward",
+                       starts: int = 1) -> tuple[Callable, tuple]:
     """The synthesis function that `compile_synthesis` compiles, uncompiled, and example
-    arguments of its shapes (zeros)."""
+    arguments of its shapes (zeros); with `starts` > 1 `vmap`ped over `starts` variables."""
     probe = _objective_of(objective)(jnp.zeros(goal_size, jnp.float32))
     if method == "levenberg-marquardt":
         if not probe.least_squares:
@@ -258,21 +270,27 @@ def synthesis_function(emulator: Planner, controller: Controller, objective, met
     if corrected:
         members = (len(emulator.members),) if isinstance(emulator, Members) else ()
         args += (jnp.zeros(members + (controller.matrix.shape[0], emulator.layout.change_size), jnp.float32),)
+    if starts > 1:
+        function = jax.vmap(function, in_axes=(0,) + (None,) * (len(args) - 1))
+        args = (jnp.zeros((starts,) + controller.shape, jnp.float32),) + args[1:]
     return function, args
 
 
 def compile_synthesis(emulator: Planner, controller: Controller, objective, method: str = "momentum",
                       goal_size: int = 0, corrected: bool = False,
-                      compiler_options: dict[str, str | bool] | None = None, jacobian: str = "forward"):
+                      compiler_options: dict[str, str | bool] | None = None, jacobian: str = "forward",
+                      starts: int = 1):
     """The compiled `(variables, initial_state, start, goal) -> ((J, states), dJ/dvariables)`
     (for `levenberg-marquardt`: `((J, states), (residuals, Jacobian))`) and its compile time
     (tracing, compilation and the first call's one-time set-up); one function serves every
     start state, re-planning step and goal (`goal_size` values; 0 for a fixed `Objective`).
     `corrected`: the function takes the steps' `offsets` `(steps, D)` as a fifth argument.
     `compiler_options`: XLA's (None: `SYNTHESIS_COMPILER_OPTIONS` on the CPU; `{}`: XLA's own).
-    `jacobian`: how Levenberg-Marquardt's Jacobian is taken (`JACOBIANS`)."""
+    `jacobian`: how Levenberg-Marquardt's Jacobian is taken (`JACOBIANS`). `starts` > 1: the
+    function of `SynthesisSettings.starts`, variables, values, states and gradients one per start."""
     t = time.perf_counter()
-    function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected, jacobian)
+    function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected, jacobian,
+                                        starts)
     if compiler_options is None and jax.default_backend() == "cpu":
         compiler_options = SYNTHESIS_COMPILER_OPTIONS
     compiled = jax.jit(function).lower(*args).compile(compiler_options=compiler_options or None)
@@ -322,7 +340,8 @@ def synthesise(emulator: Planner, controller: Controller,
     iterations. A NaN or infinite objective stops the run with a message and keeps the best
     so far. `initial_variables` warm-starts the run (default: zeros); `start` re-plans the
     remainder from super step `start` (`initial_state` is the state there); `compiled` reuses
-    a `compile_synthesis` result. `objective` is an `Objective`, or a task's
+    a `compile_synthesis` result (with `settings.starts` > 1, one compiled for that many
+    starts). `objective` is an `Objective`, or a task's
     `goal -> Objective` with `goal` given. `offsets` `(steps, D)` correct each emulated step
     (`AbstractEmulator.offsets`, on `Members` `(M, steps, D)`; a given `compiled` must be
     `corrected` then).
@@ -330,13 +349,17 @@ def synthesise(emulator: Planner, controller: Controller,
     method, learning_rate, momentum = settings.method, settings.learning_rate, settings.momentum
     iterations, converged_below = settings.iterations, settings.converged_below
     goal = np.zeros(0, np.float32) if goal is None else np.asarray(goal, np.float32)
+    starts = settings.starts
     if compiled is None:
         value_and_grad, compile_seconds = compile_synthesis(emulator, controller, objective, method, goal.size,
-                                                            corrected=offsets is not None)
+                                                            corrected=offsets is not None, starts=starts)
     else:
         value_and_grad, compile_seconds = compiled, 0.0
     # The loop works in numpy: eager JAX operations would each compile on first use.
     v = np.zeros(controller.shape, np.float32) if initial_variables is None else np.asarray(initial_variables, np.float32)
+    if starts > 1:
+        rng = np.random.default_rng(STARTS_SEED)
+        v = np.concatenate([v[None], rng.normal(0.0, settings.restart_scale, (starts - 1,) + v.shape)]).astype(np.float32)
     s0, start_index = np.asarray(initial_state, np.float32), np.int32(start)
     extra = () if offsets is None else (np.asarray(offsets, np.float32),)
     end = controller.matrix.shape[0] - start  # the remainder's last state
@@ -351,19 +374,30 @@ def synthesise(emulator: Planner, controller: Controller,
     with tqdm(total=iterations, desc="synthesis", unit="it", disable=not progress) as bar:
         for i in range(iterations):
             (value, states), grad = value_and_grad(v, s0, start_index, goal, *extra)
-            value, states = float(value), np.asarray(states)[..., : end + 1, :]
+            states = np.asarray(states)[..., : end + 1, :]
             grad = jax.tree.map(np.asarray, grad)
+            if starts > 1:  # the best start's value and animation; a start that diverged stops where it is
+                values = np.asarray(value, np.float64)
+                finite = np.isfinite(values) & np.isfinite(grad.reshape(starts, -1)).all(axis=1)
+                if not finite.any():
+                    message = f"the objective diverged (NaN) at iteration {i} on every start; kept the best found"
+                    break
+                grad = np.where(finite.reshape((starts,) + (1,) * (grad.ndim - 1)), grad, 0.0).astype(np.float32)
+                k = int(np.argmin(np.where(finite, values, np.inf)))
+                value, states, current = float(values[k]), states[k], v[k]
+            else:
+                value, current = float(value), v
             if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
                 message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
                 break
             history.append(value)
             if value < best[0]:
-                best = (value, v, states)
+                best = (value, current, states)
             bar.update(1)
             bar.set_postfix(objective=f"{value:.4g}")
             if success is not None and success(states):
                 succeeded, message = True, f"goal met at iteration {i + 1}"
-                best = (value, v, states)
+                best = (value, current, states)
                 break
             if converged_below is not None and len(history) > 3 and \
                     history[-4] - best[0] <= converged_below * abs(history[-4]):
@@ -381,6 +415,8 @@ def synthesise(emulator: Planner, controller: Controller,
                 updates, opt_state = optimizer.update(grad, opt_state, v)
                 v = np.asarray(optax.apply_updates(v, updates))
     seconds = time.perf_counter() - started
+    if starts > 1:
+        message += f" (the best of {starts} starts side by side)"
     _, variables, states = best
     if states is None:
         raise NeuroAnimatorError(message)
@@ -389,5 +425,5 @@ def synthesise(emulator: Planner, controller: Controller,
         variables=np.asarray(variables), controls=np.asarray(controller.controls(variables)),
         states=states[0] if states.ndim == 3 else states, history=history, iterations=len(history), seconds=seconds,
         compile_seconds=compile_seconds, succeeded=succeeded, message=message,
-        member_states=states if states.ndim == 3 else None,
+        member_states=states if states.ndim == 3 else None, starts=starts,
     )
