@@ -119,7 +119,7 @@ def test_the_tasks_build_for_a_planar_and_a_free_root(crawler, floater):
         travel = task_for("travel", model)
         # 0.05 s super steps, a variable per actuator every 0.25 s
         assert (travel.n, travel.steps, travel.seconds, travel.knots) == (5, 100, 5.0, 20)
-        assert travel.default_goal == (0.0,) and travel.synthesis.method == "adam" and travel.synthesis.starts == 6
+        assert travel.default_goal == (0.0,) and travel.synthesis.method == "adam" and travel.synthesis.starts == 1
         reach = task_for("reach", model, seconds=2.0, n=10)
         # the joints the actuators drive, their goal a quarter of the way to a limit
         assert reach.goal_names == ("front", "back") and (reach.n, reach.steps) == (10, 20)

@@ -68,7 +68,7 @@ def add_parser(sub):
     p.add_argument("--starts", type=synthesis("starts"), default=None,
                    help="synthesise from this many starts side by side, in one batched (vmapped) synthesis: the "
                         "first from the usual start, the others from fixed random variables, the best on the "
-                        "emulator kept; for gradient-descent, momentum and adam (default: the task's, 1; travel 6)")
+                        "emulator kept; for gradient-descent, momentum and adam (default: the task's, 1)")
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper). A task whose goal is a few final values "

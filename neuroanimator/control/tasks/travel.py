@@ -13,7 +13,7 @@ There is no goal state to meet, so synthesis spends its budget (100 iterations, 
 kept), and the goal check is on the physical replay: the distance travelled at least 80% of
 the distance the plan (its emulated animation) promised. The distance is linear, not a sum of
 squares, so the task uses Adam, whose steps do not depend on the objective's scale, which
-differs from body to body, from six starts side by side. Plans drive the body where random controls rarely take it
+differs from body to body. Plans drive the body where random controls rarely take it
 (running), so the emulator trained on first use is refined there by data aggregation, and then
 through rollouts on windows of its own plans' replays."""
 
@@ -56,10 +56,8 @@ REFINE = RefineSettings(rounds=3, goals=2)
 ROLLOUT = {"steps": 8, "max_epochs": 1, "scale": "group", "input_noise": 0.05, "window_runs": 1000,
            "learning_rate": 1e-3}
 REFINE_ROLLOUT = RefineSettings(rounds=2, goals=4, share=0.5, epochs=30)
-# Six starts side by side (`SynthesisSettings.starts`): the refined swimmer's emulator ranks its
-# plans as physics does, and the best of six swam 1.42 m against 1.14 m from zeros for about
-# twice the synthesis time (docs/design.md, "Random starts on the refined swimmer").
-STARTS = 6
+# One start: six side by side (`control --starts 6`) took the swimmer farther than CMA-ES and
+# left the hopper fallen and half_cheetah behind it (docs/design.md, "Random starts for travel").
 
 
 def _direction(heading, xp=np):
@@ -123,8 +121,7 @@ def build(model, *, seconds: float = SECONDS, n: int | None = None) -> Task:
         goal_sampler=sampler, initial_state=lambda model: start.copy(), objective=objective, errors=errors,
         tolerances={"shortfall": SHORTFALL}, goal_check=check_heading, goal_markers=markers,
         knots=max(1, min(steps, round(seconds / KNOT_SECONDS))), seconds=seconds, n=n, dt=model.dt,
-        synthesis=SynthesisSettings(method="adam", learning_rate=0.1, iterations=100, stop_at_goal=False,
-                                    starts=STARTS),
+        synthesis=SynthesisSettings(method="adam", learning_rate=0.1, iterations=100, stop_at_goal=False),
         emulator=EmulatorSettings(training=dict(TRAINING), refine=REFINE, rollout=dict(ROLLOUT),
                                   refine_rollout=REFINE_ROLLOUT),
     )
