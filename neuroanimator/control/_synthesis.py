@@ -376,7 +376,7 @@ def synthesise(emulator: Planner, controller: Controller,
             (value, states), grad = value_and_grad(v, s0, start_index, goal, *extra)
             states = np.asarray(states)[..., : end + 1, :]
             grad = jax.tree.map(np.asarray, grad)
-            if starts > 1:  # the best start's value and animation; a start that diverged stops where it is
+            if starts > 1:  # the best start's value and animation; a start that diverged gets no more gradient
                 values = np.asarray(value, np.float64)
                 finite = np.isfinite(values) & np.isfinite(grad.reshape(starts, -1)).all(axis=1)
                 if not finite.any():
@@ -387,9 +387,9 @@ def synthesise(emulator: Planner, controller: Controller,
                 value, states, current = float(values[k]), states[k], v[k]
             else:
                 value, current = float(value), v
-            if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
-                message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
-                break
+                if not np.isfinite(value) or not all(bool(np.all(np.isfinite(g))) for g in jax.tree.leaves(grad)):
+                    message = f"the objective diverged (NaN) at iteration {i}; kept the best controller found"
+                    break
             history.append(value)
             if value < best[0]:
                 best = (value, current, states)
