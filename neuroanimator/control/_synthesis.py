@@ -24,6 +24,7 @@ member, scaled by `1/sqrt(M)`), and a goal test asks the goal of every member's 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 
@@ -295,7 +296,27 @@ def compile_synthesis(emulator: Planner, controller: Controller, objective, meth
         compiler_options = SYNTHESIS_COMPILER_OPTIONS
     compiled = jax.jit(function).lower(*args).compile(compiler_options=compiler_options or None)
     jax.block_until_ready(compiled(*args))  # the first call's one-time set-up counts here too
+    if method == "adam":  # its update rule too, compiled once per shape
+        adam_step(tuple(args[0].shape))
     return compiled, time.perf_counter() - t
+
+
+@functools.cache
+def adam_step(shape: tuple[int, ...]):
+    """Optax's Adam as one compiled function for variables of `shape` (float32):
+    `(grad, state, variables, learning_rate) -> (variables, state)`, with its initial state.
+    Run eagerly, its few dozen array operations each compile on first use (0.4-0.5 s in a
+    fresh process, where the synthesis loop it steps takes 0.1 s) and each dispatch on every
+    iteration; compiled once per shape, for the life of the process."""
+
+    def step(grad, state, variables, learning_rate):
+        updates, state = optax.adam(learning_rate).update(grad, state, variables)
+        return optax.apply_updates(variables, updates), state
+
+    v = jnp.zeros(shape, jnp.float32)
+    state = jax.jit(optax.adam(1.0).init)(v)  # the state does not depend on the rate
+    compiled = jax.jit(step).lower(v, state, v, jnp.float32(1.0)).compile()
+    return compiled, jax.tree.map(np.asarray, state)
 
 
 class _LevenbergMarquardt:
@@ -363,8 +384,11 @@ def synthesise(emulator: Planner, controller: Controller,
     s0, start_index = np.asarray(initial_state, np.float32), np.int32(start)
     extra = () if offsets is None else (np.asarray(offsets, np.float32),)
     end = controller.matrix.shape[0] - start  # the remainder's last state
-    optimizer = optax.adam(learning_rate) if method == "adam" else None
-    opt_state = optimizer.init(v) if optimizer else None
+    if method == "adam":
+        t = time.perf_counter()
+        adam, opt_state = adam_step(v.shape)
+        compile_seconds += time.perf_counter() - t  # 0 once compiled for this shape
+        rate = np.float32(learning_rate)
     step = np.zeros_like(v)
     marquardt = _LevenbergMarquardt()
     history: list[float] = []
@@ -393,8 +417,8 @@ def synthesise(emulator: Planner, controller: Controller,
             history.append(value)
             if value < best[0]:
                 best = (value, current, states)
+            bar.set_postfix(objective=f"{value:.4g}", refresh=False)  # drawn at the bar's own rate
             bar.update(1)
-            bar.set_postfix(objective=f"{value:.4g}")
             if success is not None and success(states):
                 succeeded, message = True, f"goal met at iteration {i + 1}"
                 best = (value, current, states)
@@ -411,9 +435,8 @@ def synthesise(emulator: Planner, controller: Controller,
                 step = -learning_rate * grad + momentum * step  # eq. 14
                 v = v + step  # eq. 15
             else:
-                assert optimizer is not None  # adam
-                updates, opt_state = optimizer.update(grad, opt_state, v)
-                v = np.asarray(optax.apply_updates(v, updates))
+                v, opt_state = adam(grad, opt_state, v, rate)
+                v = np.asarray(v)
     seconds = time.perf_counter() - started
     if starts > 1:
         message += f" (the best of {starts} starts side by side)"
