@@ -13,7 +13,7 @@ import pytest
 from neuroanimator import NeuroAnimatorError
 from neuroanimator.cli import main
 from neuroanimator.control import TASK_FACTORIES, get_task, load_controller, replay, task_for
-from neuroanimator.control.tasks._generic import actuators
+from neuroanimator.control.tasks._generic import actuators, body_size
 from neuroanimator.data import generate
 from neuroanimator.physics import LocalFrame, MujocoModel, PlanarFrame
 from neuroanimator.train import TrainConfig, train
@@ -111,6 +111,26 @@ def test_travel_distance_is_the_roots_displacement_along_the_heading(crawler, fl
         short[:, :] = s0 + 0.6 * (states - s0)
         shortfall = task.errors(model, goal, short, short, states)["shortfall"]
         assert shortfall == (pytest.approx(0.4) if expected > 0.1 else np.inf)  # backwards promises nothing
+
+
+def test_a_plan_goes_somewhere_by_the_bodys_size_not_the_models_extent(crawler):
+    """travel keeps a plan on physics only where it promised over a tenth of the body's size.
+    A floor, or a `<statistic>` the MJCF sets, can make MuJoCo's extent far larger than the
+    body: the size is the box around the bounding spheres of the body's own geoms."""
+    stated = _crawler().replace('<option timestep="0.01"/>', '<option timestep="0.01"/><statistic extent="50"/>')
+    big = MujocoModel(stated, name="crawler")
+    assert float(big.mjmodel.stat.extent) == pytest.approx(50.0)
+    # torso: centre (0, 0, .15), bounding radius .2 + .04; legs: centres (+-.2, 0, .085), radius .065 + .02
+    box = np.array([0.57, 0.48, 0.48])
+    assert body_size(big) == pytest.approx(np.linalg.norm(box), abs=1e-6) == body_size(crawler)
+    task = task_for("travel", big, seconds=1.0)
+    s0 = task.initial_state(big)
+    planned = np.repeat(s0[None], task.steps + 1, axis=0)
+    planned[:, 0] += np.linspace(0.0, 0.5, task.steps + 1)  # 0.5 m: over 0.089, under a tenth of 50
+    travelled = s0 + 0.9 * (planned - s0)
+    assert task.errors(big, np.zeros(1), travelled, travelled, planned)["shortfall"] == pytest.approx(0.1)
+    planned[:, 0] = s0[0] + np.linspace(0.0, 0.05, task.steps + 1)  # under a tenth of the body
+    assert task.errors(big, np.zeros(1), planned, planned, planned)["shortfall"] == np.inf
 
 
 def test_the_tasks_build_for_a_planar_and_a_free_root(crawler, floater):

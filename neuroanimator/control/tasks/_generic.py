@@ -91,6 +91,22 @@ def root_position(model: MujocoModel, state: np.ndarray) -> np.ndarray:
     return np.array(data.xpos[m.jnt_bodyid[0]] if m.njnt else data.xpos[1 if m.nbody > 1 else 0])
 
 
+def body_size(model: MujocoModel) -> float:
+    """The size of the model's bodies at its rest state: the diagonal of the box around the
+    bounding spheres of every geom that is not the world's (a floor or a wall is no part of
+    the body; MuJoCo's `stat.extent` may count them, or a `<statistic>` the MJCF sets). The
+    model's extent where every geom is the world's."""
+    m = model.mjmodel
+    moving = np.asarray(m.geom_bodyid) != 0
+    if not moving.any():
+        return float(m.stat.extent)
+    data = mujoco.MjData(m)
+    data.qpos[:] = model.qpos(np.asarray(model.rest_state(), np.float64))
+    mujoco.mj_kinematics(m, data)
+    centres, radii = data.geom_xpos[moving], np.asarray(m.geom_rbound)[moving][:, None]
+    return float(np.linalg.norm((centres + radii).max(axis=0) - (centres - radii).min(axis=0)))
+
+
 _HINGE_OR_SLIDE = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 _AFFINE = (int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE))
 

@@ -31,6 +31,7 @@ from .._task import EmulatorSettings, Task, TaskFactory
 from ._generic import (
     KNOT_SECONDS,
     TRAINING,
+    body_size,
     horizon,
     mujoco_model,
     require_actuators,
@@ -74,7 +75,8 @@ def build(model, *, seconds: float = SECONDS, n: int | None = None) -> Task:
     n, steps, seconds = horizon(model, "travel", seconds, n)
     work = work_term(model, n * model.dt)
     # Only a plan that goes somewhere (over a tenth of the body's size) can be kept on physics.
-    somewhere = 0.1 * float(model.mjmodel.stat.extent)
+    size = body_size(model)
+    somewhere = 0.1 * size
     # The heading a body facing +x travels by default: along +x where the root slides along x.
     facing = 0.0 if 0 in axes else 0.5 * np.pi
     name, start = model.name, model.rest_state()
@@ -110,8 +112,7 @@ def build(model, *, seconds: float = SECONDS, n: int | None = None) -> Task:
     def markers(model, goal):
         """The goal heading, an arrow from the root's start on the ground."""
         x, y, _ = root_position(model, start)
-        size = max(float(model.mjmodel.stat.extent), 0.5)
-        return (Marker("arrow", (float(x), float(y), 0.0), yaw=float(goal[0]), size=size),)
+        return (Marker("arrow", (float(x), float(y), 0.0), yaw=float(goal[0]), size=max(size, 0.5)),)
 
     return Task(
         name="travel", model=model.name,
