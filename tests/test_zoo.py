@@ -120,6 +120,16 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path, monkeypatch):
     assert trip["met"] == (trip["shortfall"] <= 0.2)  # the task's own test: 80% of a plan that went somewhere
     assert trip["shortfall"] == pytest.approx(max(0.0, 1 - trip["open_loop"] / trip["planned"])) or (
         trip["shortfall"] == float("inf"))
+    # beyond the default heading: more headings of the task's own stream, never the default, the
+    # same for one start and for several side by side, each its own plan replayed on physics
+    from neuroanimator.bench._zoo_settings import TRAVEL_HEADINGS, TRAVEL_MORE_STARTS
+    one, more = trip["headings"]["1"], trip["headings"][str(TRAVEL_MORE_STARTS)]
+    assert len(one) == len(more) == TRAVEL_HEADINGS and len(trip["headings"]) == 2
+    assert [h["heading"] for h in one] == [h["heading"] for h in more]
+    assert len({h["heading"] for h in one}) == TRAVEL_HEADINGS and 0.0 not in {h["heading"] for h in one}
+    for h in one + more:
+        assert h["met"] == (h["shortfall"] <= 0.2) and h["synthesis_seconds"] > 0
+    assert [h["planned"] for h in one] != [h["planned"] for h in more]
     # corrected with physical replays: travel has no goal state, so it spends up to ten while they
     # improve (at least the plain replay and the refused run that ends it), and its baselines get
     # ten times the corrected synthesis' time
@@ -134,6 +144,7 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path, monkeypatch):
     assert "## Any MuJoCo model: the zoo" in report and "| walker2link | 40 | 0.2 | 400 | 8 |" in report
     assert "### `travel` on the zoo's models" in report and "| walker2link | 10 |" in report
     assert "Corrected with physical replays" in report and "| walker2link | 10 | " in report
+    assert f"| walker2link | {TRAVEL_MORE_STARTS} | " in report and "more headings" in report
 
 
 def test_travel_kept_share_from_the_shortfall_or_an_older_row():

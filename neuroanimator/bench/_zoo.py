@@ -48,6 +48,9 @@ from ._zoo_settings import (
     ROOT_LIMIT_M,
     TRAVEL_BASELINE_FACTOR,
     TRAVEL_CORRECT,
+    TRAVEL_HEADINGS,
+    TRAVEL_HEADINGS_STREAM,
+    TRAVEL_MORE_STARTS,
     ZOO_BATCH,
     ZOO_BATCH_STEPS,
     ZOO_MODELS,
@@ -181,6 +184,7 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
         best = max(reached, key=lambda b: reached[b]) if reached else None
         return budget, found, best, reached.get(best) if best else None
 
+    headings = _travel_headings(problem, options.seed)
     budget, baselines, best, best_distance = farthest(synthesis.seconds, result.open_loop.objective)
     later_budget, later, later_best, later_distance = farthest(corrected.seconds, corrected.objective)
     row = {
@@ -198,6 +202,7 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
                       "replays": corrected.replays, "seconds": corrected.seconds,
                       "baseline_seconds": later_budget, "baselines": later,
                       "best_baseline": later_best, "best_baseline_distance": later_distance},
+        "headings": headings,
     }
     if video is not None:
         with tempfile.TemporaryDirectory() as folder:
@@ -209,6 +214,28 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
             shutil.move(files["video"], video)
         row["video"] = str(video)
     return row
+
+
+def _travel_headings(problem: TaskProblem, seed: int) -> dict[str, list[dict]]:
+    """`TRAVEL_HEADINGS` more headings of `problem`'s task (its sampler, a seed stream of their
+    own), each planned from the task's starts and from `TRAVEL_MORE_STARTS` side by side and
+    replayed open loop: per number of starts, a row per heading (the heading, the distances
+    planned and travelled, the share kept, whether the goal was met, the synthesis seconds)."""
+    task = problem.task
+    rng = np.random.default_rng([seed, TRAVEL_HEADINGS_STREAM])
+    goals = [task.goal_sampler(rng) for _ in range(TRAVEL_HEADINGS)]
+    found: dict[str, list[dict]] = {}
+    for starts in dict.fromkeys((task.synthesis.starts, TRAVEL_MORE_STARTS)):
+        rows = []
+        for goal in goals:
+            p = TaskProblem(task, problem.model, problem.base_emulator, goal, problem.method, like=problem)
+            plan = p.synthesise(starts=starts)
+            replay = p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
+            rows.append({"heading": float(p.goal[0]), "planned": replay.errors["planned_distance"],
+                         "open_loop": replay.errors["distance"], "shortfall": replay.errors["shortfall"],
+                         "met": bool(replay.met), "synthesis_seconds": plan.seconds})
+        found[str(starts)] = rows
+    return found
 
 
 def run_zoo(options: BenchOptions, *, models: tuple[str, ...] = ZOO_MODELS, super_steps: tuple[int, ...] | None = None,

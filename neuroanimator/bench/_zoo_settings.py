@@ -17,6 +17,14 @@ TRAVEL_BASELINE_FACTOR = 10.0
 # `travel` corrected with physical replays (`control travel --correct 10 --correct-iterations 20`):
 # Adam's steps are small, so a correction round takes more of them than Levenberg-Marquardt's 5.
 TRAVEL_CORRECT = {"correct": 10, "correct_iterations": 20}
+# `travel` beyond its default goal: this many more headings from the task's own sampler (a seed
+# stream of their own, `default_rng([seed, TRAVEL_HEADINGS_STREAM])`), planned from the task's
+# starts and from `TRAVEL_MORE_STARTS` side by side, each replayed open loop. One heading's
+# outcome moves with float32 rounding anywhere upstream (the refinement's plans), so the same
+# measure over several shows what a user's heading can expect.
+TRAVEL_HEADINGS = 6
+TRAVEL_HEADINGS_STREAM = 53
+TRAVEL_MORE_STARTS = 6
 
 
 def kept_share(row: dict) -> float | None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .._zoo_settings import (
     HORIZON_TARGET_SECONDS,
     JOINT_LIMIT_RAD,
@@ -10,6 +12,7 @@ from .._zoo_settings import (
     TRAIN_TARGET_SECONDS,
     TRAVEL_BASELINE_FACTOR,
     TRAVEL_CORRECT,
+    TRAVEL_MORE_STARTS,
     ZOO_SETTINGS,
     kept_share,
 )
@@ -86,6 +89,24 @@ def _travel_section(result: dict, relative) -> list[str]:
               r["best_baseline"], r["best_baseline_distance"],
               None if r["best_baseline_distance"] is None else r["open_loop"] > r["best_baseline_distance"],
               f"[mp4]({relative(r['video'])})" if r.get("video") else None] for r in rows]), ""]
+        with_headings = [r for r in rows if r.get("headings")]
+        if with_headings:
+            count = len(next(iter(with_headings[0]["headings"].values())))
+            text += [_prose(
+                f"The same over {count} more headings (the task's own random goals, from a seed stream of their "
+                "own), each planned from the task's own number of starts and from "
+                f"{TRAVEL_MORE_STARTS} side by side (`--starts {TRAVEL_MORE_STARTS}`), each replayed open loop: "
+                "the headings whose replay kept at least 80% of its promise, what physics travelled over what "
+                "the plans promised (all headings together), and the means. One heading's figures move with "
+                "float32 rounding anywhere before them (the refinement's own plans); these move less."), "",
+                _table(["model", "starts", "headings met", "physics / plan", "planned m (mean)",
+                        "physics open loop m (mean)", "fewest m", "BPTT s (median)"],
+                       [[r["model"], starts, f"{sum(h['met'] for h in hs)} / {len(hs)}",
+                         _percent(sum(h["open_loop"] for h in hs) / sum(h["planned"] for h in hs))
+                         if sum(h["planned"] for h in hs) > 0 else None,
+                         float(np.mean([h["planned"] for h in hs])), float(np.mean([h["open_loop"] for h in hs])),
+                         min(h["open_loop"] for h in hs), float(np.median([h["synthesis_seconds"] for h in hs]))]
+                        for r in with_headings for starts, hs in r["headings"].items()]), ""]
         corrected = [r for r in rows if r.get("corrected")]
         if corrected:
             from ...control import REFUSALS
