@@ -260,3 +260,48 @@ def test_control_members_plans_on_each_of_the_tasks_own_emulators(crawler, crawl
     assert "not with --member" in error("--members", "2", "--each", "--member", str(second))
     assert "--members" in error("--members", "0")
     assert not (tmp_path / "refused").exists()
+
+
+def test_starts_are_chosen_on_physical_replays_of_goals_of_their_own(crawler, crawler_checkpoint, tmp_path):
+    """`choose_starts`: plans for goals of its own stream from every candidate number of starts,
+    each replayed on physics; the lowest mean objective there wins. `bench.task_starts` caches the
+    choice per task and emulator file; a task that does not choose keeps its own starts."""
+    import dataclasses
+
+    from neuroanimator.bench import task_starts
+    from neuroanimator.control import StartsChoice, TaskProblem, choose_starts
+    from neuroanimator.emulator import load_checkpoint
+
+    emulator = load_checkpoint(crawler_checkpoint)[0]
+    task = task_for("travel", crawler, seconds=1.0)
+    task = dataclasses.replace(task, synthesis=dataclasses.replace(task.synthesis, iterations=5))
+    problem = TaskProblem(task, crawler, emulator, task.default_goal)
+    settings = StartsChoice(candidates=(1, 3), goals=2)
+    chosen, record = choose_starts(problem, settings, progress=False)
+    objective = np.asarray(record["objective"])
+    assert objective.shape == (2, 2) and np.isfinite(objective).all()
+    assert chosen == (1, 3)[int(np.argmin(objective.mean(axis=1)))] == record["starts"]
+    goals = np.asarray(record["goals"])
+    assert len(np.unique(goals)) == 2 and not np.any(goals == task.default_goal[0])
+    for i, starts in enumerate((1, 3)):  # each entry is that plan's replay on physics
+        for j, goal in enumerate(goals):
+            p = TaskProblem(task, crawler, emulator, goal, like=problem)
+            plan = p.synthesise(starts=starts)
+            assert p.replay(plan.controls, 0.0, 0, plan.states).objective == pytest.approx(objective[i, j], rel=1e-6)
+    again, _ = choose_starts(problem, settings, progress=False)
+    assert again == chosen  # the same goals and starts every time
+    with pytest.raises(NeuroAnimatorError, match="Levenberg-Marquardt synthesises from one start"):
+        reach = task_for("reach", crawler, seconds=1.0)  # a sum of squares, by Levenberg-Marquardt
+        choose_starts(TaskProblem(reach, crawler, emulator, reach.default_goal), settings)
+    for bad in ((1,), (3, 1), (0, 2), (2, 2)):
+        with pytest.raises(NeuroAnimatorError, match="two or more candidates"):
+            StartsChoice(candidates=bad)
+
+    chooser = dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, choose_starts=settings))
+    first, made = task_starts(chooser, crawler, emulator, [str(crawler_checkpoint)], tmp_path, progress=False)
+    cached, kept = task_starts(chooser, crawler, emulator, [str(crawler_checkpoint)], tmp_path, progress=False)
+    assert first == cached == chosen and not made["cached"] and kept["cached"]
+    assert kept["objective"] == made["objective"] == record["objective"]
+    assert len(list(tmp_path.glob("crawler-N5-travel-starts-*.npz"))) == 1
+    plain = dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, choose_starts=None))
+    assert task_starts(plain, crawler, emulator, [str(crawler_checkpoint)], tmp_path) == (1, None)

@@ -120,6 +120,10 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path, monkeypatch):
     assert trip["met"] == (trip["shortfall"] <= 0.2)  # the task's own test: 80% of a plan that went somewhere
     assert trip["shortfall"] == pytest.approx(max(0.0, 1 - trip["open_loop"] / trip["planned"])) or (
         trip["shortfall"] == float("inf"))
+    # its plan from the starts chosen on replays of plans for headings of its own (cached)
+    means = trip["starts_choice"]["mean_objective"]
+    assert trip["starts"] == travel.STARTS.candidates[int(np.argmin(means))] and len(means) == 2
+    assert len(list((tmp_path / "cache").glob("walker2link-N10-travel-starts-*.npz"))) == 1
     # beyond the default heading: more headings of the task's own stream, never the default, the
     # same for one start and for several side by side, each its own plan replayed on physics
     from neuroanimator.bench._zoo_settings import TRAVEL_HEADINGS, TRAVEL_MORE_STARTS

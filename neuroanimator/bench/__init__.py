@@ -33,6 +33,7 @@ from ._suite import default_spec as default_spec
 from ._suite import task_calibration as task_calibration
 from ._suite import task_emulator as task_emulator
 from ._suite import task_emulators as task_emulators
+from ._suite import task_starts as task_starts
 from ._suite import trained_emulator as trained_emulator
 from ._sweep import parse_grid as parse_grid
 from ._sweep import run_sweep as run_sweep

@@ -16,11 +16,20 @@ from pathlib import Path
 from typing import Any
 
 import jax.numpy as jnp
+import numpy as np
 from tqdm.auto import tqdm
 
 from .. import _io
 from .._errors import NeuroAnimatorError
-from ..control import PlanLibrary, Planner, TaskProblem, calibrate, refine, refine_through_rollouts
+from ..control import (
+    PlanLibrary,
+    Planner,
+    TaskProblem,
+    calibrate,
+    choose_starts,
+    refine,
+    refine_through_rollouts,
+)
 from ..data import Dataset, Map, generate
 from ..emulator import AbstractEmulator, Emulator, load_checkpoint, save_checkpoint
 from ..physics import check_input_families, load_model
@@ -421,6 +430,35 @@ def task_calibration(task, model, emulator: Planner, paths: Sequence[str], cache
              {"model": model.name, "model_hash": model.content_hash, "task": task.name, "emulators": list(paths),
               "seed": settings.seed, "calibration": record})
     return offsets, {**record, "cached": False, "path": str(path)}
+
+
+def task_starts(task, model, emulator: Planner, paths: Sequence[str], cache_dir: str | Path, *, seed: int = 0,
+                retrain: bool = False, progress: bool = True) -> tuple[int, dict | None]:
+    """How many starts side by side `task` plans from on `emulator`, made of the checkpoints
+    `paths`: chosen on physical replays (`control.choose_starts` with
+    `task.emulator.choose_starts`, its goals from `seed`'s stream), from the cache
+    (`<model>-N<n>-<task>-starts-<key>.npz`) or measured now, with its record; the task's own
+    `SynthesisSettings.starts` and None where the task does not choose."""
+    if task.emulator.choose_starts is None:
+        return task.synthesis.starts, None
+    settings = dataclasses.replace(task.emulator.choose_starts, seed=seed)
+    terms = task.objective(model, jnp.asarray(task.default_goal, jnp.float32))
+    synthesis = {k: v for k, v in dataclasses.asdict(task.synthesis).items() if k != "starts"}
+    key = _key({"task": task.name, "emulators": [Path(p).name for p in paths], "synthesis": synthesis,
+                "choose": settings.to_json(), "objective": [list(terms.names), list(terms.weights)]})
+    path = Path(cache_dir) / f"{cache_stem(model.name)}-N{task.n}-{task.name}-starts-{key}.npz"
+    if path.exists() and not retrain:
+        try:
+            _, meta = _io.load(path, "starts choice")
+            return int(meta["choice"]["starts"]), {**meta["choice"], "cached": True, "path": str(path)}
+        except (NeuroAnimatorError, KeyError) as e:
+            _warn_unreadable(path, e, "choosing again")
+    starts, record = choose_starts(TaskProblem(task, model, emulator, task.default_goal), settings, progress=progress)
+    record = {**record, "trained_on": _trained_on()}
+    _io.save(path, "starts choice", {"objective": np.asarray(record["objective"], np.float64)},
+             {"model": model.name, "model_hash": model.content_hash, "task": task.name, "emulators": list(paths),
+              "seed": settings.seed, "choice": record})
+    return starts, {**record, "cached": False, "path": str(path)}
 
 
 def _cached_checkpoint(path: Path, retrain: bool, remedy: str) -> tuple[AbstractEmulator, dict] | None:

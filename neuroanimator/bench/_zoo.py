@@ -42,7 +42,7 @@ from . import _fig12, _table2
 from ._fig12 import fidelity, release_trials, state_groups, super_step_inputs
 from ._machine import machine_info
 from ._options import BenchOptions, earlier_result, write_result
-from ._suite import cache_stem, default_spec, is_mjcf_file, task_emulator, trained_emulator
+from ._suite import cache_stem, default_spec, is_mjcf_file, task_emulator, task_starts, trained_emulator
 from ._zoo_settings import (
     JOINT_LIMIT_RAD,
     ROOT_LIMIT_M,
@@ -167,9 +167,11 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
         return None
     emulator, record = task_emulator(task, options.cache, seed=options.seed, overrides=options.overrides,
                                      retrain=options.retrain, progress=options.progress, map=options.map)
+    starts, chosen = task_starts(task, model, emulator, [record["path"]], options.cache, seed=options.seed,
+                                 retrain=options.retrain, progress=options.progress)
     goal = task.check_goal(task.default_goal)
     problem = TaskProblem(task, model, emulator, goal, task.synthesis.method)
-    result = solve(problem, replan_every=1, progress=False, correct=TRAVEL_CORRECT["correct"],
+    result = solve(problem, starts=starts, replan_every=1, progress=False, correct=TRAVEL_CORRECT["correct"],
                    correct_iterations=TRAVEL_CORRECT["correct_iterations"])
     closed, corrected = result.closed_loop, result.corrected
     assert closed is not None and corrected is not None  # re-planned every super step; corrected
@@ -202,7 +204,8 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
                       "replays": corrected.replays, "seconds": corrected.seconds,
                       "baseline_seconds": later_budget, "baselines": later,
                       "best_baseline": later_best, "best_baseline_distance": later_distance},
-        "headings": headings,
+        "headings": headings, "starts": starts,
+        "starts_choice": None if chosen is None else {k: chosen[k] for k in ("mean_objective", "seconds", "cached")},
     }
     if video is not None:
         with tempfile.TemporaryDirectory() as folder:
@@ -218,14 +221,14 @@ def travel_row(model: AbstractModel, name: str, options: BenchOptions, *, second
 
 def _travel_headings(problem: TaskProblem, seed: int) -> dict[str, list[dict]]:
     """`TRAVEL_HEADINGS` more headings of `problem`'s task (its sampler, a seed stream of their
-    own), each planned from the task's starts and from `TRAVEL_MORE_STARTS` side by side and
+    own), each planned from one start and from `TRAVEL_MORE_STARTS` side by side and
     replayed open loop: per number of starts, a row per heading (the heading, the distances
     planned and travelled, the share kept, whether the goal was met, the synthesis seconds)."""
     task = problem.task
     rng = np.random.default_rng([seed, TRAVEL_HEADINGS_STREAM])
     goals = [task.goal_sampler(rng) for _ in range(TRAVEL_HEADINGS)]
     found: dict[str, list[dict]] = {}
-    for starts in dict.fromkeys((task.synthesis.starts, TRAVEL_MORE_STARTS)):
+    for starts in dict.fromkeys((1, TRAVEL_MORE_STARTS)):
         rows = []
         for goal in goals:
             p = TaskProblem(task, problem.model, problem.base_emulator, goal, problem.method, like=problem)

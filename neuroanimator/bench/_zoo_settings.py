@@ -18,8 +18,8 @@ TRAVEL_BASELINE_FACTOR = 10.0
 # Adam's steps are small, so a correction round takes more of them than Levenberg-Marquardt's 5.
 TRAVEL_CORRECT = {"correct": 10, "correct_iterations": 20}
 # `travel` beyond its default goal: this many more headings from the task's own sampler (a seed
-# stream of their own, `default_rng([seed, TRAVEL_HEADINGS_STREAM])`), planned from the task's
-# starts and from `TRAVEL_MORE_STARTS` side by side, each replayed open loop. One heading's
+# stream of their own, `default_rng([seed, TRAVEL_HEADINGS_STREAM])`), planned from one start
+# and from `TRAVEL_MORE_STARTS` side by side, each replayed open loop. One heading's
 # outcome moves with float32 rounding anywhere upstream (the refinement's plans), so the same
 # measure over several shows what a user's heading can expect.
 TRAVEL_HEADINGS = 6

@@ -68,7 +68,9 @@ def add_parser(sub):
     p.add_argument("--starts", type=synthesis("starts"), default=None,
                    help="synthesise from this many starts side by side, in one batched (vmapped) synthesis: the "
                         "first from the usual start, the others from fixed random variables, the best on the "
-                        "emulator kept; for gradient-descent, momentum and adam (default: the task's, 1)")
+                        "emulator kept; for gradient-descent, momentum and adam (default: the task's, 1; travel "
+                        "on its own emulators chooses 1 or 6, whichever planned better for 6 headings of its "
+                        "own replayed on physics, once per emulator, cached)")
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper). A task whose goal is a few final values "
@@ -448,13 +450,25 @@ def run(args):
                  if library else "")
               + f", {calibrated['seconds']:.1f} s{' (cached)' if calibrated.get('cached') else ''}")
         source["calibration"] = calibrated["path"] or f"made from {calibrated['replays']} replays"
+    starts = args.starts
+    if starts is None and own and method == task.synthesis.method and task.emulator.choose_starts is not None:
+        from ..bench import task_starts
+
+        starts, chosen = task_starts(task, model, planner, [source["emulator"], *other_paths], Path(args.cache),
+                                     seed=args.seed)
+        if chosen is not None:
+            means = ", ".join(f"{c}: {m:.3g}" for c, m in zip(chosen["settings"]["candidates"],
+                                                            chosen["mean_objective"]))
+            print(f"  starts: {starts}, chosen on {len(chosen['goals'])} goals of its own replayed on physics "
+                  f"(mean objective {means}){' (cached)' if chosen['cached'] else ''}")
+            source["starts_choice"] = chosen["path"]
     problem = TaskProblem(task, model, planner, goal, method, calibration=calibration)
     members = [TaskProblem(task, model, e, goal, method) for e in fallbacks] if args.correct else []
     if others:
         source["members"] = args.member or "the task's other emulators"
         source["ensemble"], source["each"] = ensemble, each
     result = solve(problem, learning_rate=args.lr, momentum=args.momentum,
-                   iterations=args.iterations, starts=args.starts, replan_every=args.replan_every,
+                   iterations=args.iterations, starts=starts, replan_every=args.replan_every,
                    replan_iterations=args.replan_iterations, replan=args.replan, correct=args.correct,
                    correct_iterations=args.correct_iterations, members=members, progress=True)
     summary = write_outputs(result, problem, out, fps=args.fps, video=not args.no_video, gltf=args.gltf,

@@ -23,8 +23,10 @@ from ._refine_settings import CALIBRATE_STREAM as CALIBRATE_STREAM
 from ._refine_settings import LIBRARY_STREAM as LIBRARY_STREAM
 from ._refine_settings import REFINE_STREAM as REFINE_STREAM
 from ._refine_settings import REFINE_WINDOWS_STREAM as REFINE_WINDOWS_STREAM
+from ._refine_settings import STARTS_STREAM as STARTS_STREAM
 from ._refine_settings import CalibrateSettings as CalibrateSettings
 from ._refine_settings import RefineSettings as RefineSettings
+from ._refine_settings import StartsChoice as StartsChoice
 from ._replay import load_controller as load_controller
 from ._replay import replay as replay
 from ._replay import save_controller as save_controller
@@ -36,6 +38,7 @@ from ._solve import TaskResult as TaskResult
 from ._solve import calibration_shape as calibration_shape
 from ._solve import planning_emulators as planning_emulators
 from ._solve import solve as solve
+from ._starts import choose_starts as choose_starts
 from ._synthesis import METHODS as METHODS
 from ._synthesis import REPLAN as REPLAN
 from ._synthesis import SYNTHESIS_COMPILER_OPTIONS as SYNTHESIS_COMPILER_OPTIONS

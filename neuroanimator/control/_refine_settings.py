@@ -1,5 +1,6 @@
-"""How a task's emulator is refined by data aggregation (`control.refine`), and how its plans
-are calibrated on physical replays (`control.calibrate`)."""
+"""How a task's emulator is refined by data aggregation (`control.refine`), how its plans are
+calibrated on physical replays (`control.calibrate`), and how its starts side by side are chosen
+on them (`control.choose_starts`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ REFINE_STREAM = 31  # refinement goals and perturbations: `default_rng([seed, RE
 REFINE_WINDOWS_STREAM = 41  # those of refinement through rollouts (`control.refine_through_rollouts`)
 CALIBRATE_STREAM = 37  # calibration goals: `default_rng([seed, CALIBRATE_STREAM])`
 LIBRARY_STREAM = 43  # the calibration library's goals: `default_rng([seed, LIBRARY_STREAM])`
+STARTS_STREAM = 47  # the goals the starts are chosen on (`StartsChoice`): `default_rng([seed, STARTS_STREAM])`
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,3 +67,27 @@ class CalibrateSettings:
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class StartsChoice:
+    """The task's starts side by side (`SynthesisSettings.starts`) chosen for its emulator on
+    physical replays (`control.choose_starts`): `goals` random goals (from a seed stream of
+    their own, never the benchmark's), each planned from every one of `candidates` starts and
+    replayed open loop; the candidate whose replays have the lowest mean objective on physics
+    is kept, the fewest starts where two tie."""
+
+    candidates: tuple[int, ...] = (1, 6)
+    goals: int = dataclasses.field(default=6, metadata=COUNT.field())
+    seed: int = dataclasses.field(default=0, metadata=SEED.field())
+
+    def __post_init__(self):
+        check_fields(self)
+        candidates = tuple(int(c) for c in self.candidates)
+        if len(candidates) < 2 or any(c < 1 for c in candidates) or list(candidates) != sorted(set(candidates)):
+            raise NeuroAnimatorError(f"choosing the starts needs two or more candidates, each at least 1, in "
+                                     f"increasing order; got {self.candidates}")
+        object.__setattr__(self, "candidates", candidates)
+
+    def to_json(self) -> dict:
+        return {**dataclasses.asdict(self), "candidates": list(self.candidates)}

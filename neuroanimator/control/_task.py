@@ -25,7 +25,7 @@ from .._errors import NeuroAnimatorError
 from ..physics import AbstractModel, Group
 from ..render import Marker
 from ._objective import Objective
-from ._refine_settings import CalibrateSettings, RefineSettings
+from ._refine_settings import CalibrateSettings, RefineSettings, StartsChoice
 from ._synthesis import SynthesisSettings
 
 
@@ -48,7 +48,9 @@ class EmulatorSettings:
     emulated animation, the goal met on every one), correction correcting each by the same
     replays and then turning to each of them in turn; `calibrate`: correct each super step of the
     plans by the planning emulator's mean error there along replays of plans for goals of its
-    own (`control.calibrate`; None: not)."""
+    own (`control.calibrate`; None: not); `choose_starts`: the number of starts side by side to
+    plan from, chosen per emulator on physical replays of plans for goals of its own
+    (`control.choose_starts`; None: `SynthesisSettings.starts`)."""
 
     training: dict[str, Any] = dataclasses.field(default_factory=dict)
     regularise: bool = False
@@ -59,6 +61,7 @@ class EmulatorSettings:
     ensemble: bool = False
     calibrate: CalibrateSettings | None = None
     each: bool = False
+    choose_starts: StartsChoice | None = None
 
     def __post_init__(self):
         check_fields(self)

@@ -76,15 +76,17 @@ def _travel_section(result: dict, relative) -> list[str]:
             "of the promise) and re-planned every super step, and the farthest that a gradient-free baseline "
             f"on physics (simulated annealing, Nelder-Mead, CMA-ES) travelled in {TRAVEL_BASELINE_FACTOR:g}x "
             "BPTT's synthesis time (target: BPTT's open-loop replay goes farther). The video shows the "
-            "open-loop replay (left) beside the plan."),
+            "open-loop replay (left) beside the plan. Plans start from the number of starts side by side "
+            "chosen for the task emulator (`starts`: one or six, whichever planned better on physics for six "
+            "headings of its own, replayed open loop; `travel.STARTS`)."),
         "",
     ]
     for command, machine, rows in _runs(result, result["travel"]):
         text += [_run_header(command, machine), ""]
         text += [_table(
-            ["model", "N", "emulator s", "BPTT s", "planned m", "physics open loop m", "kept", "met",
+            ["model", "N", "emulator s", "starts", "BPTT s", "planned m", "physics open loop m", "kept", "met",
              "re-planned m", "baseline s", "best baseline", "its distance m", "farther", "video"],
-            [[r["model"], r["n"], r["emulator_seconds"], r["synthesis_seconds"], r["planned"], r["open_loop"],
+            [[r["model"], r["n"], r["emulator_seconds"], r.get("starts", 1), r["synthesis_seconds"], r["planned"], r["open_loop"],
               _percent(kept_share(r)), r["met"], r["closed_loop"], r["baseline_seconds"],
               r["best_baseline"], r["best_baseline_distance"],
               None if r["best_baseline_distance"] is None else r["open_loop"] > r["best_baseline_distance"],
@@ -94,14 +96,15 @@ def _travel_section(result: dict, relative) -> list[str]:
             count = len(next(iter(with_headings[0]["headings"].values())))
             text += [_prose(
                 f"The same over {count} more headings (the task's own random goals, from a seed stream of their "
-                "own), each planned from the task's own number of starts and from "
+                "own, not those the starts were chosen on), each planned from one start and from "
                 f"{TRAVEL_MORE_STARTS} side by side (`--starts {TRAVEL_MORE_STARTS}`), each replayed open loop: "
                 "the headings whose replay kept at least 80% of its promise, what physics travelled over what "
-                "the plans promised (all headings together), and the means. One heading's figures move with "
-                "float32 rounding anywhere before them (the refinement's own plans); these move less."), "",
-                _table(["model", "starts", "headings met", "physics / plan", "planned m (mean)",
+                "the plans promised (all headings together), and the means; `chosen`: the task's own starts. "
+                "One heading's figures move with float32 rounding anywhere before them (the refinement's own "
+                "plans); these move less."), "",
+                _table(["model", "starts", "chosen", "headings met", "physics / plan", "planned m (mean)",
                         "physics open loop m (mean)", "fewest m", "BPTT s (median)"],
-                       [[r["model"], starts, f"{sum(h['met'] for h in hs)} / {len(hs)}",
+                       [[r["model"], starts, int(starts) == r.get("starts", 1), f"{sum(h['met'] for h in hs)} / {len(hs)}",
                          _percent(sum(h["open_loop"] for h in hs) / sum(h["planned"] for h in hs))
                          if sum(h["planned"] for h in hs) > 0 else None,
                          float(np.mean([h["planned"] for h in hs])), float(np.mean([h["open_loop"] for h in hs])),

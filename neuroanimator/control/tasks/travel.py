@@ -25,7 +25,7 @@ import numpy as np
 from ..._errors import NeuroAnimatorError
 from ...render import Marker
 from .._objective import Objective
-from .._refine_settings import RefineSettings
+from .._refine_settings import RefineSettings, StartsChoice
 from .._synthesis import SynthesisSettings
 from .._task import EmulatorSettings, Task, TaskFactory
 from ._generic import (
@@ -57,8 +57,11 @@ REFINE = RefineSettings(rounds=3, goals=2)
 ROLLOUT = {"steps": 8, "max_epochs": 1, "scale": "group", "input_noise": 0.05, "window_runs": 1000,
            "learning_rate": 1e-3}
 REFINE_ROLLOUT = RefineSettings(rounds=2, goals=4, share=0.5, epochs=30)
-# One start: six side by side (`control --starts 6`) took the swimmer farther than CMA-ES and
-# left the hopper fallen and half_cheetah behind it (docs/design.md, "Random starts for travel").
+# One start or six side by side, chosen per task emulator on six headings of its own replayed on
+# physics: over six more headings, six starts took the hopper 2.70 m on average against 1.32 m
+# and the swimmer 1.29 m against 0.91 m, and half_cheetah 3.26 m against 3.88 m; on an earlier
+# emulator of the hopper, six fell backwards (docs/design.md, "Random starts for travel").
+STARTS = StartsChoice(candidates=(1, 6), goals=6)
 
 
 def _direction(heading, xp=np):
@@ -124,7 +127,7 @@ def build(model, *, seconds: float = SECONDS, n: int | None = None) -> Task:
         knots=max(1, min(steps, round(seconds / KNOT_SECONDS))), seconds=seconds, n=n, dt=model.dt,
         synthesis=SynthesisSettings(method="adam", learning_rate=0.1, iterations=100, stop_at_goal=False),
         emulator=EmulatorSettings(training=dict(TRAINING), refine=REFINE, rollout=dict(ROLLOUT),
-                                  refine_rollout=REFINE_ROLLOUT),
+                                  refine_rollout=REFINE_ROLLOUT, choose_starts=STARTS),
     )
 
 
