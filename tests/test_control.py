@@ -925,3 +925,23 @@ def test_a_plan_on_each_member_scores_every_animation_and_meets_on_all(trained, 
     assert zero.replan_calibration.shape == (task.steps, 6)  # the re-plans run on the first
     with pytest.raises(NeuroAnimatorError, match="on each of 2 emulators kept apart"):
         TaskProblem(task, active_model, members, goal, calibration=np.zeros((task.steps, 6)))
+
+
+def test_adams_compiled_step_is_optaxs_update():
+    """`adam_step`: optax's Adam compiled once per shape, the same steps as optax run eagerly."""
+    import optax
+
+    from neuroanimator.control._synthesis import adam_step
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(3, 4)).astype(np.float32)
+    step, state = adam_step(v.shape)
+    eager, optimiser = v, optax.adam(0.1)
+    eager_state = optimiser.init(eager)
+    for _ in range(3):
+        grad = rng.normal(size=v.shape).astype(np.float32)
+        v, state = step(grad, state, v, np.float32(0.1))
+        updates, eager_state = optimiser.update(grad, eager_state, eager)
+        eager = optax.apply_updates(eager, updates)
+        np.testing.assert_allclose(np.asarray(v), np.asarray(eager), rtol=1e-6, atol=1e-7)
+    assert adam_step(v.shape)[0] is step  # compiled once for the shape

@@ -118,6 +118,8 @@ def test_a_plan_goes_somewhere_by_the_bodys_size_not_the_models_extent(crawler):
     A floor, or a `<statistic>` the MJCF sets, can make MuJoCo's extent far larger than the
     body: the size is the box around the bounding spheres of the body's own geoms."""
     stated = _crawler().replace('<option timestep="0.01"/>', '<option timestep="0.01"/><statistic extent="50"/>')
+    wall = '<body name="wall" pos="3 0 1"><geom type="box" size=".1 2 1"/></body>'  # welded to the world
+    stated = stated.replace('<body name="torso"', wall + '<body name="torso"')
     big = MujocoModel(stated, name="crawler")
     assert float(big.mjmodel.stat.extent) == pytest.approx(50.0)
     # torso: centre (0, 0, .15), bounding radius .2 + .04; legs: centres (+-.2, 0, .085), radius .065 + .02
@@ -305,3 +307,32 @@ def test_starts_are_chosen_on_physical_replays_of_goals_of_their_own(crawler, cr
     assert len(list(tmp_path.glob("crawler-N5-travel-starts-*.npz"))) == 1
     plain = dataclasses.replace(task, emulator=dataclasses.replace(task.emulator, choose_starts=None))
     assert task_starts(plain, crawler, emulator, [str(crawler_checkpoint)], tmp_path) == (1, None)
+
+
+def test_control_travel_plans_from_the_starts_chosen_for_its_own_emulator(crawler_file, crawler_checkpoint,
+                                                                          tmp_path, capsys, monkeypatch):
+    """On the task's own emulator, under the task's own synthesis settings, `control travel`
+    plans from the starts chosen on replays (cached in --cache); `--starts`, `--iterations` or
+    `--lr` leave the choice out."""
+    from neuroanimator import bench
+    from neuroanimator.emulator import load_checkpoint
+
+    monkeypatch.setattr(bench, "task_emulator", lambda task, cache, *, seed=0, **kwargs: (
+        load_checkpoint(crawler_checkpoint)[0], {"path": str(crawler_checkpoint)}))
+    base = ["control", "travel", "--model", str(crawler_file), "--seconds", "1", "--no-video",
+            "--no-compilation-cache", "--cache", str(tmp_path / "cache")]
+    assert main([*base, "--out", str(tmp_path / "chosen")]) == 0
+    printed = capsys.readouterr().out
+    assert "chosen on 6 goals of its own replayed on physics (mean objective 1: " in printed
+    summary = json.loads((tmp_path / "chosen" / "summary.json").read_text())
+    (choice,) = (tmp_path / "cache").glob("crawler-N5-travel-starts-*.npz")
+    assert summary["starts_choice"] == str(choice)
+    starts = int(printed.split("starts: ")[1].split(",")[0])
+    assert starts in (1, 6) and summary["synthesis"]["starts"] == starts
+    assert main([*base, "--out", str(tmp_path / "again")]) == 0
+    assert "(cached)" in capsys.readouterr().out
+    for given in (["--starts", "2"], ["--iterations", "4"], ["--lr", "0.2"]):
+        out = tmp_path / given[0].strip("-")
+        assert main([*base, *given, "--out", str(out)]) == 0
+        assert "chosen on" not in capsys.readouterr().out
+        assert "starts_choice" not in json.loads((out / "summary.json").read_text())

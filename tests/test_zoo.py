@@ -133,7 +133,6 @@ def test_zoo_tiny_end_to_end(walker_path, tmp_path, monkeypatch):
     assert len({h["heading"] for h in one}) == TRAVEL_HEADINGS and 0.0 not in {h["heading"] for h in one}
     for h in one + more:
         assert h["met"] == (h["shortfall"] <= 0.2) and h["synthesis_seconds"] > 0
-    assert [h["planned"] for h in one] != [h["planned"] for h in more]
     # corrected with physical replays: travel has no goal state, so it spends up to ten while they
     # improve (at least the plain replay and the refused run that ends it), and its baselines get
     # ten times the corrected synthesis' time

@@ -445,7 +445,8 @@ def task_starts(task, model, emulator: Planner, paths: Sequence[str], cache_dir:
     terms = task.objective(model, jnp.asarray(task.default_goal, jnp.float32))
     synthesis = {k: v for k, v in dataclasses.asdict(task.synthesis).items() if k != "starts"}
     key = _key({"task": task.name, "emulators": [Path(p).name for p in paths], "synthesis": synthesis,
-                "choose": settings.to_json(), "objective": [list(terms.names), list(terms.weights)]})
+                "horizon": [task.steps, task.knots], "choose": settings.to_json(),
+                "objective": [list(terms.names), list(terms.weights)]})
     path = Path(cache_dir) / f"{cache_stem(model.name)}-N{task.n}-{task.name}-starts-{key}.npz"
     if path.exists() and not retrain:
         try:
@@ -455,7 +456,8 @@ def task_starts(task, model, emulator: Planner, paths: Sequence[str], cache_dir:
             _warn_unreadable(path, e, "choosing again")
     starts, record = choose_starts(TaskProblem(task, model, emulator, task.default_goal), settings, progress=progress)
     record = {**record, "trained_on": _trained_on()}
-    _io.save(path, "starts choice", {"objective": np.asarray(record["objective"], np.float64)},
+    objective = np.array([[np.inf if v is None else v for v in row] for row in record["objective"]], np.float64)
+    _io.save(path, "starts choice", {"objective": objective},
              {"model": model.name, "model_hash": model.content_hash, "task": task.name, "emulators": list(paths),
               "seed": settings.seed, "choice": record})
     return starts, {**record, "cached": False, "path": str(path)}

@@ -69,8 +69,9 @@ def add_parser(sub):
                    help="synthesise from this many starts side by side, in one batched (vmapped) synthesis: the "
                         "first from the usual start, the others from fixed random variables, the best on the "
                         "emulator kept; for gradient-descent, momentum and adam (default: the task's, 1; travel "
-                        "on its own emulators chooses 1 or 6, whichever planned better for 6 headings of its "
-                        "own replayed on physics, once per emulator, cached)")
+                        "on its own emulators, with its own --method, --lr and --iterations and uncalibrated, "
+                        "chooses 1 or 6, whichever planned better for 6 headings of its own replayed on physics, "
+                        "once per emulator, cached)")
     p.add_argument("--replan-every", type=SOLVE_RANGES["replan_every"].argument(), default=0,
                    help="close the loop: re-plan from the physical state every this many super steps "
                         "(0, the default: open loop, as in the paper). A task whose goal is a few final values "
@@ -450,12 +451,15 @@ def run(args):
                  if library else "")
               + f", {calibrated['seconds']:.1f} s{' (cached)' if calibrated.get('cached') else ''}")
         source["calibration"] = calibrated["path"] or f"made from {calibrated['replays']} replays"
+    # The task's starts chosen for its own emulators (`EmulatorSettings.choose_starts`), under
+    # the task's own synthesis settings, uncalibrated: not where the user changed any of them.
     starts = args.starts
-    if starts is None and own and method == task.synthesis.method and task.emulator.choose_starts is not None:
+    as_the_task = method == task.synthesis.method and args.lr is None and args.iterations is None and calibration is None
+    if starts is None and own and as_the_task and task.emulator.choose_starts is not None:
         from ..bench import task_starts
 
-        starts, chosen = task_starts(task, model, planner, [source["emulator"], *other_paths], Path(args.cache),
-                                     seed=args.seed)
+        planned_on = [source["emulator"], *(other_paths if ensemble or each else [])]
+        starts, chosen = task_starts(task, model, planner, planned_on, Path(args.cache), seed=args.seed)
         if chosen is not None:
             means = ", ".join(f"{c}: {m:.3g}" for c, m in zip(chosen["settings"]["candidates"],
                                                             chosen["mean_objective"]))

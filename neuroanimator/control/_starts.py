@@ -23,8 +23,8 @@ def choose_starts(problem: TaskProblem, settings: StartsChoice | None = None, *,
                   progress: bool = True) -> tuple[int, dict]:
     """The number of starts that `problem`'s task plans from on its emulator (the goal of
     `problem` is not used), and the record: the goals, each candidate's objective on physics per
-    goal (`objective`, `(candidates, goals)`; a plan that diverged counts as infinite), whether
-    each replay met its goal (`met`), their means, and the seconds."""
+    goal (`objective`, `(candidates, goals)`; a plan that diverged counts as infinite, None in
+    the record), whether each replay met its goal (`met`), their means, and the seconds."""
     settings = StartsChoice() if settings is None else settings
     task = problem.task
     if problem.method == "levenberg-marquardt":
@@ -39,14 +39,25 @@ def choose_starts(problem: TaskProblem, settings: StartsChoice | None = None, *,
         for i, starts in enumerate(settings.candidates):
             for j, goal in enumerate(goals):
                 p = TaskProblem(task, problem.model, problem.base_emulator, goal, problem.method, like=problem)
-                plan = p.synthesise(starts=starts)
+                bar.update(1)
+                try:
+                    plan = p.synthesise(starts=starts)
+                except NeuroAnimatorError:  # diverged from its first iteration: no plan, no score
+                    continue
                 replay = p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
                 if np.isfinite(replay.objective):
                     objective[i, j] = replay.objective
                 met[i, j] = replay.met
-                bar.update(1)
     means = objective.mean(axis=1)
     chosen = settings.candidates[int(np.argmin(means))]  # the first, fewest starts, of equals
     return chosen, {"settings": settings.to_json(), "goals": [np.asarray(g).tolist() for g in goals],
-                    "objective": objective.tolist(), "met": met.tolist(), "mean_objective": means.tolist(),
-                    "starts": chosen, "seconds": time.perf_counter() - started}
+                    "objective": _finite_or_none(objective).tolist(), "met": met.tolist(),
+                    "mean_objective": _finite_or_none(means).tolist(), "starts": chosen,
+                    "seconds": time.perf_counter() - started}
+
+
+def _finite_or_none(values: np.ndarray) -> np.ndarray:
+    """`values` with every infinite entry None, for JSON (which has no infinity)."""
+    found = np.asarray(values, object)
+    found[~np.isfinite(values)] = None
+    return found

@@ -288,7 +288,8 @@ def compile_synthesis(emulator: Planner, controller: Controller, objective, meth
     `corrected`: the function takes the steps' `offsets` `(steps, D)` as a fifth argument.
     `compiler_options`: XLA's (None: `SYNTHESIS_COMPILER_OPTIONS` on the CPU; `{}`: XLA's own).
     `jacobian`: how Levenberg-Marquardt's Jacobian is taken (`JACOBIANS`). `starts` > 1: the
-    function of `SynthesisSettings.starts`, variables, values, states and gradients one per start."""
+    function of `SynthesisSettings.starts`, variables, values, states and gradients one per start.
+    For `adam`, the compile time includes its update's (`adam_step`) for the variables' shape."""
     t = time.perf_counter()
     function, args = synthesis_function(emulator, controller, objective, method, goal_size, corrected, jacobian,
                                         starts)

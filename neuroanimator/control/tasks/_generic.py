@@ -93,11 +93,11 @@ def root_position(model: MujocoModel, state: np.ndarray) -> np.ndarray:
 
 def body_size(model: MujocoModel) -> float:
     """The size of the model's bodies at its rest state: the diagonal of the box around the
-    bounding spheres of every geom that is not the world's (a floor or a wall is no part of
-    the body; MuJoCo's `stat.extent` may count them, or a `<statistic>` the MJCF sets). The
-    model's extent where every geom is the world's."""
+    bounding spheres of every geom that can move (a floor, a wall or an obstacle welded to the
+    world is no part of the body; MuJoCo's `stat.extent` may count them, or a `<statistic>`
+    the MJCF sets). The model's extent where no geom moves."""
     m = model.mjmodel
-    moving = np.asarray(m.geom_bodyid) != 0
+    moving = np.asarray(m.body_weldid)[np.asarray(m.geom_bodyid)] != 0
     if not moving.any():
         return float(m.stat.extent)
     data = mujoco.MjData(m)
