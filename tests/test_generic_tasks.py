@@ -336,3 +336,16 @@ def test_control_travel_plans_from_the_starts_chosen_for_its_own_emulator(crawle
         assert main([*base, *given, "--out", str(out)]) == 0
         assert "chosen on" not in capsys.readouterr().out
         assert "starts_choice" not in json.loads((out / "summary.json").read_text())
+
+
+def test_refinement_cache_keys_follow_a_per_model_tasks_horizon_and_goal(crawler):
+    """A per-model task's refined emulators are cached by its horizon and goal (`--seconds`,
+    `--joints`), so that travel over 2 s never gets the emulator refined on 5 s plans; a paper
+    task's keys stay as they were."""
+    from neuroanimator.bench._suite import _planned_with
+
+    five, two = task_for("travel", crawler), task_for("travel", crawler, seconds=2.0)
+    assert _planned_with(five)["plans"] == {"steps": 100, "knots": 20, "goal": ["heading"]}
+    assert _planned_with(two)["plans"]["steps"] == 40 and _planned_with(five) != _planned_with(two)
+    assert _planned_with(task_for("reach", crawler)) != _planned_with(task_for("reach", crawler, joints=["back"]))
+    assert _planned_with(get_task("truck-park")) == {}

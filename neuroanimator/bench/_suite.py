@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 from .. import _io
 from .._errors import NeuroAnimatorError
 from ..control import (
+    TASK_FACTORIES,
     PlanLibrary,
     Planner,
     TaskProblem,
@@ -503,10 +504,14 @@ def _refined_through_rollouts(task, spec: EmulatorSpec, model, emulator: Abstrac
 
 
 def _planned_with(task) -> dict:
-    """What of the task's synthesis the refinement stages' plans depend on beyond the task's
-    name, for their cache keys: its starts side by side where more than one (the keys of
-    tasks with one start stay as they were)."""
-    return {"starts": task.synthesis.starts} if task.synthesis.starts > 1 else {}
+    """What the refinement stages' plans depend on beyond the task's name, for their cache
+    keys: its starts side by side where more than one (the keys of tasks with one start stay
+    as they were), and for a task built per model (`TASK_FACTORIES`: `travel`, `reach`), whose
+    horizon and goal are options (`--seconds`, `--joints`), its super steps, knots and goal."""
+    found: dict[str, Any] = {"starts": task.synthesis.starts} if task.synthesis.starts > 1 else {}
+    if task.name in TASK_FACTORIES:
+        found["plans"] = {"steps": task.steps, "knots": task.knots, "goal": list(task.goal_names)}
+    return found
 
 
 def _refined(task, spec: EmulatorSpec, model, emulator: AbstractEmulator, record: dict, settings, cache_dir: Path, *,
