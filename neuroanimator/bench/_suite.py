@@ -403,6 +403,13 @@ def task_emulators(task, cache_dir: str | Path, *, seed: int = 0, members: range
     return [task_emulator(task, cache_dir, seed=seed + k, **kwargs) for k in chosen]
 
 
+def _objective_terms(task, model) -> list[list]:
+    """The names and weights of the task's objective terms, for the cache keys of what is
+    made from its plans (they depend on the terms as well)."""
+    terms = task.objective(model, jnp.asarray(task.default_goal, jnp.float32))
+    return [list(terms.names), list(terms.weights)]
+
+
 def task_calibration(task, model, emulator: Planner, paths: Sequence[str], cache_dir: str | Path, *,
                      seed: int = 0, retrain: bool = False, progress: bool = True) -> tuple[Any, dict] | tuple[None, None]:
     """The calibration of `task`'s plans on `emulator`, the emulator it plans on, made of the
@@ -413,9 +420,8 @@ def task_calibration(task, model, emulator: Planner, paths: Sequence[str], cache
         return None, None
     settings = dataclasses.replace(task.emulator.calibrate, seed=seed)
     # The offsets come from plans, so they depend on the objective's terms as well.
-    terms = task.objective(model, jnp.asarray(task.default_goal, jnp.float32))
     key = _key({"task": task.name, "emulators": [Path(p).name for p in paths], "method": task.synthesis.method,
-                "calibrate": settings.to_json(), "objective": [list(terms.names), list(terms.weights)]})
+                "calibrate": settings.to_json(), "objective": _objective_terms(task, model)})
     path = Path(cache_dir) / f"{cache_stem(model.name)}-N{task.n}-{task.name}-calibration-{key}.npz"
     if path.exists() and not retrain:
         try:
@@ -443,11 +449,10 @@ def task_starts(task, model, emulator: Planner, paths: Sequence[str], cache_dir:
     if task.emulator.choose_starts is None:
         return task.synthesis.starts, None
     settings = dataclasses.replace(task.emulator.choose_starts, seed=seed)
-    terms = task.objective(model, jnp.asarray(task.default_goal, jnp.float32))
     synthesis = {k: v for k, v in dataclasses.asdict(task.synthesis).items() if k != "starts"}
     key = _key({"task": task.name, "emulators": [Path(p).name for p in paths], "synthesis": synthesis,
                 "horizon": [task.steps, task.knots], "choose": settings.to_json(),
-                "objective": [list(terms.names), list(terms.weights)]})
+                "objective": _objective_terms(task, model)})
     path = Path(cache_dir) / f"{cache_stem(model.name)}-N{task.n}-{task.name}-starts-{key}.npz"
     if path.exists() and not retrain:
         try:

@@ -231,10 +231,8 @@ def _travel_headings(problem: TaskProblem, seed: int) -> dict[str, list[dict]]:
     for starts in dict.fromkeys((1, TRAVEL_MORE_STARTS)):
         rows = []
         for goal in goals:
-            p = TaskProblem(task, problem.model, problem.base_emulator, goal, problem.method, like=problem)
-            plan = p.synthesise(starts=starts)
-            replay = p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
-            rows.append({"heading": float(p.goal[0]), "planned": replay.errors["planned_distance"],
+            plan, replay = problem.plan_and_replay(goal, starts=starts)
+            rows.append({"heading": float(task.check_goal(goal)[0]), "planned": replay.errors["planned_distance"],
                          "open_loop": replay.errors["distance"], "shortfall": replay.errors["shortfall"],
                          "met": bool(replay.met), "synthesis_seconds": plan.seconds})
         found[str(starts)] = rows

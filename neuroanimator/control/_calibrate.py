@@ -44,10 +44,8 @@ def calibrate(problem: TaskProblem, settings: CalibrateSettings | None = None, *
     started = time.perf_counter()
     for _ in tqdm(range(settings.goals), desc=f"{task.name} calibration", unit="goal", disable=not progress):
         goal = task.goal_sampler(rng)
-        p = TaskProblem(task, problem.model, problem.base_emulator, goal, problem.method, like=problem)
-        plan = p.synthesise(progress=False)
-        replay = p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
-        offsets.append(p.replay_offsets(replay))
+        _, replay = problem.plan_and_replay(goal, progress=False)
+        offsets.append(problem.replay_offsets(replay))
         rows.append({"goal": goal.tolist(), "met": bool(replay.met), "errors": replay.errors})
     calibration = (np.mean(offsets, axis=0) if offsets else np.zeros(calibration_shape(task, problem.base_emulator))
                    ).astype(np.float32)

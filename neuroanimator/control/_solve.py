@@ -270,6 +270,13 @@ class TaskProblem:
         return Replay(np.asarray(controls), states, fine, self.score(states, controls), errors,
                       self.task.met(errors), seconds, iterations)
 
+    def plan_and_replay(self, goal, **kwargs) -> tuple[Synthesis, Replay]:
+        """The plan for `goal` on this problem's emulator (a problem `like` this one, so nothing
+        compiles again; `kwargs` go to `synthesise`) and its open-loop replay on physics."""
+        p = TaskProblem(self.task, self.model, self.base_emulator, goal, self.method, like=self)
+        plan = p.synthesise(**kwargs)
+        return plan, p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
+
     def met_on_emulator(self, states, margin: float) -> bool:
         """Whether an emulated animation `(steps + 1, S)` meets the goal within `margin` of
         the tolerances; on `Members`, every member's `(M, steps + 1, S)`."""

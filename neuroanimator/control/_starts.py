@@ -38,13 +38,11 @@ def choose_starts(problem: TaskProblem, settings: StartsChoice | None = None, *,
     with tqdm(total=objective.size, desc=f"{task.name}: choosing starts", unit="plan", disable=not progress) as bar:
         for i, starts in enumerate(settings.candidates):
             for j, goal in enumerate(goals):
-                p = TaskProblem(task, problem.model, problem.base_emulator, goal, problem.method, like=problem)
                 bar.update(1)
                 try:
-                    plan = p.synthesise(starts=starts)
+                    _, replay = problem.plan_and_replay(goal, starts=starts)
                 except NeuroAnimatorError:  # diverged from its first iteration: no plan, no score
                     continue
-                replay = p.replay(plan.controls, plan.seconds, plan.iterations, plan.states)
                 if np.isfinite(replay.objective):
                     objective[i, j] = replay.objective
                 met[i, j] = replay.met
