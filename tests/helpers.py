@@ -1,4 +1,5 @@
-"""Plain helpers shared by several test files: a small emulator trained in one call, the dolphin's wave."""
+"""Plain helpers shared by several test files: a small emulator trained in one call, the dolphin's wave,
+an MJCF walker."""
 
 import contextlib
 import signal
@@ -9,6 +10,35 @@ from neuroanimator.data import generate
 from neuroanimator.train import TrainConfig, train
 
 ROUND_TRIP_TOLERANCE = 1e-5  # float32, a handful of operations
+
+# A two-link body on a slide-x, slide-z, hinge-y root (gymnasium's walker-style root) with
+# two motors: a planar root, a limited slide, ground contact.
+WALKER = """
+<mujoco model="walker2link">
+  <option timestep="0.005"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="50 5 0.1"/>
+    <body name="torso" pos="0 0 0.6">
+      <joint name="rootx" type="slide" axis="1 0 0" limited="false"/>
+      <joint name="rootz" type="slide" axis="0 0 1" limited="false"/>
+      <joint name="rooty" type="hinge" axis="0 1 0" limited="false"/>
+      <geom type="capsule" fromto="-0.3 0 0 0.3 0 0" size="0.05"/>
+      <body name="leg" pos="0 0 0">
+        <joint name="hip" type="hinge" axis="0 1 0" range="-1 1" limited="true"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.04"/>
+        <body name="foot" pos="0 0 -0.4">
+          <joint name="knee" type="slide" axis="0 0 1" range="-0.1 0.1" limited="true"/>
+          <geom type="sphere" size="0.06"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor joint="hip" gear="10" ctrlrange="-1 1" ctrllimited="true"/>
+    <motor joint="knee" gear="40" ctrlrange="-1 1" ctrllimited="true"/>
+  </actuator>
+</mujoco>
+"""
 
 
 def train_small_emulator(model, folder, examples: int, **config):

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import WALKER
 
 from neuroanimator.bench import BenchOptions, run_zoo
 from neuroanimator.bench._zoo import travel_row, valid_horizon
@@ -14,35 +15,6 @@ from neuroanimator.control import REFUSALS, RefineSettings
 from neuroanimator.control.tasks import travel
 from neuroanimator.data import generate, suggested_super_step
 from neuroanimator.physics import Layout, PlanarFrame, load_model, state_groups
-
-# A two-link body on a slide-x, slide-z, hinge-y root (gymnasium's walker-style root) with
-# two motors: a planar root, a limited slide, ground contact.
-WALKER = """
-<mujoco model="walker2link">
-  <option timestep="0.005"/>
-  <worldbody>
-    <geom name="floor" type="plane" size="50 5 0.1"/>
-    <body name="torso" pos="0 0 0.6">
-      <joint name="rootx" type="slide" axis="1 0 0" limited="false"/>
-      <joint name="rootz" type="slide" axis="0 0 1" limited="false"/>
-      <joint name="rooty" type="hinge" axis="0 1 0" limited="false"/>
-      <geom type="capsule" fromto="-0.3 0 0 0.3 0 0" size="0.05"/>
-      <body name="leg" pos="0 0 0">
-        <joint name="hip" type="hinge" axis="0 1 0" range="-1 1" limited="true"/>
-        <geom type="capsule" fromto="0 0 0 0 0 -0.4" size="0.04"/>
-        <body name="foot" pos="0 0 -0.4">
-          <joint name="knee" type="slide" axis="0 0 1" range="-0.1 0.1" limited="true"/>
-          <geom type="sphere" size="0.06"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>
-    <motor joint="hip" gear="10" ctrlrange="-1 1" ctrllimited="true"/>
-    <motor joint="knee" gear="40" ctrlrange="-1 1" ctrllimited="true"/>
-  </actuator>
-</mujoco>
-"""
 
 
 @pytest.fixture(scope="module")

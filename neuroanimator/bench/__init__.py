@@ -15,6 +15,10 @@ from ._ecosystem import ECOSYSTEM_MODELS as ECOSYSTEM_MODELS
 from ._ecosystem import ecosystem_summary as ecosystem_summary
 from ._ecosystem import run_ecosystem as run_ecosystem
 from ._fig12 import fig12_summary as fig12_summary
+from ._floor import FLOOR_MODELS as FLOOR_MODELS
+from ._floor import FLOOR_SCALES as FLOOR_SCALES
+from ._floor import floor_summary as floor_summary
+from ._floor import run_floor as run_floor
 from ._gradients import GRADIENT_RANGES as GRADIENT_RANGES
 from ._gradients import GRADIENT_TASKS as GRADIENT_TASKS
 from ._gradients import gradients_summary as gradients_summary

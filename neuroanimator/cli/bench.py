@@ -216,12 +216,43 @@ def add_parser(sub):
             b.add_argument("--trials", type=COUNT.argument(), default=30, help="trials (default 30, paper)")
             b.add_argument("--seconds", type=SECONDS.argument(), default=60.0, help="seconds per trial (default 60, paper)")
         b.set_defaults(func=run)
+    from ..bench import FLOOR_MODELS, FLOOR_SCALES
+
+    text = ("the physics against itself started a little apart, over each model's fidelity trials (Fig. 12's "
+            "releases, the lander in flight, the zoo's trials of an MJCF model): its error and valid horizon at "
+            "each start offset, beside the emulators' target and the largest offset at which the physics still "
+            "meets it; no emulator is trained")
+    fl = benches.add_parser("floor", help=text, description=text)
+    fl.add_argument("--models", type=csv("model names"), default=FLOOR_MODELS,
+                    help=f"comma-separated models (default {','.join(FLOOR_MODELS)}); a registered model gets "
+                         "Fig. 12's trials, any other name gymnasium's MJCF of that name and the zoo's trials, a path "
+                         "ending .xml any MJCF file")
+    fl.add_argument("--scales", type=csv("numbers", Range(0, above=True).argument()), default=FLOOR_SCALES,
+                    help="comma-separated start offsets, the std of a Gaussian on every state variable (default "
+                         f"{','.join(f'{s:g}' for s in FLOOR_SCALES)})")
+    fl.add_argument("--trials", type=Range(2, integer=True).argument(), default=30,
+                    help="trials per model (default 30, as Fig. 12 and the zoo)")
+    fl.add_argument("--seed", type=SEED.argument(), default=0, help="seed of the trials and offsets (default 0)")
+    fl.add_argument("--out", default="benchmarks", help="folder for results (default benchmarks)")
+    fl.add_argument("--report", default="BENCHMARKS.md", help="report to regenerate (default BENCHMARKS.md)")
+    fl.add_argument("--no-report", action="store_true", help="write the results only")
+    fl.set_defaults(func=_floor)
     r = benches.add_parser("report", help="rebuild the report from the result files, running nothing",
                            description="Rebuild the report (BENCHMARKS.md) from the result files in --out, with "
                                        "the GPU section from <out>/gpu where benchmarks/gpu.sh left results.")
     r.add_argument("--out", default="benchmarks", help="folder of the result files (default benchmarks)")
     r.add_argument("--report", default="BENCHMARKS.md", help="report to write (default BENCHMARKS.md)")
     r.set_defaults(func=_report)
+
+
+def _floor(args):
+    from .. import bench
+
+    options = bench.BenchOptions(models=(), out=Path(args.out), report=None if args.no_report else Path(args.report),
+                                 seed=args.seed, command="neuroanimator " + " ".join(args.argv))
+    result = bench.run_floor(options, models=args.models, scales=args.scales, trials=args.trials)
+    print("\n" + bench.floor_summary(result))
+    print(f"results: {options.out / 'floor.json'}" + ("" if args.no_report else f", report: {args.report}"))
 
 
 def _report(args):

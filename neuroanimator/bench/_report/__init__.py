@@ -21,6 +21,7 @@ from ._distributed import _distributed_section
 from ._dolphin import _dolphin_section
 from ._ecosystem import _ecosystem_section
 from ._fidelity import _fig12_section
+from ._floor import _floor_section
 from ._format import _prose
 from ._gpu import GPU_FOLDER, _gpu_section
 from ._gradients import _gradients_section
@@ -28,7 +29,8 @@ from ._kill import _kill_training_section
 from ._speed import _table2_section, _train_section
 from ._zoo import _zoo_section
 
-RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "compile", "gradients", "zoo", "ecosystem", "distributed", "kill_training")
+RESULT_NAMES = ("table2", "fig12", "train", "dolphin", "control", "compile", "gradients", "zoo", "floor", "ecosystem", "distributed",
+                "kill_training")
 
 # Where the reasoning behind the benchmarks lives, linked from the report.
 DESIGN_DOC = Path(__file__).resolve().parents[3] / "docs" / "design.md"
@@ -36,7 +38,7 @@ DESIGN_DOC = Path(__file__).resolve().parents[3] / "docs" / "design.md"
 
 _SECTIONS = {"table2": _table2_section, "fig12": _fig12_section, "train": _train_section,
              "control": _control_section, "compile": _compile_section, "dolphin": _dolphin_section, "ecosystem": _ecosystem_section,
-             "distributed": _distributed_section, "zoo": _zoo_section,
+             "distributed": _distributed_section, "zoo": _zoo_section, "floor": _floor_section,
              "gradients": _gradients_section,
              "kill_training": _kill_training_section}
 
