@@ -56,10 +56,15 @@ def test_table2_fields_and_ratio(options):
         assert w["physical_steps"] == 100 and w["steps_per_second"] == pytest.approx(
             w["trajectories"] * 100 / w["emulator_seconds"], rel=1e-12)
         assert w["speedup"] == pytest.approx(w["steps_per_second"] / mujoco_rate, rel=1e-12)
+        # the bound: products at the multiply's rate, the 8 hidden units' sigmoids at their measured rate
+        products = 2 * (9 * 8 + 8 * 6) / (w["matmul_gflops"] * 1e9)
+        assert w["share_bound"] == pytest.approx(products / (products + 8 / w["activations_per_second"]), rel=1e-9)
+        assert 0 < w["share_bound"] < 1 and w["gflops"] / w["matmul_gflops"] < 1
     assert saved["machine"]["cores"] >= 1 and "jax" in saved["machine"]["libraries"]
     report = (options.out / "BENCHMARKS.md").read_text()
     assert "## Table 2" in report and "| pendulum-passive | N^50 |" in report and "Command: `test`" in report
     assert "Sweep: the emulator alone" in report and "| pendulum-passive | N^50 | 8 |" in report
+    assert "Bound: the largest share a step could reach" in report
     assert "## On a GPU" in report and "Pendulum `N^50` at 65,536 trajectories: not measured." in report
 
     # a GPU run's results (here this run's, moved) go to the report's GPU section, the rest "not measured"

@@ -26,11 +26,11 @@ from tqdm.auto import tqdm
 
 from .._checks import Range, check
 from ..data import suggested_super_step, super_step_runs
-from ..physics import AbstractModel, check_inputs, load_model
+from ..physics import AbstractModel, check_inputs, load_model, model_names
 from . import _fig12, _paper
 from ._machine import machine_info
 from ._options import BenchOptions, earlier_result, with_origin, write_result
-from ._suite import MODELS, PAPER_SUPER_STEPS, SUPER_STEPS
+from ._suite import MODELS, PAPER_SUPER_STEPS
 from ._zoo import label, valid_horizon, zoo_model_path
 from ._zoo_settings import HORIZON_TARGET_SECONDS, ZOO_MODELS
 
@@ -64,11 +64,12 @@ class TrialSet:
 
 
 def _protocols(name: str, trials: int, seed: int) -> list[TrialSet]:
-    """The trial sets of model `name` (a registered model: Fig. 12's releases, and the
-    lander's flights; a gymnasium asset's name or an MJCF path: the zoo's trials)."""
-    if name in MODELS or name == "dolphin":
+    """The trial sets of model `name` (a registered model: Fig. 12's releases at its first
+    Table 2 super timestep, else the one nearest 0.2 s, and the lander's flights; a gymnasium
+    asset's name or an MJCF path: the zoo's trials)."""
+    if name in model_names():
         model = load_model(name)
-        n = (PAPER_SUPER_STEPS.get(name) or SUPER_STEPS)[0]
+        n = PAPER_SUPER_STEPS.get(name, (suggested_super_step(model),))[0]
         s0, u, f = _fig12.release_trials(model, trials, SECONDS[RELEASE], seed)
         out = [TrialSet(RELEASE, name, model, n, (s0, u, f), lambda: _fig12.floor_rng(seed))]
         if name == "lander":

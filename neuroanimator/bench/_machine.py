@@ -54,3 +54,12 @@ def matmul_gflops(size: int = 2048, repeats: int = 5) -> float:
     multiply(a).block_until_ready()
     seconds = median_seconds(lambda: multiply(a).block_until_ready(), repeats)
     return 2 * size**3 / seconds / 1e9
+
+
+def activation_rate(activation, size: int = 1 << 22, repeats: int = 5) -> float:
+    """Elements per second of an element-wise `activation` (a network's hidden units, as
+    `jax.nn.sigmoid`) on a float32 array of `size` entries with JAX on this machine."""
+    x = jnp.asarray(np.random.default_rng(0).standard_normal(size), jnp.float32)
+    apply = jax.jit(activation).lower(x).compile()
+    apply(x).block_until_ready()
+    return size / median_seconds(lambda: apply(x).block_until_ready(), repeats)

@@ -15,7 +15,7 @@ from ..emulator import AbstractEmulator
 from ..physics import DolphinModel, LocalFrame, load_model
 from ..render import pyplot, save_figure
 from . import _fig12, _table2
-from ._machine import machine_info, matmul_gflops
+from ._machine import activation_rate, machine_info, matmul_gflops
 from ._options import BenchOptions, earlier_result, variants, with_origin, write_result
 from ._suite import MODELS, task_emulator, task_emulators
 
@@ -95,12 +95,16 @@ def run_table2(options: BenchOptions, *, physical_steps: int = _table2.PHYSICAL_
             model = load_model(model_name)
             emulator, _ = options.emulator(model_name, head["n"])
             mujoco_rate = head["trajectories"] * head["physical_steps"] / head["physical_seconds"]
-            for size in sweep:  # the matrix multiply right before each, so that both see the same machine
+            for size in sweep:  # the matrix multiply and the activation right before each: the same machine
                 bar.set_postfix_str(f"{model_name} N^{head['n']} x{size}")
                 matmul = matmul_gflops()
+                activations = activation_rate(emulator.network.activation)
                 timing = _table2.time_emulator_batch(model, emulator, size, batch_physical_steps,
                                                      repeats=batch_repeats, seed=options.seed)
+                bound = _table2.rate_bound(_table2.network_flops(emulator), _table2.network_units(emulator),
+                                           matmul, activations)
                 swept.append({"model": model_name, "n": head["n"], **timing, "matmul_gflops": matmul,
+                              "activations_per_second": activations, "share_bound": bound,
                               "speedup": timing["steps_per_second"] / mujoco_rate})
             bar.update(1)
     # Each batched row keeps the matrix multiply's rate of its own run, beside rows kept from others.

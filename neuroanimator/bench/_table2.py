@@ -51,6 +51,19 @@ def hierarchical_for_timing(model: DolphinModel, dataset: Dataset, *, seconds: f
     return emulator
 
 
+def network_units(emulator: Emulator) -> int:
+    """Hidden units of one network evaluation: the activations a step computes."""
+    return int(sum(layer.weight.shape[0] for layer in emulator.network.layers[:-1]))
+
+
+def rate_bound(flops: int, units: int, matmul_gflops: float, activations_per_second: float) -> float:
+    """The largest share of the matrix multiply's rate a step of `flops` multiply-add FLOPs and
+    `units` activations can reach, if its products ran at `matmul_gflops` and nothing but its
+    activations, at `activations_per_second`, cost anything more."""
+    products = flops / (matmul_gflops * 1e9)
+    return products / (products + units / activations_per_second)
+
+
 def network_flops(emulator: Emulator) -> int:
     """Multiply-add FLOPs of one network evaluation (2 per weight); the operators around it
     and the activations are not counted."""

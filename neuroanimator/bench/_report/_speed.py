@@ -68,12 +68,20 @@ def _table2_section(result: dict, relative) -> str:
             caption = (f"Sweep: the emulator alone, {swept[0]['physical_steps']:,} physical steps per trajectory, "
                        f"medians of {swept[0]['repeats']} repeats; the float32 matrix multiply timed right before "
                        "each row.")
-            text += [caption, "", _table(
+            bounded = any("share_bound" in w for w in swept)
+            if bounded:
+                caption += (" Bound: the largest share a step could reach if its products ran at the matrix "
+                            "multiply's rate and nothing else cost anything but its hidden units' activations, at "
+                            "the rate XLA computes them on an array of 4 million (timed right before each row too, "
+                            "in billions a second).")
+            text += [_prose(caption), "", _table(
                          ["model", "emulator", "trajectories", "emulator ms", "compile s", "GFLOP/s",
-                          "matmul GFLOP/s", "share of matmul", "physical steps/s", "speed-up over MuJoCo",
-                          f"met (>= {MATMUL_SHARE:.0%})"],
+                          "matmul GFLOP/s", "share of matmul", *(["activations G/s", "bound"] if bounded else []),
+                          "physical steps/s", "speed-up over MuJoCo", f"met (>= {MATMUL_SHARE:.0%})"],
                          [[w["model"], f"N^{w['n']}", w["trajectories"], w["emulator_seconds"] * 1e3,
                            w["compile_seconds"], w["gflops"], w["matmul_gflops"], f"{w['gflops'] / w['matmul_gflops']:.1%}",
+                           *([w.get("activations_per_second", 0) / 1e9 or None,
+                              f"{w['share_bound']:.0%}" if "share_bound" in w else None] if bounded else []),
                            w["steps_per_second"], w["speedup"], w["gflops"] >= MATMUL_SHARE * w["matmul_gflops"]]
                           for w in swept]), ""]
         elif not batched and matmul:
