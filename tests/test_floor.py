@@ -46,6 +46,7 @@ def test_bench_floor_writes_fig12_and_zoo_rows_and_a_report_section(tmp_path, ca
     assert 0 <= horizons[1] <= horizons[0] <= 10.0 and np.isfinite(horizons).all()
     report = (tmp_path / "B.md").read_text()
     assert "## How far the physics drifts from nearby starts" in report and "| walker2link | zoo trials, 10 s |" in report
+    assert (out / "floor.png").stat().st_size > 0 and "![The physics from nearby starts](out/floor.png)" in report
 
     # a second run over one model keeps the other's rows
     assert main(["bench", "floor", "--models", "truck", "--trials", "2", "--scales", "1e-6", "--out", str(out),

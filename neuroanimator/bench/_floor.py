@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -27,6 +28,7 @@ from tqdm.auto import tqdm
 from .._checks import Range, check
 from ..data import suggested_super_step, super_step_runs
 from ..physics import AbstractModel, check_inputs, load_model, model_names
+from ..render import pyplot, save_figure
 from . import _fig12, _paper
 from ._machine import machine_info
 from ._options import BenchOptions, earlier_result, with_origin, write_result
@@ -132,6 +134,36 @@ def floor_row(entry: TrialSet, scales: tuple[float, ...], bar=None) -> dict:
     return row
 
 
+def plot_floor(rows: list[dict], path) -> Path:
+    """The physics' error (Fig. 12's trial sets) and valid horizon (the zoo's) against the start
+    offset, a line per trial set, its target dashed in the same colour."""
+    released = [r for r in rows if r["protocol"] != ZOO]
+    zoo = [r for r in rows if r["protocol"] == ZOO]
+    panels = [(p, key) for p, key in ((released, "mean_abs_error"), (zoo, "valid_horizon")) if p]
+    figure, axes = pyplot().subplots(1, len(panels), figsize=(6.0 * len(panels), 4.0), squeeze=False)
+    for ax, (group, key) in zip(axes.flat, panels):
+        for r in group:
+            scales = [p["scale"] for p in r["points"]]
+            line, = ax.plot(scales, [p[key] for p in r["points"]], marker="o", lw=1.4,
+                            label=f"{r['model']}" + (" in flight" if r["protocol"] == FLIGHT else ""))
+            target = r.get("target", {}).get(key)
+            if target is not None:
+                ax.axhline(target, color=line.get_color(), ls="--", lw=1.0)
+        ax.set_xscale("log")
+        if key == "mean_abs_error":
+            ax.set_yscale("log")
+            ax.set_ylabel("mean |perturbed - physical| (Fig. 12's trials)")
+        else:
+            ax.set_ylabel("valid horizon, s (the zoo's trials)")
+            ax.set_ylim(bottom=0)
+        ax.set_xlabel("start offset (std of every state variable)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    figure.suptitle("The physics against itself from starts a little apart (targets dashed)", fontsize=10)
+    figure.tight_layout()
+    return save_figure(figure, path)
+
+
 def run_floor(options: BenchOptions, *, models: tuple[str, ...] = FLOOR_MODELS, scales: tuple[float, ...] = FLOOR_SCALES,
               trials: int = 30) -> dict:
     """`bench floor`: `floor_row` for every trial set of every model in `models`, written to
@@ -151,8 +183,10 @@ def run_floor(options: BenchOptions, *, models: tuple[str, ...] = FLOOR_MODELS, 
     ran = {(r["protocol"], r["model"]) for r in rows}
     kept = [with_origin(r, earlier) for r in earlier.get("rows", []) if (r["protocol"], r["model"]) not in ran]
     machine = machine_info()
-    result = {"command": options.command, "machine": machine, "scales": list(scales),
-              "rows": kept + [{"command": options.command, "machine": machine, **r} for r in rows]}
+    rows = kept + [{"command": options.command, "machine": machine, **r} for r in rows]
+    plot = plot_floor(rows, options.out / "floor.png")
+    result = {"command": options.command, "machine": machine, "scales": list(scales), "rows": rows,
+              "plot": str(plot)}
     write_result(options, "floor", result)
     return result
 

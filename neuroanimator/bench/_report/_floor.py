@@ -44,6 +44,8 @@ def _floor_section(result: dict, relative) -> str:
                "larger than the offset the physics can take, its target asks for more than the motion allows."),
         "",
     ]
+    if result.get("plot"):
+        parts += [f"![The physics from nearby starts]({relative(result['plot'])})", ""]
     for command, machine, rows in _runs(result, result["rows"]):
         parts += [_run_header(command, machine), ""]
         released = [r for r in rows if r["protocol"] != "zoo"]
