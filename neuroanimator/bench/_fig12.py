@@ -222,6 +222,15 @@ def perturbed(layout: Layout, states: np.ndarray, scale: float, rng: np.random.G
     return states
 
 
+def held_runs(model: AbstractModel, s0, u, f, n: int, *, map: Map | None = None) -> np.ndarray:
+    """The physical runs from `s0` `(trials, steps + 1, S)` at every super step of `n`, under
+    per-simulator-step inputs sampled at the start of each super step and held over it (as
+    for the emulators); `map`: where to simulate them (`data.super_step_runs`)."""
+    us, fs = super_step_inputs(u, f, n)
+    s0, us, fs = check_inputs(model.layout, s0, us, fs)
+    return np.asarray(super_step_runs(model, s0, us, fs, n, map=map))
+
+
 def floor_error(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generator, *,
                 scale: float = FLOOR_PERTURBATION, reference: np.ndarray | None = None,
                 map: Map | None = None) -> np.ndarray:
@@ -233,10 +242,11 @@ def floor_error(model: AbstractModel, s0, u, f, n: int, rng: np.random.Generator
     - `reference`: the unperturbed run's super-step states `(trials, steps + 1, S)` where
       already simulated (`variant_fidelity` returns them).
     - `map`: where to simulate the runs (`data.super_step_runs`); None: here."""
+    if reference is None:
+        reference = held_runs(model, s0, u, f, n, map=map)
+    # the offset on the checked start, simulated as it is drawn (not normalised again)
     us, fs = super_step_inputs(u, f, n)
     s0, us, fs = check_inputs(model.layout, s0, us, fs)
-    if reference is None:
-        reference = super_step_runs(model, s0, us, fs, n, map=map)
     other = super_step_runs(model, perturbed(model.layout, s0, scale, rng), us, fs, n, map=map)
     return state_error(model.layout, np.asarray(reference), other)
 

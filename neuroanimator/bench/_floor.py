@@ -26,8 +26,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._checks import Range, check
-from ..data import suggested_super_step, super_step_runs
-from ..physics import AbstractModel, check_inputs, load_model, model_names
+from ..data import suggested_super_step
+from ..physics import AbstractModel, load_model, model_names
 from ..render import pyplot, save_figure
 from . import _fig12, _paper
 from ._machine import machine_info
@@ -89,19 +89,12 @@ def _protocols(name: str, trials: int, seed: int) -> list[TrialSet]:
                      lambda: np.random.default_rng([seed, _ZOO_FLOOR_STREAM]))]
 
 
-def _reference(model: AbstractModel, s0, u, f, n: int) -> np.ndarray:
-    """The unperturbed physical run's super-step states, once for every offset."""
-    us, fs = _fig12.super_step_inputs(u, f, n)
-    s0, us, fs = check_inputs(model.layout, s0, us, fs)
-    return np.asarray(super_step_runs(model, s0, us, fs, n))
-
-
 def floor_row(entry: TrialSet, scales: tuple[float, ...], bar=None) -> dict:
     """One trial set's physics against itself at each offset of `scales`: the mean abs
     error, its standard error, every group's valid horizon (and the zoo's, for its trials),
     and the target with the largest offset that meets it."""
     model, n, (s0, u, f), protocol = entry.model, entry.n, entry.trials, entry.protocol
-    reference = _reference(model, s0, u, f, n)
+    reference = _fig12.held_runs(model, s0, u, f, n)  # once for every offset
     step = n * model.dt
     points = []
     for scale in scales:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from ._format import _prose, _run_header, _runs, _table
 
-_TRIALS = {"release": "Fig. 12 releases, 60 s", "flight": "in flight, 20 s", "zoo": "zoo trials, 10 s"}
+_TRIALS = {"release": "Fig. 12 releases", "flight": "in flight", "zoo": "zoo trials"}
 
 
 def _offset(scale: float | None) -> str:
@@ -18,7 +18,7 @@ def _floor_table(rows: list[dict], scales: list[float], key: str) -> str:
         target = r.get("target", {}).get(key)
         limit = ("none of these" if target is not None and r.get("largest_meeting") is None
                  else _offset(r.get("largest_meeting")))
-        body.append([r["model"], _TRIALS[r["protocol"]], f"N^{r['n']}", *(values.get(s) for s in scales),
+        body.append([r["model"], f"{_TRIALS[r['protocol']]}, {r['seconds']:g} s", f"N^{r['n']}", *(values.get(s) for s in scales),
                      "-" if target is None else (f"<= {target:g}" if key == "mean_abs_error" else f">= {target:g} s"),
                      limit if target is not None else "-"])
     return _table(["model", "trials", "super step", *(f"{_offset(s)} apart" for s in scales), "target",
